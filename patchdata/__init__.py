@@ -1,0 +1,1 @@
+"""patchdata package."""

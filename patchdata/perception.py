@@ -1,0 +1,138 @@
+"""Simulated perception: the only view of the world the planner and controllers get.
+
+Two sensors, after the paper's robot (section V-A):
+
+* :class:`TagPoseEstimator` -- AprilTag-like pose estimates of pieces, slots, obstacle and
+  door handle. Each object gets a systematic error drawn once per episode (tag detection
+  and camera calibration errors do not average out between frames) plus a small
+  independent jitter on every reading. The defaults give about 1 cm of horizontal error on
+  a slot, as the paper reports for its holes.
+* :class:`ContactSensor` -- binary contact from the end-effector force, compensated for the
+  hand's own weight and thresholded above what free-space acceleration produces (the
+  authors used 4.5 N).
+
+Usage::
+
+    est = TagPoseEstimator(PerceptionConfig(), np.random.default_rng(0))
+    est.new_episode(["slot/circle", "piece/circle"])
+    perceived = est.estimate("slot/circle", true_pose)
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from patchdata.geometry import Pose
+
+
+@dataclass(frozen=True)
+class ErrorModel:
+    """Error of one class of tag: Gaussian per axis, standard deviations."""
+
+    xy_std_m: float
+    z_std_m: float
+    yaw_std_deg: float
+
+    @property
+    def horizontal_rms_m(self) -> float:
+        """Root-mean-square horizontal position error, sqrt(2) * xy_std_m."""
+        return math.sqrt(2.0) * self.xy_std_m
+
+
+@dataclass(frozen=True)
+class PerceptionConfig:
+    """Error statistics of the simulated perception (all standard deviations).
+
+    ``slot`` defaults to 7 mm per horizontal axis: 1.0 cm RMS horizontal error, the
+    paper's "about 1 cm" on the hole.
+    """
+
+    slot: ErrorModel = ErrorModel(0.007, 0.002, 2.0)
+    piece: ErrorModel = ErrorModel(0.003, 0.002, 3.0)
+    obstacle: ErrorModel = ErrorModel(0.005, 0.002, 3.0)
+    handle: ErrorModel = ErrorModel(0.005, 0.003, 2.0)
+    jitter_std_m: float = 0.0005
+    """Independent noise added to every reading, on each axis."""
+    contact_threshold_n: float = 4.5
+    """Force above which the end effector is in contact (the authors' robot used 4.5 N)."""
+
+    def model_for(self, key: str) -> ErrorModel:
+        """Error model of an object key such as ``"slot/circle"`` (class before the slash)."""
+        kind = key.split("/", 1)[0]
+        if not hasattr(self, kind):
+            raise KeyError(f"no perception error model for object kind {kind!r}")
+        return getattr(self, kind)
+
+    def to_dict(self) -> dict:
+        """JSON-ready form."""
+        return asdict(self)
+
+    @classmethod
+    def exact(cls) -> "PerceptionConfig":
+        """A perception without any error (the true state, for comparisons)."""
+        zero = ErrorModel(0.0, 0.0, 0.0)
+        return cls(slot=zero, piece=zero, obstacle=zero, handle=zero, jitter_std_m=0.0)
+
+
+class TagPoseEstimator:
+    """Noisy pose estimates, with one systematic error per object and episode."""
+
+    def __init__(self, config: PerceptionConfig, rng: np.random.Generator) -> None:
+        self.config = config
+        self.rng = rng
+        self._bias: dict[str, tuple[np.ndarray, float]] = {}
+
+    def new_episode(self, keys: list[str]) -> None:
+        """Draw the systematic error of every object for a new episode."""
+        self._bias = {}
+        for key in keys:
+            self._bias[key] = self._draw(self.config.model_for(key))
+
+    def _draw(self, model: ErrorModel) -> tuple[np.ndarray, float]:
+        offset = self.rng.normal(0.0, 1.0, 3) * np.array([model.xy_std_m, model.xy_std_m, model.z_std_m])
+        yaw = math.radians(model.yaw_std_deg) * float(self.rng.normal())
+        return offset, yaw
+
+    def bias(self, key: str) -> tuple[np.ndarray, float]:
+        """The systematic (position offset, yaw offset) of an object this episode."""
+        if key not in self._bias:
+            self._bias[key] = self._draw(self.config.model_for(key))
+        offset, yaw = self._bias[key]
+        return offset.copy(), yaw
+
+    def estimate(self, key: str, true_pose: Pose) -> Pose:
+        """A perceived pose of object ``key`` whose true pose is ``true_pose``."""
+        offset, yaw = self.bias(key)
+        jitter = self.rng.normal(0.0, self.config.jitter_std_m, 3) if self.config.jitter_std_m > 0 else 0.0
+        pos = true_pose.position + offset + jitter
+        rot = Rotation.from_euler("z", yaw) * true_pose.rotation
+        return Pose.of(pos, rot.as_quat())
+
+
+class ContactSensor:
+    """Binary contact from the wrist force sensor.
+
+    The reading is rotated into the world frame and the hand's static load (measured
+    with :meth:`calibrate` in free space) is subtracted, so that the remaining force is
+    what the environment exerts on the hand.
+    """
+
+    def __init__(self, threshold_n: float) -> None:
+        self.threshold_n = threshold_n
+        self._baseline = np.zeros(3)
+
+    def calibrate(self, force_world: np.ndarray) -> None:
+        """Store the free-space force (hand weight) to subtract from later readings."""
+        self._baseline = np.asarray(force_world, dtype=float).copy()
+
+    def external_force(self, force_world: np.ndarray) -> np.ndarray:
+        """Force exerted on the hand by the environment, world frame."""
+        return np.asarray(force_world, dtype=float) - self._baseline
+
+    def in_contact(self, force_world: np.ndarray) -> bool:
+        """Whether the external force exceeds the threshold."""
+        return bool(np.linalg.norm(self.external_force(force_world)) > self.threshold_n)

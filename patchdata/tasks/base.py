@@ -1,0 +1,270 @@
+"""The task interface every registered task implements.
+
+A task wraps a robosuite environment (the true physics) and exposes only what the paper's
+robot has: perceived object poses, the end-effector pose and a binary contact signal. The
+true state stays available for judging outcomes, the scripted expert and the logs.
+
+Action space (DESIGN section 6), an 8-vector in the world frame::
+
+    [dx, dy, dz, qx, qy, qz, qw, gripper]
+
+``dx..dz`` is the end-effector translation for this control step (metres, clipped to
+``TaskConfig.max_step_m``), ``q`` the target end-effector orientation as a quaternion, and
+``gripper`` in [-1, 1] (-1 open, +1 close).
+
+Usage::
+
+    from patchdata.tasks import make
+    task = make("shape-insertion", obstacle=True)
+    obs = task.reset(trial=3, seed=0)
+    obs = task.step(task.hold_action())
+    print(task.outcome())
+"""
+
+from __future__ import annotations
+
+import abc
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from patchdata.geometry import Pose, quat_xyzw
+from patchdata.perception import ContactSensor, PerceptionConfig, TagPoseEstimator
+from patchdata.rendering import CameraRig
+from patchdata.tasks.outcome import Outcome
+
+ACTION_NAMES = ("dx", "dy", "dz", "qx", "qy", "qz", "qw", "gripper")
+STATE_NAMES = ("eef_x", "eef_y", "eef_z", "eef_qx", "eef_qy", "eef_qz", "eef_qw", "gripper_width", "contact")
+CAMERAS = ("overhead", "angled")
+DOWN_MATRIX = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
+"""Panda grip-site orientation pointing straight down with zero yaw: the fingers close
+along world y (site x), the approach axis (site z) points down."""
+
+
+def down_quat(yaw: float = 0.0) -> np.ndarray:
+    """Grip-site orientation (x, y, z, w) pointing down, turned by ``yaw`` about world z."""
+    return (Rotation.from_euler("z", yaw) * Rotation.from_matrix(DOWN_MATRIX)).as_quat()
+
+
+def grip_yaw(quat: np.ndarray) -> float:
+    """The yaw of a (roughly) downward grip-site orientation, inverse of :func:`down_quat`."""
+    rel = Rotation.from_quat(quat) * Rotation.from_matrix(DOWN_MATRIX).inv()
+    return float(rel.as_euler("ZYX")[0])
+
+
+@dataclass(frozen=True)
+class TaskConfig:
+    """Simulation settings shared by all tasks."""
+
+    obstacle: bool = False
+    control_freq: int = 20
+    camera_height: int = 128
+    camera_width: int = 128
+    max_step_m: float = 0.03
+    """Largest end-effector translation one action may ask for."""
+    settle_steps: int = 10
+    """Control steps run after a reset so that objects come to rest."""
+    perception: PerceptionConfig = field(default_factory=PerceptionConfig)
+
+    def to_dict(self) -> dict:
+        """JSON-ready form."""
+        return asdict(self)
+
+
+@dataclass(frozen=True)
+class Observation:
+    """What the robot perceives after a step."""
+
+    eef_pos: np.ndarray
+    eef_quat: np.ndarray
+    gripper_width: float
+    contact: bool
+    force: np.ndarray
+    joint_pos: np.ndarray
+    objects: dict[str, Pose]
+
+    def state_vector(self) -> np.ndarray:
+        """The robot part of the state as a vector named by :data:`STATE_NAMES`."""
+        return np.concatenate([self.eef_pos, self.eef_quat, [self.gripper_width, float(self.contact)]]).astype(np.float32)
+
+
+class Task(abc.ABC):
+    """Base class: a robosuite environment plus perception, cameras and outcome."""
+
+    task_id: str = ""
+    n_trials: int = 0
+
+    def __init__(self, config: TaskConfig | None = None) -> None:
+        self.config = config or TaskConfig()
+        self.env = self._make_env()
+        self.sim = self.env.sim
+        self.robot = self.env.robots[0]
+        self.rng = np.random.default_rng(0)
+        self.estimator = TagPoseEstimator(self.config.perception, self.rng)
+        self.contact_sensor = ContactSensor(self.config.perception.contact_threshold_n)
+        self.cameras = CameraRig(
+            self.sim.model._model,
+            self.sim.data._data,
+            {name: (self.config.camera_height, self.config.camera_width) for name in CAMERAS},
+        )
+        self.trial_index: int | None = None
+        self.seed: int | None = None
+        self._force_site = self._find_force_site()
+
+    # -- to implement -------------------------------------------------------------------
+    @abc.abstractmethod
+    def _make_env(self):
+        """Build the robosuite environment."""
+
+    @abc.abstractmethod
+    def _configure_trial(self, trial: int, rng: np.random.Generator) -> None:
+        """Put the scene in the start state of ``trial`` (after the robosuite reset)."""
+
+    @abc.abstractmethod
+    def true_objects(self) -> dict[str, Pose]:
+        """True poses of every object perception can see, keyed like ``"slot/circle"``."""
+
+    @abc.abstractmethod
+    def outcome(self) -> Outcome:
+        """Judge the current true state."""
+
+    @abc.abstractmethod
+    def describe_trial(self, trial: int) -> str:
+        """One line naming what ``trial`` is."""
+
+    def _after_step(self) -> None:
+        """Hook for per-step bookkeeping (contact with an obstacle, for instance)."""
+
+    # -- episode ------------------------------------------------------------------------
+    def reset(self, trial: int = 0, seed: int = 0) -> Observation:
+        """Reset to the start of ``trial``; the same (trial, seed) gives the same state."""
+        if not 0 <= trial < self.n_trials:
+            raise IndexError(f"trial {trial} out of range: {self.task_id} has trials 0..{self.n_trials - 1}")
+        self.trial_index = trial
+        self.seed = seed
+        self.rng = np.random.default_rng([seed, trial])
+        self.estimator = TagPoseEstimator(self.config.perception, self.rng)
+        self.env.reset()
+        self._configure_trial(trial, self.rng)
+        self.sim.forward()
+        for _ in range(self.config.settle_steps):
+            self._raw_step(self._hold_raw())
+        self.contact_sensor.calibrate(self.wrist_force_world())
+        self.estimator.new_episode(sorted(self.true_objects()))
+        self._on_episode_start()
+        return self.observe()
+
+    def _on_episode_start(self) -> None:
+        """Hook run once the scene has settled."""
+
+    def step(self, action: np.ndarray) -> Observation:
+        """Apply one action (see the module docstring) for one control period."""
+        action = np.asarray(action, dtype=float)
+        if action.shape != (len(ACTION_NAMES),):
+            raise ValueError(f"action must have {len(ACTION_NAMES)} values {ACTION_NAMES}, got shape {action.shape}")
+        delta = action[:3]
+        norm = np.linalg.norm(delta)
+        if norm > self.config.max_step_m:
+            delta = delta * (self.config.max_step_m / norm)
+        target = self.eef_pose().position + delta
+        rotvec = Rotation.from_quat(action[3:7]).as_rotvec()
+        self._raw_step(np.concatenate([target, rotvec, [np.clip(action[7], -1.0, 1.0)]]))
+        return self.observe()
+
+    def _raw_step(self, raw: np.ndarray) -> None:
+        self.env.step(raw)
+        self._after_step()
+
+    def _hold_raw(self) -> np.ndarray:
+        pose = self.eef_pose()
+        return np.concatenate([pose.position, pose.rotation.as_rotvec(), [-1.0]])
+
+    def hold_action(self, gripper: float = -1.0) -> np.ndarray:
+        """An action that keeps the end effector where it is."""
+        return np.concatenate([np.zeros(3), self.eef_pose().quat, [gripper]])
+
+    # -- state --------------------------------------------------------------------------
+    def eef_pose(self) -> Pose:
+        """True end-effector (grip site) pose; the robot's own kinematics measure it exactly."""
+        site = self.robot.eef_site_id["right"]
+        pos = np.array(self.sim.data.site_xpos[site])
+        quat = Rotation.from_matrix(np.array(self.sim.data.site_xmat[site]).reshape(3, 3)).as_quat()
+        return Pose.of(pos, quat)
+
+    def gripper_width(self) -> float:
+        """Distance between the fingers, metres."""
+        qpos = self.sim.data.qpos[self.robot._ref_gripper_joint_pos_indexes["right"]]
+        return float(np.sum(np.abs(qpos)))
+
+    def _find_force_site(self) -> int:
+        sensor_name = self.robot.gripper["right"].important_sensors["force_ee"]
+        sensor_id = self.sim.model.sensor_name2id(sensor_name)
+        return int(self.sim.model._model.sensor_objid[sensor_id])
+
+    def wrist_force_world(self) -> np.ndarray:
+        """Force measured at the wrist sensor, rotated into the world frame."""
+        sensor_name = self.robot.gripper["right"].important_sensors["force_ee"]
+        local = np.array(self.robot.get_sensor_measurement(sensor_name))
+        rot = np.array(self.sim.data.site_xmat[self._force_site]).reshape(3, 3)
+        return rot @ local
+
+    def perceived_objects(self) -> dict[str, Pose]:
+        """Perceived pose of every object (systematic episode error plus jitter)."""
+        return {key: self.estimator.estimate(key, pose) for key, pose in self.true_objects().items()}
+
+    def observe(self) -> Observation:
+        """The current observation."""
+        pose = self.eef_pose()
+        force = self.wrist_force_world()
+        return Observation(
+            eef_pos=pose.position,
+            eef_quat=np.array(pose.quat),
+            gripper_width=self.gripper_width(),
+            contact=self.contact_sensor.in_contact(force),
+            force=self.contact_sensor.external_force(force),
+            joint_pos=np.array(self.sim.data.qpos[self.robot._ref_joint_pos_indexes]),
+            objects=self.perceived_objects(),
+        )
+
+    def body_pose(self, body: str) -> Pose:
+        """True pose of a MuJoCo body by name."""
+        bid = self.sim.model.body_name2id(body)
+        return Pose.of(np.array(self.sim.data.body_xpos[bid]), quat_xyzw(np.array(self.sim.data.body_xquat[bid])))
+
+    def simulator_state(self) -> np.ndarray:
+        """The flattened MuJoCo state (time, qpos, qvel) for exact replay."""
+        return np.array(self.sim.get_state().flatten())
+
+    # -- images -------------------------------------------------------------------------
+    def render(self, camera: str) -> np.ndarray:
+        """An upright RGB image from ``camera`` (``overhead`` or ``angled``)."""
+        return self.cameras.render(camera)
+
+    def close(self) -> None:
+        """Release the renderer and the simulator."""
+        self.cameras.close()
+        self.env.close()
+
+
+def robosuite_controller_config(robosuite) -> dict:
+    """Panda's BASIC composite controller with the arm taking absolute world-frame poses."""
+    config = robosuite.load_composite_controller_config(robot="Panda")
+    arm = config["body_parts"]["right"]
+    arm["input_type"] = "absolute"
+    arm["input_ref_frame"] = "world"
+    return config
+
+
+def look_at_quat(pos: np.ndarray, target: np.ndarray, up: np.ndarray = np.array([0.0, 0.0, 1.0])) -> np.ndarray:
+    """MuJoCo (w, x, y, z) quaternion of a camera at ``pos`` looking at ``target``."""
+    forward = np.asarray(target, float) - np.asarray(pos, float)
+    forward /= np.linalg.norm(forward)
+    right = np.cross(forward, up)
+    if np.linalg.norm(right) < 1e-6:
+        right = np.cross(forward, np.array([1.0, 0.0, 0.0]))
+    right /= np.linalg.norm(right)
+    cam_up = np.cross(right, forward)
+    mat = np.stack([right, cam_up, -forward], axis=1)
+    x, y, z, w = Rotation.from_matrix(mat).as_quat()
+    return np.array([w, x, y, z])
