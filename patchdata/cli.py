@@ -1,0 +1,67 @@
+"""The ``patchdata`` command line: one console script, one subcommand per job.
+
+Each subcommand lives in ``patchdata/commands/<name>.py`` with two functions,
+``configure(parser)`` (its options) and ``run(args) -> int`` (the job). Heavy imports
+(robosuite, torch, lerobot) happen inside ``run``, so ``patchdata --help`` and argument
+errors are instant.
+
+Usage::
+
+    patchdata tasks
+    patchdata render --task shape-insertion --trial 3 --obstacle --out runs/render
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+COMMANDS: dict[str, str] = {
+    "tasks": "List the registered tasks with their trial counts.",
+    "render": "Render both cameras of a task trial and print true and perceived poses.",
+    "trial": "Run the open-loop insertion probe on trials and report outcomes.",
+}
+"""Subcommand name -> one-line help; the module is patchdata.commands.<name>."""
+
+
+class CliError(Exception):
+    """A user error: printed as one line, exit code 2."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # one clear line, exit code 2
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The parser with every subcommand's options."""
+    parser = _Parser(prog="patchdata", description="Record, train and evaluate plan-patching skills on simulated Franka tasks.")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    for name, help_text in COMMANDS.items():
+        module = importlib.import_module(f"patchdata.commands.{name.replace('-', '_')}")
+        cmd = sub.add_parser(name, help=help_text, description=(module.__doc__ or help_text).strip(), formatter_class=argparse.RawDescriptionHelpFormatter)
+        module.configure(cmd)
+        cmd.set_defaults(_module=module)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the ``patchdata`` console script."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.command is None:
+        parser.print_help()
+        return 2
+    try:
+        return int(args._module.run(args) or 0)
+    except CliError as exc:
+        print(f"patchdata {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"patchdata {args.command}: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,1 @@
+"""One module per ``patchdata`` subcommand (see :mod:`patchdata.cli`)."""
