@@ -33,18 +33,19 @@ def move_to(
     max_steps: int = 200,
     on_step: StepHook | None = None,
 ) -> bool:
-    """Drive the end effector to ``pos``/``quat`` in steps of at most ``step_m``.
+    """Walk the commanded pose to ``pos``/``quat`` in steps of at most ``step_m``.
 
-    Returns whether the pose was reached within tolerance before ``max_steps``.
+    Returns whether the measured end effector reached the pose within tolerance before
+    ``max_steps`` control steps.
     """
     pos = np.asarray(pos, dtype=float)
     for _ in range(max_steps):
         current = task.eef_pose()
-        error = pos - current.position
-        if np.linalg.norm(error) <= tol_m and quat_angle(np.array(current.quat), quat) <= tol_rad:
+        if np.linalg.norm(pos - current.position) <= tol_m and quat_angle(np.array(current.quat), quat) <= tol_rad:
             return True
-        norm = np.linalg.norm(error)
-        delta = error if norm <= step_m else error * (step_m / norm)
+        remaining = pos - task.commanded_position()
+        norm = np.linalg.norm(remaining)
+        delta = remaining if norm <= step_m else remaining * (step_m / norm)
         action = np.concatenate([delta, quat, [gripper]])
         obs = task.step(action)
         if on_step is not None:

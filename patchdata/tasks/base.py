@@ -8,9 +8,14 @@ Action space (DESIGN section 6), an 8-vector in the world frame::
 
     [dx, dy, dz, qx, qy, qz, qw, gripper]
 
-``dx..dz`` is the end-effector translation for this control step (metres, clipped to
-``TaskConfig.max_step_m``), ``q`` the target end-effector orientation as a quaternion, and
-``gripper`` in [-1, 1] (-1 open, +1 close).
+``dx..dz`` moves the commanded end-effector position for this control step (metres,
+clipped to ``TaskConfig.max_step_m``), ``q`` is the target end-effector orientation as a
+quaternion, and ``gripper`` is in [-1, 1] (-1 open, +1 close).
+
+The commanded position is a setpoint that the arm's operational-space impedance controller
+follows, as with a teleoperation device: it moves by exactly ``dx`` each step, and the arm
+trails it. The setpoint never leads the measured end effector by more than
+``TaskConfig.max_lead_m``, which bounds the force the arm can build up when blocked.
 
 Usage::
 
@@ -63,6 +68,8 @@ class TaskConfig:
     camera_width: int = 128
     max_step_m: float = 0.03
     """Largest end-effector translation one action may ask for."""
+    max_lead_m: float = 0.02
+    """Largest distance of the commanded position from the measured one."""
     settle_steps: int = 10
     """Control steps run after a reset so that objects come to rest."""
     perception: PerceptionConfig = field(default_factory=PerceptionConfig)
@@ -108,6 +115,7 @@ class Task(abc.ABC):
             self.sim.data._data,
             {name: (self.config.camera_height, self.config.camera_width) for name in CAMERAS},
         )
+        self._setpoint = np.zeros(3)
         self.trial_index: int | None = None
         self.seed: int | None = None
         self._force_site = self._find_force_site()
@@ -151,6 +159,7 @@ class Task(abc.ABC):
         for _ in range(self.config.settle_steps):
             self._raw_step(self._hold_raw())
         self.contact_sensor.calibrate(self.wrist_force_world())
+        self._setpoint = self.eef_pose().position
         self.estimator.new_episode(sorted(self.true_objects()))
         self._on_episode_start()
         return self.observe()
@@ -167,7 +176,12 @@ class Task(abc.ABC):
         norm = np.linalg.norm(delta)
         if norm > self.config.max_step_m:
             delta = delta * (self.config.max_step_m / norm)
-        target = self.eef_pose().position + delta
+        measured = self.eef_pose().position
+        target = self._setpoint + delta
+        lead = target - measured
+        if np.linalg.norm(lead) > self.config.max_lead_m:
+            target = measured + lead * (self.config.max_lead_m / np.linalg.norm(lead))
+        self._setpoint = target
         rotvec = Rotation.from_quat(action[3:7]).as_rotvec()
         self._raw_step(np.concatenate([target, rotvec, [np.clip(action[7], -1.0, 1.0)]]))
         return self.observe()
@@ -181,8 +195,12 @@ class Task(abc.ABC):
         return np.concatenate([pose.position, pose.rotation.as_rotvec(), [-1.0]])
 
     def hold_action(self, gripper: float = -1.0) -> np.ndarray:
-        """An action that keeps the end effector where it is."""
+        """An action that keeps the commanded pose where it is."""
         return np.concatenate([np.zeros(3), self.eef_pose().quat, [gripper]])
+
+    def commanded_position(self) -> np.ndarray:
+        """The end-effector setpoint the controller is tracking (world frame)."""
+        return self._setpoint.copy()
 
     # -- state --------------------------------------------------------------------------
     def eef_pose(self) -> Pose:

@@ -1,0 +1,103 @@
+"""Simulated perception: error statistics match the configuration; contact thresholding."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from patchdata.geometry import Pose
+from patchdata.motion import move_to
+from patchdata.perception import ContactSensor, ErrorModel, PerceptionConfig, TagPoseEstimator
+from patchdata.tasks.base import down_quat
+
+
+def _errors(config: PerceptionConfig, key: str, n: int = 4000) -> tuple[np.ndarray, np.ndarray]:
+    est = TagPoseEstimator(config, np.random.default_rng(42))
+    truth = Pose.of([0.1, -0.2, 0.82], [0, 0, 0, 1])
+    offsets, yaws = [], []
+    for _ in range(n):
+        est.new_episode([key])
+        p = est.estimate(key, truth)
+        offsets.append(p.position - truth.position)
+        yaws.append(p.yaw - truth.yaw)
+    return np.array(offsets), np.array(yaws)
+
+
+@pytest.mark.parametrize("key", ["slot/circle", "piece/square", "obstacle/box", "handle/door"])
+def test_error_statistics_match_configuration(key):
+    config = PerceptionConfig()
+    model = config.model_for(key)
+    offsets, yaws = _errors(config, key)
+    jitter = config.jitter_std_m
+    expected_xy = math.hypot(model.xy_std_m, jitter)
+    expected_z = math.hypot(model.z_std_m, jitter)
+    assert np.std(offsets[:, 0]) == pytest.approx(expected_xy, rel=0.06)
+    assert np.std(offsets[:, 1]) == pytest.approx(expected_xy, rel=0.06)
+    assert np.std(offsets[:, 2]) == pytest.approx(expected_z, rel=0.06)
+    assert abs(np.mean(offsets[:, 0])) < 3 * expected_xy / math.sqrt(len(offsets))
+    assert np.degrees(np.std(yaws)) == pytest.approx(model.yaw_std_deg, rel=0.06)
+
+
+def test_default_slot_error_is_about_one_centimetre():
+    offsets, _ = _errors(PerceptionConfig(), "slot/rectangle")
+    rms_horizontal = math.sqrt(np.mean(offsets[:, 0] ** 2 + offsets[:, 1] ** 2))
+    assert 0.008 <= rms_horizontal <= 0.012
+    assert PerceptionConfig().slot.horizontal_rms_m == pytest.approx(0.0099, abs=5e-4)
+
+
+def test_error_is_systematic_within_an_episode():
+    config = PerceptionConfig(slot=ErrorModel(0.01, 0.0, 0.0), jitter_std_m=0.0)
+    est = TagPoseEstimator(config, np.random.default_rng(0))
+    est.new_episode(["slot/circle"])
+    truth = Pose.of([0.0, 0.0, 0.8])
+    a = est.estimate("slot/circle", truth)
+    b = est.estimate("slot/circle", truth)
+    assert a.pos == b.pos
+    est.new_episode(["slot/circle"])
+    assert est.estimate("slot/circle", truth).pos != a.pos
+
+
+def test_exact_perception_has_no_error():
+    est = TagPoseEstimator(PerceptionConfig.exact(), np.random.default_rng(0))
+    truth = Pose.of([0.3, 0.1, 0.9], [0, 0, 0.3826834, 0.9238795])
+    est.new_episode(["piece/circle"])
+    p = est.estimate("piece/circle", truth)
+    np.testing.assert_allclose(p.position, truth.position)
+    assert abs(p.yaw - truth.yaw) < 1e-9
+
+
+def test_unknown_object_kind_is_rejected():
+    with pytest.raises(KeyError, match="no perception error model"):
+        PerceptionConfig().model_for("lamp/desk")
+
+
+def test_contact_sensor_threshold_and_baseline():
+    sensor = ContactSensor(threshold_n=4.5)
+    hand_weight = np.array([0.0, 0.0, -7.0])
+    sensor.calibrate(hand_weight)
+    assert not sensor.in_contact(hand_weight + [0.0, 0.0, -3.0])
+    assert sensor.in_contact(hand_weight + [0.0, 3.5, 3.5])
+
+
+def test_free_space_motion_reads_no_contact_and_pressing_the_board_does(insertion_task):
+    task = insertion_task
+    obs = task.reset(trial=0, seed=0)
+    assert not obs.contact
+    readings = []
+    start = obs.eef_pos
+    # fast free-space moves: 3 cm per step, the largest an action may ask for
+    for target in (start + [0.12, 0.1, 0.0], start + [0.0, -0.1, -0.08], start):
+        move_to(task, target, down_quat(0.0), -1.0, step_m=0.03, max_steps=40, on_step=lambda a, o: readings.append(o))
+    assert readings and not any(o.contact for o in readings)
+    assert max(np.linalg.norm(o.force) for o in readings) < task.config.perception.contact_threshold_n
+    # press the closed fingers down on a filled cell of the board
+    from patchdata.tasks import board
+
+    cell = board.cell_center("heart")
+    surface = 0.8 + board.BOARD_HEIGHT
+    move_to(task, [cell[0], cell[1], surface + 0.05], down_quat(0.0), 1.0, max_steps=80)
+    pressed = []
+    move_to(task, [cell[0], cell[1], surface - 0.03], down_quat(0.0), 1.0, step_m=0.005, max_steps=60, on_step=lambda a, o: pressed.append(o))
+    assert any(o.contact for o in pressed)
