@@ -15,6 +15,7 @@ Usage::
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -22,7 +23,7 @@ import numpy as np
 from patchdata.geometry import Pose
 from patchdata.motion import StepHook, move_to, set_gripper
 from patchdata.tasks import board
-from patchdata.tasks.base import down_quat
+from patchdata.tasks.base import Observation, down_quat
 from patchdata.tasks.outcome import Outcome
 from patchdata.tasks.shape_insertion import ShapeInsertionTask
 
@@ -42,10 +43,26 @@ class ProbeResult:
     outcome: Outcome
     steps: int
     grasped: bool
+    stopped: bool = False
+    """Whether ``stop`` ended the probe during the placement (before the release)."""
 
 
-def open_loop_insertion(task: ShapeInsertionTask, poses: str = "perceived", on_step: StepHook | None = None) -> ProbeResult:
-    """Run the open-loop pick-and-place on the current trial with ``perceived`` or ``true`` poses."""
+class _Stop(Exception):
+    pass
+
+
+def open_loop_insertion(
+    task: ShapeInsertionTask,
+    poses: str = "perceived",
+    on_step: StepHook | None = None,
+    stop: Callable[[Observation], bool] | None = None,
+) -> ProbeResult:
+    """Run the open-loop pick-and-place on the current trial with ``perceived`` or ``true`` poses.
+
+    ``stop``, if given, is asked after every step of the placement descent; when it returns
+    True the probe ends there, piece still in hand (a failure state for an expert to take
+    over from).
+    """
     if poses not in ("perceived", "true"):
         raise ValueError(f"poses must be 'perceived' or 'true', got {poses!r}")
     shape = task.trial.shape
@@ -77,7 +94,15 @@ def open_loop_insertion(task: ShapeInsertionTask, poses: str = "perceived", on_s
     above = np.array([slot.position[0], slot.position[1], carry_z])
     move_to(task, above, place_quat, 1.0, on_step=hook)
     place = np.array([slot.position[0], slot.position[1], slot.position[2] - RELEASE_HEIGHT + grip_above_bottom])
-    move_to(task, place, place_quat, 1.0, step_m=0.006, max_steps=80, on_step=hook)
+    def descend_hook(action, obs):
+        hook(action, obs)
+        if stop is not None and stop(obs):
+            raise _Stop
+
+    try:
+        move_to(task, place, place_quat, 1.0, step_m=0.006, max_steps=80, on_step=descend_hook)
+    except _Stop:
+        return ProbeResult(poses, task.outcome(), counter["steps"], grasped, stopped=True)
     set_gripper(task, -1.0, on_step=hook)
     move_to(task, place + [0, 0, 0.06], place_quat, -1.0, max_steps=60, on_step=hook)
     return ProbeResult(poses, task.outcome(), counter["steps"], grasped)

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-CELL_PITCH = 0.10
+CELL_PITCH = 0.13
 """Distance between neighbouring cell centres, both directions."""
 
 GRID_ROWS = 2
@@ -38,9 +38,9 @@ KNOB_HEIGHT = 0.025
 CLEARANCE = 0.002
 """Gap between a piece and its slot wall on each side (4 mm in all across the slot)."""
 
-OBSTACLE_SIZE = (0.04, 0.08, 0.07)
-"""Full size of the 7 x 8 x 4 cm obstacle as placed: 4 cm along the path, 8 cm across it,
-7 cm tall (standing on its 8 x 4 face; see docs/tasks.md for why)."""
+OBSTACLE_SIZE = (0.07, 0.08, 0.04)
+"""Full size of the paper's 7 x 8 x 4 cm obstacle as placed: lying flat, 7 cm along the
+path from start to goal, 8 cm across it, 4 cm tall."""
 
 CELL_NAMES: tuple[str, ...] = (
     "rectangle", "oval", "circle", "triangle",
@@ -156,9 +156,9 @@ class ObstaclePlacement:
 def obstacle_placement(trial: Trial) -> ObstaclePlacement:
     """Stand the obstacle across the straight path from the start cell to the goal slot.
 
-    Its thin side lies along the path and it is centred in the free gap between the edge
-    of the piece at its start and the edge of the goal slot, so it blocks every straight
-    line from start to goal and never covers the goal.
+    Its 7 cm side lies along the path and it is centred in the free gap between the edge of
+    the piece at its start and the edge of the goal slot, so it blocks every straight line
+    from start to goal and covers neither the goal nor the piece.
     """
     start = cell_center(trial.start_cell)
     goal = cell_center(trial.goal_cell)

@@ -40,6 +40,13 @@ WOOD = (0.78, 0.62, 0.42, 1.0)
 PIECE_RGBA = {"rectangle": (0.85, 0.15, 0.15, 1.0), "circle": (0.15, 0.35, 0.85, 1.0), "square": (0.2, 0.7, 0.25, 1.0)}
 PLUG_RGBA = (0.6, 0.45, 0.3, 1.0)
 SLOT_FLOOR = (0.35, 0.25, 0.17, 1.0)
+KNOB_FRICTION = (1.2, 0.004, 0.0001)
+"""Finger pads on the knob: rubber-like sliding friction and, with condim 4, torsional
+friction for the pads' contact patch (4 mm), which resists the piece pivoting about the
+axis through both pads."""
+BOARD_FRICTION = (0.5, 0.005, 0.0001)
+"""Sliding, torsional, rolling friction of the board (MuJoCo uses the larger of two
+geoms' coefficients: wood on wood, 0.5)."""
 
 
 def _geom_box(loc, half, name, rgba=WOOD, kind="all", quat=None):
@@ -100,7 +107,7 @@ def _decoration(cell: str, cx: float, cy: float) -> dict:
     return _geom_box((cx, cy, z), (0.025, 0.025, 0.0004), f"deco_{cell}", rgba=colour, kind="visual", quat=quat)
 
 
-def _composite(robosuite_objects, name: str, geoms: list[dict], joints, z_shift: float, half_z: float, frictions=None, density: float = 700.0):
+def _composite(robosuite_objects, name: str, geoms: list[dict], joints, z_shift: float, half_z: float, frictions=None, condims=None, density: float = 700.0):
     """A robosuite CompositeObject from geom dicts, located about the object's centre."""
     locations = [[g["loc"][0], g["loc"][1], g["loc"][2] - z_shift] for g in geoms]
     sizes = [g["size"] for g in geoms]
@@ -115,6 +122,7 @@ def _composite(robosuite_objects, name: str, geoms: list[dict], joints, z_shift:
         geom_names=[g["name"] for g in geoms],
         geom_rgbas=[g["rgba"] for g in geoms],
         geom_frictions=frictions,
+        geom_condims=condims,
         obj_types=[g["kind"] for g in geoms],
         locations_relative_to_center=True,
         joints=joints,
@@ -172,13 +180,15 @@ def _build_env_class():
             arena = TableArena(table_full_size=self.table_full_size, table_offset=self.table_offset, has_legs=False)
             arena.set_origin([0, 0, 0])
             target = BOARD_ORIGIN + np.array([0.0, 0.0, board.BOARD_HEIGHT])
-            overhead = target + np.array([0.0, 0.0, 0.65])
+            overhead = target + np.array([0.0, 0.0, 0.80])
             angled = target + np.array([0.42, 0.0, 0.30])
             arena.set_camera("overhead", overhead, look_at_quat(overhead, target, up=np.array([1.0, 0.0, 0.0])), {"fovy": "45"})
             arena.set_camera("angled", angled, look_at_quat(angled, target), {"fovy": "50"})
 
             half = board.BOARD_HEIGHT / 2
-            self.board = _composite(rs_objects, "board", board_geoms(), None, half, half)
+            geoms = board_geoms()
+            wood = [BOARD_FRICTION] * len(geoms)
+            self.board = _composite(rs_objects, "board", geoms, None, half, half, frictions=wood)
             self.board.get_obj().set("pos", " ".join(str(v) for v in BOARD_ORIGIN + [0, 0, half]))
             objects = [self.board]
             self.plugs = {}
@@ -190,7 +200,7 @@ def _build_env_class():
                 else:
                     geom = {"type": "box", "size": [slot.half_x - 0.0002, slot.half_y - 0.0002, hd]}
                 geom.update(loc=[0, 0, 0], name="plug", rgba=PLUG_RGBA, kind="all", quat=None)
-                plug = _composite(rs_objects, f"plug_{shape}", [geom], None, 0.0, hd)
+                plug = _composite(rs_objects, f"plug_{shape}", [geom], None, 0.0, hd, frictions=[BOARD_FRICTION])
                 plug.get_obj().set("pos", f"{cx} {cy} {TABLE_TOP_Z + board.BASE_THICKNESS + hd}")
                 self.plugs[shape] = plug
                 objects.append(plug)
@@ -203,7 +213,8 @@ def _build_env_class():
                     "default",
                     PIECE_HALF_Z,
                     PIECE_HALF_Z,
-                    frictions=[(0.4, 0.005, 0.0001), (1.2, 0.01, 0.0001)],
+                    frictions=[(0.4, 0.005, 0.0001), KNOB_FRICTION],
+                    condims=[3, 4],
                 )
                 self.pieces[shape] = piece
                 objects.append(piece)
