@@ -1,0 +1,110 @@
+"""Record a session: the paper's Algorithm 1 over the task's trials.
+
+Each episode plans on the approximate model, executes the plan on the true simulation and
+labels every transition; at the first unexpected one the plan stops and the expert
+finishes the task from that state, with DART noise on every executed action (intended and
+executed actions are both stored). Episodes without an unexpected transition are stored
+too. With --mode full-demo the planner only grasps the piece and the expert carries and
+inserts it the whole way (the data the DMP and imitation baselines learn from).
+
+Output (docs/data-format.md): one MCAP file per episode, a LeRobot v3 dataset, a Parquet
+table of transitions and a manifest. Killing the recorder loses at most the episode in
+flight; --resume continues; `patchdata recover DIR` rebuilds the derived data.
+
+Examples:
+    patchdata record --task shape-insertion --episodes 21 --out datasets/patch-21
+    patchdata record --task shape-insertion --episodes 1 --obstacle --mode full-demo --out datasets/dmp-demo
+    patchdata record --episodes 42 --out datasets/patch-21 --resume --workers 2
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from patchdata.cli import CliError
+from patchdata.commands.common import add_task_argument, check_obstacle, resolve_task
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    """Options of ``patchdata record``."""
+    add_task_argument(parser)
+    parser.add_argument("--episodes", type=int, default=21, help="number of episodes; they cycle through the trials in order (default: 21)")
+    parser.add_argument("--out", type=Path, required=True, metavar="DIR", help="session directory, e.g. datasets/NAME")
+    parser.add_argument("--obstacle", action="store_true", help="place the obstacle (shape-insertion)")
+    parser.add_argument("--expert", default="scripted", choices=("scripted", "keyboard", "spacemouse"), help="who finishes after a model failure (default: scripted)")
+    parser.add_argument("--noise", type=float, default=0.005, metavar="BETA", help="DART noise: uniform in [-BETA, BETA] metres on each executed expert translation (default: 0.005, the authors' 5 mm)")
+    parser.add_argument("--seed", type=int, default=0, help="session seed (default: 0)")
+    parser.add_argument("--mode", default="patch", choices=("patch", "full-demo"), help="patch: expert only after a model failure (default); full-demo: expert from the grasp on")
+    parser.add_argument("--camera-size", type=int, default=128, metavar="PX", help="camera height and width (default: 128)")
+    parser.add_argument("--images", action="store_true", help="store LeRobot camera frames as images instead of video")
+    parser.add_argument("--resume", action="store_true", help="continue the session in --out, recording only the missing episodes")
+    parser.add_argument("--workers", type=int, default=1, metavar="K", help="episodes in K parallel processes (default: 1)")
+
+
+def run(args: argparse.Namespace) -> int:
+    """Record, with a progress bar, then print the session summary."""
+    spec = resolve_task(args.task)
+    check_obstacle(spec, args.obstacle)
+    if args.workers < 1:
+        raise CliError(f"--workers {args.workers} is invalid; use 1 or more")
+    if args.expert == "scripted" and spec.name != "shape-insertion":
+        raise CliError(f"the scripted expert is written for shape-insertion; {spec.id} records planner episodes only with --expert keyboard or spacemouse")
+    from recorders.config import RecorderConfig
+
+    try:
+        config = RecorderConfig(
+            task=spec.id, episodes=args.episodes, obstacle=args.obstacle, expert=args.expert, noise=args.noise,
+            seed=args.seed, mode=args.mode, camera_size=args.camera_size, use_videos=not args.images,
+        )
+    except ValueError as exc:
+        raise CliError(str(exc)) from None
+    if args.expert != "scripted":
+        from patchdata.experts.teleop import check_device
+
+        problem = check_device(args.expert)
+        if problem:
+            raise CliError(problem)
+    from tqdm import tqdm
+
+    from recorders.record import record_session
+    from recorders.session import Session, SessionError
+
+    try:
+        from recorders.record import prepare_session
+
+        _, effective, todo = prepare_session(args.out, config, args.resume)
+    except SessionError as exc:
+        raise CliError(str(exc)) from None
+    bar = tqdm(total=len(todo), unit="episode", desc=f"record {spec.id}")
+
+    def on_episode(progress) -> None:
+        bar.update(1)
+        bar.set_postfix(unexpected=progress.unexpected, demos=progress.demos, fps=f"{progress.fps:.1f}")
+
+    rebuild = {"bar": None}
+
+    def on_rebuild(_episode: int) -> None:
+        if rebuild["bar"] is None:
+            bar.close()
+            rebuild["bar"] = tqdm(total=len(Session(args.out).episode_paths()), unit="episode", desc="write LeRobot dataset")
+        rebuild["bar"].update(1)
+
+    try:
+        record_session(args.out, config, resume=args.resume, workers=args.workers, on_episode=on_episode, on_rebuild=on_rebuild)
+    except KeyboardInterrupt:
+        bar.close()
+        done = len(Session(args.out).episode_paths())
+        print(f"interrupted: {done} finished episodes kept in {args.out}; continue with `patchdata record --out {args.out} --episodes {effective.episodes} --resume`")
+        return 130
+    except SessionError as exc:
+        raise CliError(str(exc)) from None
+    finally:
+        bar.close()
+        if rebuild["bar"] is not None:
+            rebuild["bar"].close()
+    from patchdata.commands.info import print_info
+    from recorders.info import session_info
+
+    print_info(session_info(args.out))
+    return 0

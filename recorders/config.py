@@ -1,0 +1,57 @@
+"""The recorder's configuration: one frozen dataclass, saved in every session's manifest."""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, fields
+
+MODES = ("patch", "full-demo")
+EXPERTS = ("scripted", "keyboard", "spacemouse")
+
+
+@dataclass(frozen=True)
+class RecorderConfig:
+    """What a recording session does (``patchdata record --help`` explains each field)."""
+
+    task: str = "shape-insertion-v0"
+    episodes: int = 21
+    obstacle: bool = False
+    expert: str = "scripted"
+    noise: float = 0.005
+    """DART noise beta, metres: uniform in [-beta, beta] on each executed expert translation."""
+    seed: int = 0
+    mode: str = "patch"
+    camera_size: int = 128
+    use_videos: bool = True
+    max_expert_steps: int = 600
+
+    def __post_init__(self) -> None:
+        if self.mode not in MODES:
+            raise ValueError(f"mode must be one of {', '.join(MODES)}, got {self.mode!r}")
+        if self.expert not in EXPERTS:
+            raise ValueError(f"expert must be one of {', '.join(EXPERTS)}, got {self.expert!r}")
+        if self.episodes < 1:
+            raise ValueError(f"episodes must be at least 1, got {self.episodes}")
+        if not 0.0 <= self.noise <= 0.05:
+            raise ValueError(f"noise beta must be in [0, 0.05] metres, got {self.noise}")
+        if not 16 <= self.camera_size <= 1024:
+            raise ValueError(f"camera size must be in 16..1024 pixels, got {self.camera_size}")
+
+    def to_dict(self) -> dict:
+        """JSON-ready form."""
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict) -> "RecorderConfig":
+        """Inverse of :meth:`to_dict` (unknown keys are ignored)."""
+        names = {f.name for f in fields(cls)}
+        return cls(**{k: v for k, v in data.items() if k in names})
+
+
+def episode_trial(episode: int, n_trials: int) -> int:
+    """Episodes cycle through the task's trials in order."""
+    return episode % n_trials
+
+
+def episode_seed(config: RecorderConfig, episode: int) -> int:
+    """Each episode has its own seed (perception error, start jitter, DART noise)."""
+    return config.seed * 100_003 + episode

@@ -1,0 +1,318 @@
+"""One episode, one MCAP file: writing it while the episode runs, reading it back.
+
+The file is written as ``episode_NNNNNN.mcap.partial`` and renamed to ``.mcap`` only once
+the episode's summary is written and the file is closed, so a recorder killed at any moment
+leaves every finished episode intact and at most one ``.partial`` file behind.
+
+Images, transforms and poses use Foxglove's protobuf schemas (``foxglove.CompressedImage``,
+``foxglove.FrameTransforms``) so Foxglove and ``rerun mcap convert`` decode them; the
+project's own messages are JSON with JSON schemas (:mod:`recorders.schema`). Log times are
+simulation time: frame ``i`` is at ``i / fps`` seconds.
+
+Usage::
+
+    with EpisodeWriter(path, fps=20, metadata={...}, attachments={"config.json": b"..."}) as w:
+        w.write_frame(frame)
+        w.write_transition(...)
+        w.write_summary({...})
+    episode = read_episode(path)
+    episode.state.shape, len(episode.transitions)
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from recorders import schema
+
+PARTIAL_SUFFIX = ".partial"
+
+
+class DamagedEpisodeError(Exception):
+    """An episode file cannot be read; the message names the file and the fix."""
+
+
+@dataclass
+class Frame:
+    """What is logged at one control step: the observation before the action, and the action."""
+
+    index: int
+    images: dict[str, np.ndarray]
+    state: np.ndarray
+    eef_pos: np.ndarray
+    eef_quat: np.ndarray
+    gripper_width: float
+    contact: bool
+    force: np.ndarray
+    joint_pos: np.ndarray
+    intended: np.ndarray
+    executed: np.ndarray
+    phase: str
+    waypoint_index: int
+    anomaly: bool
+    sim_state: np.ndarray
+    poses: dict[str, tuple[np.ndarray, np.ndarray]] = field(default_factory=dict)
+    """Frame name -> (position, quaternion xyzw) in the world frame, for /tf."""
+
+
+def _ns(frame_index: int, fps: int) -> int:
+    return int(round(frame_index * 1e9 / fps))
+
+
+class EpisodeWriter:
+    """Writes one episode's MCAP file (see the module docstring)."""
+
+    def __init__(self, path: Path, fps: int, metadata: dict[str, str], attachments: dict[str, bytes] | None = None) -> None:
+        from mcap.writer import CompressionType, Writer
+
+        self.path = Path(path)
+        self.partial = self.path.with_name(self.path.name + PARTIAL_SUFFIX)
+        self.fps = fps
+        self._file = open(self.partial, "wb")
+        self._writer = Writer(self._file, compression=CompressionType.ZSTD)
+        self._writer.start(profile="", library="patchdata")
+        self._channels: dict[str, int] = {}
+        self._register_protobuf()
+        for topic, schema_name in schema.TOPIC_SCHEMA.items():
+            sid = self._writer.register_schema(schema_name, "jsonschema", json.dumps(schema.JSON_SCHEMAS[schema_name]).encode())
+            self._channels[topic] = self._writer.register_channel(topic, "json", sid)
+        self._writer.add_metadata("episode", {k: str(v) for k, v in metadata.items()})
+        for name, data in (attachments or {}).items():
+            self._writer.add_attachment(0, 0, name, "application/json", data)
+        self._closed = False
+
+    def _register_protobuf(self) -> None:
+        from foxglove_schemas_protobuf.CompressedImage_pb2 import CompressedImage
+        from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
+        from mcap_protobuf.schema import build_file_descriptor_set
+
+        def register(cls) -> int:
+            data = build_file_descriptor_set(cls).SerializeToString()
+            return self._writer.register_schema(cls.DESCRIPTOR.full_name, "protobuf", data)
+
+        image_sid = register(CompressedImage)
+        tf_sid = register(FrameTransforms)
+        from patchdata.tasks.base import CAMERAS
+
+        for camera in CAMERAS:
+            topic = schema.TOPIC_IMAGE.format(camera=camera)
+            self._channels[topic] = self._writer.register_channel(topic, "protobuf", image_sid)
+        self._channels[schema.TOPIC_TF] = self._writer.register_channel(schema.TOPIC_TF, "protobuf", tf_sid)
+
+    def _json(self, topic: str, frame_index: int, payload: dict) -> None:
+        t = _ns(frame_index, self.fps)
+        self._writer.add_message(self._channels[topic], log_time=t, data=json.dumps(payload).encode(), publish_time=t)
+
+    def write_frame(self, frame: Frame) -> None:
+        """Log one control step: images, transforms, robot state, actions, simulator state."""
+        from foxglove_schemas_protobuf.CompressedImage_pb2 import CompressedImage
+        from foxglove_schemas_protobuf.FrameTransform_pb2 import FrameTransform
+        from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
+        from foxglove_schemas_protobuf.Quaternion_pb2 import Quaternion
+        from foxglove_schemas_protobuf.Vector3_pb2 import Vector3
+
+        t = _ns(frame.index, self.fps)
+        for camera, image in frame.images.items():
+            ok, png = cv2.imencode(".png", cv2.cvtColor(image, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_PNG_COMPRESSION, 1])
+            if not ok:
+                raise RuntimeError(f"PNG encoding failed for camera {camera}")
+            msg = CompressedImage(frame_id=camera, data=png.tobytes(), format="png")
+            msg.timestamp.FromNanoseconds(t)
+            self._writer.add_message(self._channels[schema.TOPIC_IMAGE.format(camera=camera)], log_time=t, data=msg.SerializeToString(), publish_time=t)
+        tfs = FrameTransforms()
+        for name, (pos, quat) in frame.poses.items():
+            tf = FrameTransform(
+                parent_frame_id="world",
+                child_frame_id=name,
+                translation=Vector3(x=float(pos[0]), y=float(pos[1]), z=float(pos[2])),
+                rotation=Quaternion(x=float(quat[0]), y=float(quat[1]), z=float(quat[2]), w=float(quat[3])),
+            )
+            tf.timestamp.FromNanoseconds(t)
+            tfs.transforms.append(tf)
+        self._writer.add_message(self._channels[schema.TOPIC_TF], log_time=t, data=tfs.SerializeToString(), publish_time=t)
+        self._json(schema.TOPIC_STATE, frame.index, {
+            "frame_index": frame.index,
+            "state": frame.state.tolist(),
+            "eef_pos": frame.eef_pos.tolist(),
+            "eef_quat": frame.eef_quat.tolist(),
+            "gripper_width": frame.gripper_width,
+            "contact": bool(frame.contact),
+            "force": frame.force.tolist(),
+            "joint_pos": frame.joint_pos.tolist(),
+        })
+        self._json(schema.TOPIC_ACTION, frame.index, {
+            "frame_index": frame.index,
+            "intended": frame.intended.tolist(),
+            "executed": frame.executed.tolist(),
+            "phase": frame.phase,
+            "waypoint_index": int(frame.waypoint_index),
+            "anomaly": bool(frame.anomaly),
+        })
+        self._json(schema.TOPIC_SIM_STATE, frame.index, {"frame_index": frame.index, "qpos_qvel": frame.sim_state.tolist()})
+
+    def write_phase(self, frame_index: int, phase: str, note: str = "") -> None:
+        """Log a phase change (plan, expert_reset, expert_skill, done)."""
+        self._json(schema.TOPIC_PHASE, frame_index, {"frame_index": frame_index, "phase": phase, "note": note})
+
+    def write_plan(self, frame_index: int, plan: dict) -> None:
+        """Log the plan the episode executes."""
+        self._json(schema.TOPIC_PLAN, frame_index, {"frame_index": frame_index, "plan": plan})
+
+    def write_transition(self, frame_index: int, waypoint_index: int, phase: str, transition: dict) -> None:
+        """Log one labelled plan transition."""
+        self._json(schema.TOPIC_TRANSITION, frame_index, {"frame_index": frame_index, "waypoint_index": waypoint_index, "phase": phase, "transition": transition})
+
+    def write_summary(self, frame_index: int, summary: dict) -> None:
+        """Log the episode's summary (outcome, counts); a file without one is unfinished."""
+        self._json(schema.TOPIC_SUMMARY, frame_index, summary)
+
+    def close(self, keep: bool = True) -> None:
+        """Finish the file; with ``keep`` rename it into place, else delete it."""
+        if self._closed:
+            return
+        self._closed = True
+        self._writer.finish()
+        self._file.flush()
+        os.fsync(self._file.fileno())
+        self._file.close()
+        if keep:
+            os.replace(self.partial, self.path)
+        else:
+            self.partial.unlink(missing_ok=True)
+
+    def __enter__(self) -> "EpisodeWriter":
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        self.close(keep=exc_type is None)
+
+
+@dataclass
+class EpisodeData:
+    """An episode read back from its MCAP file, as columns."""
+
+    path: Path
+    metadata: dict[str, str]
+    attachments: dict[str, bytes]
+    summary: dict
+    state: np.ndarray
+    intended: np.ndarray
+    executed: np.ndarray
+    phase: list[str]
+    waypoint_index: np.ndarray
+    contact: np.ndarray
+    anomaly: np.ndarray
+    images: dict[str, list[bytes]]
+    transitions: list[dict]
+    plans: list[dict]
+    phase_events: list[dict]
+    transforms: list[dict]
+    sim_states: np.ndarray
+
+    @property
+    def n_frames(self) -> int:
+        """Number of frames (control steps)."""
+        return int(self.state.shape[0])
+
+    def image(self, camera: str, index: int) -> np.ndarray:
+        """Decode one frame of one camera to an RGB array."""
+        buf = np.frombuffer(self.images[camera][index], dtype=np.uint8)
+        return cv2.cvtColor(cv2.imdecode(buf, cv2.IMREAD_COLOR), cv2.COLOR_BGR2RGB)
+
+
+def _damaged(path: Path, why: str) -> DamagedEpisodeError:
+    session = path.parent.parent
+    return DamagedEpisodeError(f"{path} is damaged ({why}); run `patchdata recover {session}` to set it aside and rebuild the session")
+
+
+def read_episode(path: Path, with_images: bool = True) -> EpisodeData:
+    """Read a finished episode; raises DamagedEpisodeError naming the file and the fix."""
+    from foxglove_schemas_protobuf.CompressedImage_pb2 import CompressedImage
+    from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
+    from mcap.exceptions import McapError
+    from mcap.reader import make_reader
+
+    path = Path(path)
+    rows: dict[str, list] = {k: [] for k in ("state", "intended", "executed", "phase", "waypoint", "contact", "anomaly", "sim")}
+    images: dict[str, list[bytes]] = {}
+    transitions, plans, phases, transforms = [], [], [], []
+    summary: dict | None = None
+    try:
+        with open(path, "rb") as f:
+            reader = make_reader(f)
+            if reader.get_summary() is None:
+                raise _damaged(path, "no summary section: the file was not closed")
+            metadata = {}
+            for record in reader.iter_metadata():
+                if record.name == "episode":
+                    metadata = dict(record.metadata)
+            attachments = {a.name: bytes(a.data) for a in reader.iter_attachments()}
+            for _schema, channel, message in reader.iter_messages():
+                topic = channel.topic
+                if topic.startswith("/camera/"):
+                    if with_images:
+                        img = CompressedImage()
+                        img.ParseFromString(message.data)
+                        images.setdefault(topic.split("/")[-1], []).append(bytes(img.data))
+                elif topic == schema.TOPIC_TF:
+                    tfs = FrameTransforms()
+                    tfs.ParseFromString(message.data)
+                    transforms.append({
+                        tf.child_frame_id: ([tf.translation.x, tf.translation.y, tf.translation.z], [tf.rotation.x, tf.rotation.y, tf.rotation.z, tf.rotation.w])
+                        for tf in tfs.transforms
+                    })
+                else:
+                    payload = json.loads(message.data)
+                    if topic == schema.TOPIC_STATE:
+                        rows["state"].append(payload["state"])
+                        rows["contact"].append(payload["contact"])
+                    elif topic == schema.TOPIC_ACTION:
+                        rows["intended"].append(payload["intended"])
+                        rows["executed"].append(payload["executed"])
+                        rows["phase"].append(payload["phase"])
+                        rows["waypoint"].append(payload["waypoint_index"])
+                        rows["anomaly"].append(payload.get("anomaly", False))
+                    elif topic == schema.TOPIC_SIM_STATE:
+                        rows["sim"].append(payload["qpos_qvel"])
+                    elif topic == schema.TOPIC_TRANSITION:
+                        transitions.append(payload)
+                    elif topic == schema.TOPIC_PLAN:
+                        plans.append(payload)
+                    elif topic == schema.TOPIC_PHASE:
+                        phases.append(payload)
+                    elif topic == schema.TOPIC_SUMMARY:
+                        summary = payload
+    except DamagedEpisodeError:
+        raise
+    except (McapError, OSError, ValueError, EOFError, KeyError) as exc:
+        raise _damaged(path, f"{type(exc).__name__}: {exc}") from None
+    if summary is None:
+        raise _damaged(path, "no episode summary: the episode did not finish")
+    n = len(rows["state"])
+    if not (len(rows["intended"]) == n == len(rows["sim"])) or (with_images and any(len(v) != n for v in images.values())):
+        raise _damaged(path, "channels hold different numbers of frames")
+    return EpisodeData(
+        path=path,
+        metadata=metadata,
+        attachments=attachments,
+        summary=summary,
+        state=np.array(rows["state"], dtype=np.float32).reshape(n, -1),
+        intended=np.array(rows["intended"], dtype=np.float32).reshape(n, -1),
+        executed=np.array(rows["executed"], dtype=np.float32).reshape(n, -1),
+        phase=list(rows["phase"]),
+        waypoint_index=np.array(rows["waypoint"], dtype=np.int64),
+        contact=np.array(rows["contact"], dtype=bool),
+        anomaly=np.array(rows["anomaly"], dtype=bool),
+        images=images,
+        transitions=transitions,
+        plans=plans,
+        phase_events=phases,
+        transforms=transforms,
+        sim_states=np.array(rows["sim"], dtype=np.float64).reshape(n, -1) if n else np.zeros((0, 0)),
+    )

@@ -1,0 +1,102 @@
+"""The session data contract: topics, JSON schemas, LeRobot features and codes.
+
+One session is one directory (docs/data-format.md)::
+
+    SESSION/
+      manifest.json              schema version, software versions, config, per-episode status
+      episodes/episode_000000.mcap   one MCAP file per finished episode (the source of truth)
+      transitions.parquet        one row per plan transition, all episodes
+      lerobot/                   LeRobot v3 dataset (derived; rebuilt by `patchdata recover`)
+"""
+
+from __future__ import annotations
+
+from patchdata.tasks.base import ACTION_NAMES, CAMERAS, STATE_NAMES
+
+SCHEMA_VERSION = "1.0"
+EPISODE_DIR = "episodes"
+LEROBOT_DIR = "lerobot"
+TRANSITIONS_FILE = "transitions.parquet"
+MANIFEST_FILE = "manifest.json"
+
+PHASES = ("plan", "expert_reset", "expert_skill")
+"""Per-frame phase codes: index in this tuple. ``expert_reset`` takes the piece to the
+skill's start location; ``expert_skill`` is the demonstrated skill itself."""
+
+TOPIC_IMAGE = "/camera/{camera}"
+TOPIC_TF = "/tf"
+TOPIC_STATE = "/robot/state"
+TOPIC_ACTION = "/action"
+TOPIC_PHASE = "/phase"
+TOPIC_PLAN = "/plan"
+TOPIC_TRANSITION = "/transition"
+TOPIC_SIM_STATE = "/sim/state"
+TOPIC_SUMMARY = "/episode/summary"
+
+
+def _schema(title: str, properties: dict, required: list[str] | None = None) -> dict:
+    return {
+        "$schema": "https://json-schema.org/draft/2020-12/schema",
+        "title": title,
+        "type": "object",
+        "properties": properties,
+        "required": required or list(properties),
+    }
+
+
+_VEC = {"type": "array", "items": {"type": "number"}}
+_INT = {"type": "integer"}
+_STR = {"type": "string"}
+_BOOL = {"type": "boolean"}
+
+JSON_SCHEMAS: dict[str, dict] = {
+    "patchdata.RobotState": _schema(
+        "patchdata.RobotState",
+        {"frame_index": _INT, "state": _VEC, "eef_pos": _VEC, "eef_quat": _VEC, "gripper_width": {"type": "number"},
+         "contact": _BOOL, "force": _VEC, "joint_pos": _VEC},
+    ),
+    "patchdata.Action": _schema(
+        "patchdata.Action",
+        {"frame_index": _INT, "intended": _VEC, "executed": _VEC, "phase": _STR, "waypoint_index": _INT},
+    ),
+    "patchdata.PhaseEvent": _schema("patchdata.PhaseEvent", {"frame_index": _INT, "phase": _STR, "note": _STR}),
+    "patchdata.Plan": _schema("patchdata.Plan", {"frame_index": _INT, "plan": {"type": "object"}}),
+    "patchdata.Transition": _schema(
+        "patchdata.Transition", {"frame_index": _INT, "waypoint_index": _INT, "phase": _STR, "transition": {"type": "object"}}
+    ),
+    "patchdata.SimState": _schema("patchdata.SimState", {"frame_index": _INT, "qpos_qvel": _VEC}),
+    "patchdata.EpisodeSummary": _schema(
+        "patchdata.EpisodeSummary",
+        {"episode": _INT, "trial": _INT, "seed": _INT, "frames": _INT, "outcome": _STR, "reason": _STR,
+         "details": {"type": "object"}, "transitions": _INT, "unexpected": _INT, "demo": _BOOL, "status": _STR},
+        required=["episode", "frames", "outcome", "status"],
+    ),
+}
+
+TOPIC_SCHEMA = {
+    TOPIC_STATE: "patchdata.RobotState",
+    TOPIC_ACTION: "patchdata.Action",
+    TOPIC_PHASE: "patchdata.PhaseEvent",
+    TOPIC_PLAN: "patchdata.Plan",
+    TOPIC_TRANSITION: "patchdata.Transition",
+    TOPIC_SIM_STATE: "patchdata.SimState",
+    TOPIC_SUMMARY: "patchdata.EpisodeSummary",
+}
+
+
+def lerobot_features(camera_shape: tuple[int, int], use_videos: bool = True) -> dict:
+    """Feature specification of the session's LeRobot dataset."""
+    height, width = camera_shape
+    image = {"dtype": "video" if use_videos else "image", "shape": (height, width, 3), "names": ["height", "width", "channels"]}
+    features = {
+        "observation.state": {"dtype": "float32", "shape": (len(STATE_NAMES),), "names": list(STATE_NAMES)},
+        "action": {"dtype": "float32", "shape": (len(ACTION_NAMES),), "names": list(ACTION_NAMES)},
+        "action.executed": {"dtype": "float32", "shape": (len(ACTION_NAMES),), "names": list(ACTION_NAMES)},
+        "phase": {"dtype": "int64", "shape": (1,), "names": None},
+        "waypoint_index": {"dtype": "int64", "shape": (1,), "names": None},
+        "contact": {"dtype": "int64", "shape": (1,), "names": None},
+        "anomaly": {"dtype": "int64", "shape": (1,), "names": None},
+    }
+    for camera in CAMERAS:
+        features[f"observation.images.{camera}"] = dict(image)
+    return features
