@@ -23,8 +23,8 @@ from pathlib import Path
 def bare_loop(root: Path, camera_size: int) -> tuple[float, int]:
     """Seconds to replay every recorded episode's executed actions with both cameras rendered."""
     from patchdata.tasks import make
-    from recorders.mcap_episode import read_episode
-    from recorders.session import Session
+    from patchdata.dataset.mcap_episode import read_episode
+    from patchdata.dataset.session import Session
 
     task = make("shape-insertion", camera_height=camera_size, camera_width=camera_size)
     episodes = [read_episode(p, with_images=False) for p in Session(root).episode_paths()]
@@ -59,7 +59,7 @@ def record(root: Path, episodes: int, camera_size: int, workers: int) -> dict:
     end = time.perf_counter()
     planning = 0.0
     for path in sorted((root / "episodes").glob("*.mcap")):
-        from recorders.mcap_episode import read_episode
+        from patchdata.dataset.mcap_episode import read_episode
 
         ep = read_episode(path, with_images=False)
         planning += sum(p["plan"].get("planning_time_s", 0.0) for p in ep.plans)

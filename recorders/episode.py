@@ -24,7 +24,7 @@ from patchdata.planning.executor import ExecutorConfig, execute_plan
 from patchdata.planning.plan import NoPlanError, Plan
 from patchdata.tasks.base import Task
 from recorders.config import RecorderConfig, episode_seed, episode_trial
-from recorders.mcap_episode import EpisodeWriter, Frame
+from patchdata.dataset.mcap_episode import EpisodeWriter, Frame
 
 FULL_DEMO_PLAN_PHASES = ("approach", "descend", "grasp", "lift")
 

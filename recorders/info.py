@@ -12,7 +12,7 @@ from __future__ import annotations
 from collections import Counter
 from pathlib import Path
 
-from recorders.session import Session, SessionError, read_episodes
+from patchdata.dataset.session import Session, SessionError, read_episodes
 
 
 def _size(path: Path) -> int:

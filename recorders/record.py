@@ -15,7 +15,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from recorders.config import RecorderConfig
-from recorders.session import Session, SessionError, manifest_entry, read_episodes, rebuild_derived
+from patchdata.dataset.session import Session, SessionError, manifest_entry, read_episodes, rebuild_derived
 
 
 @dataclass
@@ -84,7 +84,7 @@ def prepare_session(root: Path, config: RecorderConfig, resume: bool) -> tuple[S
     if resume:
         if not session.exists():
             raise SessionError(f"nothing to resume in {root}: no session there; drop --resume to start one")
-        stored = session.config()
+        stored = RecorderConfig.from_dict(session.config())
         if stored.task != config.task or stored.obstacle != config.obstacle or stored.mode != config.mode:
             raise SessionError(
                 f"--resume must keep the session's task, obstacle and mode ({stored.task}, obstacle={stored.obstacle}, mode={stored.mode})"
@@ -111,11 +111,11 @@ def record_session(
     progress = Progress()
     existing, _ = read_episodes(session, with_images=False)
     entries = {int(ep.summary["episode"]): manifest_entry(ep.summary, ep.path) for ep in existing}
-    session.write_manifest(config, list(entries.values()))
+    session.write_manifest(config.to_dict(), list(entries.values()))
 
     def report(summary: dict) -> None:
         entries[summary["episode"]] = manifest_entry(summary, session.episode_path(summary["episode"]))
-        session.write_manifest(config, list(entries.values()))
+        session.write_manifest(config.to_dict(), list(entries.values()))
         progress.add(summary)
         if on_episode is not None:
             on_episode(progress)
@@ -130,7 +130,7 @@ def record_session(
         interrupted = True
     from patchdata.tasks.base import TaskConfig
 
-    rebuild_derived(session, config, TaskConfig().control_freq, on_episode=on_rebuild)
+    rebuild_derived(session, config.to_dict(), TaskConfig().control_freq, on_episode=on_rebuild)
     if interrupted:
         raise KeyboardInterrupt
     return progress

@@ -13,18 +13,18 @@ import json
 from pathlib import Path
 
 from recorders.config import RecorderConfig
-from recorders.mcap_episode import read_episode
-from recorders.session import Session, SessionError, read_episodes, rebuild_derived
+from patchdata.dataset.mcap_episode import read_episode
+from patchdata.dataset.session import Session, SessionError, read_episodes, rebuild_derived
 
 
-def _config_from_episodes(session: Session) -> RecorderConfig:
+def _config_from_episodes(session: Session) -> dict:
     for path in session.episode_paths():
         try:
             ep = read_episode(path, with_images=False)
         except Exception:
             continue
         if "config.json" in ep.attachments:
-            return RecorderConfig.from_dict(json.loads(ep.attachments["config.json"])["recorder"])
+            return RecorderConfig.from_dict(json.loads(ep.attachments["config.json"])["recorder"]).to_dict()
     raise SessionError(f"cannot recover {session.root}: neither the manifest nor any readable episode holds the recorder configuration")
 
 

@@ -41,8 +41,8 @@ def print_info(info: dict) -> None:
 def run(args: argparse.Namespace) -> int:
     """Print the summary; exit 1 if validation finds problems."""
     from recorders.info import session_info
-    from recorders.mcap_episode import DamagedEpisodeError
-    from recorders.session import SessionError
+    from patchdata.dataset.mcap_episode import DamagedEpisodeError
+    from patchdata.dataset.session import SessionError
 
     try:
         info = session_info(args.dir)

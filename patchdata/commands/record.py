@@ -68,7 +68,7 @@ def run(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
     from recorders.record import record_session
-    from recorders.session import Session, SessionError
+    from patchdata.dataset.session import Session, SessionError
 
     try:
         from recorders.record import prepare_session

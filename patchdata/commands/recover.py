@@ -24,7 +24,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     """Recover, then print the validated summary."""
     from recorders.recover import recover_session
-    from recorders.session import SessionError
+    from patchdata.dataset.session import SessionError
 
     try:
         report = recover_session(args.dir)

@@ -13,9 +13,9 @@ from pathlib import Path
 import pytest
 
 from recorders.info import session_info
-from recorders.mcap_episode import DamagedEpisodeError, read_episode
+from patchdata.dataset.mcap_episode import DamagedEpisodeError, read_episode
 from recorders.recover import recover_session
-from recorders.session import Session
+from patchdata.dataset.session import Session
 
 
 def test_truncated_episode_is_reported_with_the_fix(session_copy):

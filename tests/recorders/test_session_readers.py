@@ -13,10 +13,10 @@ import pandas as pd
 import pytest
 
 from patchdata.tasks.base import ACTION_NAMES, CAMERAS, STATE_NAMES
-from recorders import schema
+from patchdata.dataset import schema
 from recorders.info import session_info
-from recorders.mcap_episode import read_episode
-from recorders.session import Session
+from patchdata.dataset.mcap_episode import read_episode
+from patchdata.dataset.session import Session
 
 
 def test_every_reader_agrees(recorded_session):

@@ -25,9 +25,8 @@ from pathlib import Path
 
 import numpy as np
 
-from recorders import schema
-from recorders.config import RecorderConfig
-from recorders.mcap_episode import PARTIAL_SUFFIX, DamagedEpisodeError, EpisodeData, read_episode
+from patchdata.dataset import schema
+from patchdata.dataset.mcap_episode import PARTIAL_SUFFIX, DamagedEpisodeError, EpisodeData, read_episode
 
 EPISODE_GLOB = "episode_*.mcap"
 
@@ -115,20 +114,20 @@ class Session:
         except (json.JSONDecodeError, UnicodeDecodeError) as exc:
             raise SessionError(f"{self.manifest_path} is damaged ({exc.msg if hasattr(exc, 'msg') else exc}); run `patchdata recover {self.root}` to rebuild it") from None
 
-    def config(self) -> RecorderConfig:
-        """The recorder configuration stored with the session."""
-        return RecorderConfig.from_dict(self.read_manifest()["config"])
+    def config(self) -> dict:
+        """The recorder configuration stored with the session (as saved by the recorder)."""
+        return dict(self.read_manifest()["config"])
 
-    def write_manifest(self, config: RecorderConfig, episodes: list[dict], task_config: dict | None = None) -> None:
-        """Write the manifest atomically."""
+    def write_manifest(self, config: dict, episodes: list[dict], task_config: dict | None = None) -> None:
+        """Write the manifest atomically; ``config`` is the recorder configuration as a dict."""
         payload = {
             "schema_version": schema.SCHEMA_VERSION,
             "created_by": "patchdata record",
             "updated": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
             "software": software_versions(),
-            "task": config.task,
-            "seed": config.seed,
-            "config": config.to_dict(),
+            "task": config.get("task"),
+            "seed": config.get("seed"),
+            "config": config,
             "task_config": task_config or {},
             "phases": list(schema.PHASES),
             "episodes": sorted(episodes, key=lambda e: e["episode"]),
@@ -165,7 +164,7 @@ class _QuietStderr:
         os.close(self._saved)
 
 
-def build_lerobot(session: Session, episodes: list[EpisodeData], config: RecorderConfig, fps: int, on_episode: Callable[[int], None] | None = None) -> None:
+def build_lerobot(session: Session, episodes: list[EpisodeData], use_videos: bool, fps: int, on_episode: Callable[[int], None] | None = None) -> None:
     """(Re)write the LeRobot v3 dataset from episode data through ``LeRobotDataset``."""
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
@@ -175,12 +174,14 @@ def build_lerobot(session: Session, episodes: list[EpisodeData], config: Recorde
         shutil.rmtree(session.lerobot_root)
     if not episodes:
         return
-    first = episodes[0]
-    height, width = first.image(CAMERAS[0], 0).shape[:2] if first.n_frames else (config.camera_size, config.camera_size)
-    features = schema.lerobot_features((height, width), config.use_videos)
+    sized = next((ep for ep in episodes if ep.n_frames), None)
+    if sized is None:
+        return
+    height, width = sized.image(CAMERAS[0], 0).shape[:2]
+    features = schema.lerobot_features((height, width), use_videos)
     repo_id = f"patchdata/{session.root.name}"
     with _QuietStderr():
-        dataset = LeRobotDataset.create(repo_id, fps=fps, features=features, root=session.lerobot_root, robot_type="franka_panda", use_videos=config.use_videos)
+        dataset = LeRobotDataset.create(repo_id, fps=fps, features=features, root=session.lerobot_root, robot_type="franka_panda", use_videos=use_videos)
         try:
             for ep in episodes:
                 if ep.n_frames == 0:
@@ -263,10 +264,14 @@ def read_episodes(session: Session, with_images: bool = True, skip_damaged: bool
     return good, damaged
 
 
-def rebuild_derived(session: Session, config: RecorderConfig, fps: int, task_config: dict | None = None, on_episode: Callable[[int], None] | None = None) -> dict:
-    """Rebuild the LeRobot dataset, transition table and manifest from the MCAP files."""
+def rebuild_derived(session: Session, config: dict, fps: int, task_config: dict | None = None, on_episode: Callable[[int], None] | None = None) -> dict:
+    """Rebuild the LeRobot dataset, transition table and manifest from the MCAP files.
+
+    ``config`` is the recorder configuration as a dict (its ``use_videos`` picks video or
+    image storage for the cameras).
+    """
     episodes, _ = read_episodes(session)
-    build_lerobot(session, episodes, config, fps, on_episode)
+    build_lerobot(session, episodes, bool(config.get("use_videos", True)), fps, on_episode)
     n_rows = build_transitions(session, episodes)
     entries = [manifest_entry(ep.summary, ep.path) for ep in episodes]
     session.write_manifest(config, entries, task_config)

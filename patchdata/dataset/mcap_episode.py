@@ -6,7 +6,7 @@ leaves every finished episode intact and at most one ``.partial`` file behind.
 
 Images, transforms and poses use Foxglove's protobuf schemas (``foxglove.CompressedImage``,
 ``foxglove.FrameTransforms``) so Foxglove and ``rerun mcap convert`` decode them; the
-project's own messages are JSON with JSON schemas (:mod:`recorders.schema`). Log times are
+project's own messages are JSON with JSON schemas (:mod:`patchdata.dataset.schema`). Log times are
 simulation time: frame ``i`` is at ``i / fps`` seconds.
 
 Usage::
@@ -29,7 +29,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from recorders import schema
+from patchdata.dataset import schema
 
 PARTIAL_SUFFIX = ".partial"
 
