@@ -1,0 +1,119 @@
+"""Inverse kinematics of the Panda's grip site on the approximate model.
+
+Damped least squares on the 6-d pose error (position and rotation vector), with a
+null-space pull towards a reference configuration (the start configuration, so that
+solutions stay close to the posture robosuite's operational-space controller keeps), joint
+limits enforced by clipping, and seeded random restarts when an attempt does not converge
+(or converges into a collision, when a collision test is given).
+
+Usage::
+
+    from patchdata.planning.ik import IKConfig, solve_ik
+    q = solve_ik(world, target_pose, q_seed=world.home, rng=np.random.default_rng(0))
+    if q is None: ...  # unreachable within tolerance
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from patchdata.geometry import Pose
+from patchdata.planning.world_model import WorldModel
+
+
+@dataclass(frozen=True)
+class IKConfig:
+    """Settings of the damped-least-squares solver."""
+
+    max_iterations: int = 200
+    damping: float = 0.02
+    pos_tol_m: float = 5e-4
+    rot_tol_rad: float = 5e-3
+    restarts: int = 10
+    """Further attempts from perturbed or random seeds after the first from ``q_seed``."""
+    max_step_rad: float = 0.25
+    """Largest joint change of one iteration."""
+    nullspace_gain: float = 0.05
+    restart_noise_rad: float = 0.6
+    """Standard deviation of the seed perturbation of the first restarts (then uniform)."""
+
+
+def pose_error(current: Pose, target: Pose) -> tuple[np.ndarray, np.ndarray]:
+    """Position error (m) and rotation-vector error (rad), world frame, target minus current."""
+    dp = target.position - current.position
+    dr = (target.rotation * current.rotation.inv()).as_rotvec()
+    return dp, dr
+
+
+def _attempt(world: WorldModel, target: Pose, q: np.ndarray, q_ref: np.ndarray, cfg: IKConfig) -> np.ndarray | None:
+    lo, hi = world.limits[:, 0], world.limits[:, 1]
+    q = np.clip(np.array(q, dtype=float), lo, hi)
+    lam2 = cfg.damping**2
+    for _ in range(cfg.max_iterations):
+        pose, jac = world.site_jacobian(q)
+        dp, dr = pose_error(pose, target)
+        if np.linalg.norm(dp) < cfg.pos_tol_m and np.linalg.norm(dr) < cfg.rot_tol_rad:
+            return q
+        err = np.concatenate([dp, dr])
+        jjt = jac @ jac.T
+        dq = jac.T @ np.linalg.solve(jjt + lam2 * np.eye(6), err)
+        j_pinv = jac.T @ np.linalg.inv(jjt + 1e-6 * np.eye(6))
+        dq += (np.eye(q.size) - j_pinv @ jac) @ (cfg.nullspace_gain * (q_ref - q))
+        biggest = np.max(np.abs(dq))
+        if biggest > cfg.max_step_rad:
+            dq *= cfg.max_step_rad / biggest
+        q = np.clip(q + dq, lo, hi)
+    pose = world.grip_pose(q)
+    dp, dr = pose_error(pose, target)
+    if np.linalg.norm(dp) < cfg.pos_tol_m and np.linalg.norm(dr) < cfg.rot_tol_rad:
+        return q
+    return None
+
+
+def solve_ik(
+    world: WorldModel,
+    target: Pose,
+    q_seed: np.ndarray,
+    rng: np.random.Generator | None = None,
+    config: IKConfig | None = None,
+    q_ref: np.ndarray | None = None,
+    valid: Callable[[np.ndarray], bool] | None = None,
+) -> np.ndarray | None:
+    """A joint configuration whose grip site reaches ``target`` within tolerance, or None.
+
+    The first attempt starts from ``q_seed``; restarts start from ``q_seed`` perturbed by
+    Gaussian noise, then from uniform samples within the joint limits. ``valid`` (for
+    instance "collision-free") must hold for a solution to be accepted.
+    """
+    cfg = config or IKConfig()
+    rng = rng if rng is not None else np.random.default_rng(0)
+    q_ref = np.asarray(q_seed if q_ref is None else q_ref, dtype=float)
+    lo, hi = world.limits[:, 0], world.limits[:, 1]
+    for attempt in range(cfg.restarts + 1):
+        if attempt == 0:
+            seed = np.asarray(q_seed, dtype=float)
+        elif attempt <= cfg.restarts // 2:
+            seed = np.clip(q_seed + rng.normal(0.0, cfg.restart_noise_rad, q_ref.size), lo, hi)
+        else:
+            seed = rng.uniform(lo, hi)
+        q = _attempt(world, target, seed, q_ref, cfg)
+        if q is not None and (valid is None or valid(q)):
+            return q
+    return None
+
+
+def ik_error(world: WorldModel, q: np.ndarray, target: Pose) -> tuple[float, float]:
+    """Position (m) and rotation (rad) distance of the grip site at ``q`` from ``target``."""
+    dp, dr = pose_error(world.grip_pose(q), target)
+    return float(np.linalg.norm(dp)), float(np.linalg.norm(dr))
+
+
+def rotation_between(a: Pose, b: Pose) -> float:
+    """Angle in radians between two poses' orientations."""
+    return float((a.rotation.inv() * b.rotation).magnitude())
+
+
+__all__ = ["IKConfig", "ik_error", "pose_error", "rotation_between", "solve_ik"]

@@ -1,0 +1,49 @@
+"""The door planner: an SE(3) arc about the model's hinge once the bar is grasped."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from patchdata.geometry import Pose
+from patchdata.planning.door_planner import DoorPlanner
+from patchdata.planning.segments import screw_interpolate
+from patchdata.tasks.door_opening import planner_handle_model, rotate_about_axis
+
+
+@pytest.fixture(scope="module")
+def door_task():
+    from patchdata.tasks import make
+
+    task = make("door-opening")
+    yield task
+    task.close()
+
+
+def test_door_plan_turns_about_the_model_hinge(door_task):
+    obs = door_task.reset(trial=0, seed=0)
+    plan = DoorPlanner().plan(obs)
+    assert plan.phases() == ["approach", "reach", "grasp", "turn", "release", "retreat"]
+    assert not any(wp.contact for wp in plan.waypoints)
+    model = planner_handle_model()
+    handle = obs.objects["handle/door"]
+    point, axis = model.hinge(handle)
+    turn = [wp for wp in plan.waypoints if wp.phase == "turn"]
+    grasp = next(wp for wp in plan.waypoints if wp.phase == "grasp")
+    radius = lambda p: np.linalg.norm(np.cross(p - point, axis))  # noqa: E731
+    for wp in turn:
+        assert radius(wp.target.position) == pytest.approx(radius(grasp.target.position), abs=1e-6)
+        assert np.dot(wp.target.position - grasp.target.position, axis) == pytest.approx(0.0, abs=1e-6)
+    end = model.opened(grasp.target, handle, model.open_angle)
+    assert np.allclose(turn[-1].target.position, end.position, atol=1e-6)
+
+
+def test_screw_interpolation_is_the_hinge_arc():
+    start = Pose.of([0.3, 0.1, 1.0], [0.0, 0.7071068, 0.0, 0.7071068])
+    point, axis = np.array([0.1, 0.5, 0.2]), np.array([0.0, 0.0, 1.0])
+    end = rotate_about_axis(start, point, axis, 0.7)
+    for t in (0.0, 0.3, 1.0):
+        a = screw_interpolate(start, end, t)
+        b = rotate_about_axis(start, point, axis, 0.7 * t)
+        assert np.allclose(a.position, b.position, atol=1e-9)
+        assert abs(abs(np.dot(a.quat, b.quat)) - 1.0) < 1e-9

@@ -1,0 +1,57 @@
+"""Inverse kinematics of the grip site on the approximate model."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from patchdata.geometry import Pose
+from patchdata.planning.ik import IKConfig, ik_error, solve_ik
+from patchdata.planning.world_model import Scene, WorldModel
+from patchdata.tasks.base import down_quat
+
+
+@pytest.fixture(scope="module")
+def world() -> WorldModel:
+    return WorldModel(Scene())
+
+
+def test_reaches_poses_of_random_configurations(world):
+    rng = np.random.default_rng(0)
+    cfg = IKConfig()
+    for _ in range(15):
+        q_true = rng.uniform(world.limits[:, 0] * 0.8, world.limits[:, 1] * 0.8)
+        target = world.grip_pose(q_true)
+        q = solve_ik(world, target, world.home, rng, cfg)
+        assert q is not None
+        pos_err, rot_err = ik_error(world, q, target)
+        assert pos_err < cfg.pos_tol_m and rot_err < cfg.rot_tol_rad
+        assert world.within_limits(q)
+
+
+def test_reaches_top_down_poses_over_the_board(world):
+    rng = np.random.default_rng(1)
+    for x in (-0.05, 0.05):
+        for y in (-0.15, 0.0, 0.15):
+            for yaw in (-2.0, 0.0, 1.5):
+                target = Pose.of([x, y, 0.86], down_quat(yaw))
+                q = solve_ik(world, target, world.home, rng)
+                assert q is not None, (x, y, yaw)
+                assert ik_error(world, q, target)[0] < 5e-4
+
+
+def test_unreachable_target_gives_none(world):
+    target = Pose.of([1.8, 0.0, 1.0], down_quat(0.0))
+    assert solve_ik(world, target, world.home, np.random.default_rng(0), IKConfig(restarts=3)) is None
+
+
+def test_seeded_solutions_repeat(world):
+    target = Pose.of([0.05, 0.1, 0.9], down_quat(0.3))
+    a = solve_ik(world, target, world.home, np.random.default_rng(5))
+    b = solve_ik(world, target, world.home, np.random.default_rng(5))
+    assert np.array_equal(a, b)
+
+
+def test_validity_test_rejects_solutions(world):
+    target = Pose.of([0.05, 0.1, 0.9], down_quat(0.3))
+    assert solve_ik(world, target, world.home, np.random.default_rng(0), IKConfig(restarts=2), valid=lambda q: False) is None
