@@ -21,6 +21,11 @@ COMMANDS: dict[str, str] = {
     "tasks": "List the registered tasks with their trial counts.",
     "render": "Render both cameras of a task trial and print true and perceived poses.",
     "trial": "Run the open-loop insertion probe on trials and report outcomes.",
+    "plan": "Run the pure-planner baseline (plan, execute, detect anomalies) on trials.",
+    "record": "Record a session (Algorithm 1): plans, labelled transitions and DART demos.",
+    "info": "Summarise and validate a recorded session.",
+    "recover": "Rebuild a session's LeRobot dataset, table and manifest from its MCAP files.",
+    "view": "Show recorded episodes in Rerun (cameras, 3D scene, actions, transitions).",
 }
 """Subcommand name -> one-line help; the module is patchdata.commands.<name>."""
 

@@ -15,31 +15,23 @@ from __future__ import annotations
 import dataclasses
 import json
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from patchdata.anomaly import AnomalyDetector
 from patchdata.experts import DartNoise, ScriptedInsertionExpert
+from patchdata.planning import make_planner
 from patchdata.planning.executor import ExecutorConfig, execute_plan
 from patchdata.planning.plan import NoPlanError, Plan
 from patchdata.tasks.base import Task
 from recorders.config import RecorderConfig, episode_seed, episode_trial
 from patchdata.dataset.mcap_episode import EpisodeWriter, Frame
 
+if TYPE_CHECKING:
+    from patchdata.viewer.live import LiveViewer
+
 FULL_DEMO_PLAN_PHASES = ("approach", "descend", "grasp", "lift")
-
-
-def make_planner(task_name: str, seed: int):
-    """The approximate-model planner of a task (by unversioned task name)."""
-    if task_name == "shape-insertion":
-        from patchdata.planning.shape_insertion_planner import InsertionPlanner
-
-        return InsertionPlanner(seed=seed)
-    if task_name == "door-opening":
-        from patchdata.planning.door_planner import DoorPlanner
-
-        return DoorPlanner(seed=seed)
-    raise ValueError(f"no planner for task {task_name!r}")
 
 
 def make_expert(task: Task, config: RecorderConfig):
@@ -113,10 +105,15 @@ class StepLog:
 
 
 class EpisodeRunner:
-    """Runs and logs episodes of one task with one planner and detector."""
+    """Runs and logs episodes of one task with one planner and detector.
 
-    def __init__(self, task: Task, config: RecorderConfig, detector: AnomalyDetector | None = None, executor: ExecutorConfig | None = None) -> None:
+    With a ``viewer`` (:class:`patchdata.viewer.live.LiveViewer`) every episode is also
+    streamed live to a Rerun viewer: the MCAP writer is wrapped so each write goes to both.
+    """
+
+    def __init__(self, task: Task, config: RecorderConfig, detector: AnomalyDetector | None = None, executor: ExecutorConfig | None = None, viewer: LiveViewer | None = None) -> None:
         self.task = task
+        self.viewer = viewer
         self.config = config
         self.detector = detector or AnomalyDetector()
         self.executor = executor or ExecutorConfig(stop_on_unexpected=config.mode == "patch")
@@ -132,6 +129,8 @@ class EpisodeRunner:
         planner = make_planner(self.task_name, seed)
         metadata = {"episode": episode, "trial": trial, "seed": seed, "task": task.task_id, "description": task.describe_trial(trial), "mode": cfg.mode}
         with EpisodeWriter(path, fps=task.config.control_freq, metadata=metadata, attachments=attachments) as writer:
+            if self.viewer is not None:
+                writer = self.viewer.tee(writer, metadata)
             log = StepLog(task, writer)
             writer.write_phase(0, "plan")
             transitions = []

@@ -13,9 +13,13 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from recorders.config import RecorderConfig
 from patchdata.dataset.session import Session, SessionError, manifest_entry, read_episodes, rebuild_derived
+
+if TYPE_CHECKING:
+    from patchdata.viewer.live import LiveViewer
 
 
 @dataclass
@@ -52,13 +56,13 @@ def _make_task(config: RecorderConfig):
     return make(config.task, **kwargs)
 
 
-def _run_episodes(root: str, config: RecorderConfig, episodes: list[int], report: Callable[[dict], None]) -> None:
+def _run_episodes(root: str, config: RecorderConfig, episodes: list[int], report: Callable[[dict], None], viewer: LiveViewer | None = None) -> None:
     from recorders.episode import EpisodeRunner, config_attachment
 
     session = Session(Path(root))
     task = _make_task(config)
     try:
-        runner = EpisodeRunner(task, config)
+        runner = EpisodeRunner(task, config, viewer=viewer)
         attachments = config_attachment(config, task)
         for episode in episodes:
             report(runner.run(episode, session.episode_path(episode), attachments))
@@ -66,9 +70,9 @@ def _run_episodes(root: str, config: RecorderConfig, episodes: list[int], report
         task.close()
 
 
-def _worker(root: str, config: RecorderConfig, episodes: list[int], queue) -> None:
+def _worker(root: str, config: RecorderConfig, episodes: list[int], queue, viewer: LiveViewer | None = None) -> None:
     try:
-        _run_episodes(root, config, episodes, queue.put)
+        _run_episodes(root, config, episodes, queue.put, viewer)
         queue.put({"worker_done": True})
     except KeyboardInterrupt:
         queue.put({"worker_done": True, "interrupted": True})
@@ -104,8 +108,13 @@ def record_session(
     workers: int = 1,
     on_episode: Callable[[Progress], None] | None = None,
     on_rebuild: Callable[[int], None] | None = None,
+    viewer: LiveViewer | None = None,
 ) -> Progress:
-    """Record the missing episodes of a session, then build its derived views."""
+    """Record the missing episodes of a session, then build its derived views.
+
+    ``viewer`` (a :class:`patchdata.viewer.live.LiveViewer`) streams every episode live to a
+    Rerun viewer, one recording per episode; parallel workers each stream to it too.
+    """
     session, config, todo = prepare_session(root, config, resume)
     session.episode_dir.mkdir(parents=True, exist_ok=True)
     progress = Progress()
@@ -123,9 +132,9 @@ def record_session(
     interrupted = False
     try:
         if workers <= 1 or len(todo) <= 1:
-            _run_episodes(str(root), config, todo, report)
+            _run_episodes(str(root), config, todo, report, viewer)
         else:
-            _run_parallel(str(root), config, todo, workers, report)
+            _run_parallel(str(root), config, todo, workers, report, viewer)
     except KeyboardInterrupt:
         interrupted = True
     from patchdata.tasks.base import TaskConfig
@@ -136,11 +145,11 @@ def record_session(
     return progress
 
 
-def _run_parallel(root: str, config: RecorderConfig, todo: list[int], workers: int, report: Callable[[dict], None]) -> None:
+def _run_parallel(root: str, config: RecorderConfig, todo: list[int], workers: int, report: Callable[[dict], None], viewer: LiveViewer | None = None) -> None:
     ctx = mp.get_context("spawn")
     queue = ctx.Queue()
     shards = [todo[i::workers] for i in range(workers) if todo[i::workers]]
-    procs = [ctx.Process(target=_worker, args=(root, config, shard, queue), daemon=True) for shard in shards]
+    procs = [ctx.Process(target=_worker, args=(root, config, shard, queue, viewer), daemon=True) for shard in shards]
     for p in procs:
         p.start()
     running = len(procs)

@@ -15,15 +15,29 @@ Examples:
     patchdata record --task shape-insertion --episodes 21 --out datasets/patch-21
     patchdata record --task shape-insertion --episodes 1 --obstacle --mode full-demo --out datasets/dmp-demo
     patchdata record --episodes 42 --out datasets/patch-21 --resume --workers 2
+    patchdata record --episodes 3 --out datasets/live --viz          # watch it in a Rerun viewer
+    patchdata record --episodes 3 --out datasets/live --viz rerun+http://127.0.0.1:9876/proxy
+
+--viz streams every episode live to a Rerun viewer while it records (one recording per
+episode, the layout of `patchdata view`): with no URL it spawns a viewer, which needs a
+display; with a URL it streams to a viewer already running there. With --workers K every
+worker streams its own episodes to the same viewer.
 """
 
 from __future__ import annotations
 
 import argparse
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from patchdata.cli import CliError
 from patchdata.commands.common import add_task_argument, check_obstacle, resolve_task
+
+if TYPE_CHECKING:
+    from patchdata.viewer.live import LiveViewer
+
+VIZ_SPAWN = "spawn"
+"""The value of a bare --viz: spawn a viewer."""
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -40,6 +54,22 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--images", action="store_true", help="store LeRobot camera frames as images instead of video")
     parser.add_argument("--resume", action="store_true", help="continue the session in --out, recording only the missing episodes")
     parser.add_argument("--workers", type=int, default=1, metavar="K", help="episodes in K parallel processes (default: 1)")
+    parser.add_argument(
+        "--viz", nargs="?", const=VIZ_SPAWN, default=None, metavar="URL",
+        help="stream the session live to a Rerun viewer: spawn one (needs a display), or stream to the viewer at URL (rerun+http://HOST:PORT/proxy)",
+    )
+
+
+def live_viewer(viz: str) -> LiveViewer:
+    """The LiveViewer of a --viz value (spawned, or checked at its URL), or a CliError saying why not."""
+    from patchdata.viewer.live import LiveViewer, ViewerUnavailable
+
+    try:
+        if viz == VIZ_SPAWN:
+            return LiveViewer.spawn()
+        return LiveViewer.connect(viz)
+    except ViewerUnavailable as exc:
+        raise CliError(f"--viz: {exc}") from None
 
 
 def run(args: argparse.Namespace) -> int:
@@ -76,6 +106,7 @@ def run(args: argparse.Namespace) -> int:
         _, effective, todo = prepare_session(args.out, config, args.resume)
     except SessionError as exc:
         raise CliError(str(exc)) from None
+    viewer = live_viewer(args.viz) if args.viz is not None else None
     bar = tqdm(total=len(todo), unit="episode", desc=f"record {spec.id}")
 
     def on_episode(progress) -> None:
@@ -91,7 +122,7 @@ def run(args: argparse.Namespace) -> int:
         rebuild["bar"].update(1)
 
     try:
-        record_session(args.out, config, resume=args.resume, workers=args.workers, on_episode=on_episode, on_rebuild=on_rebuild)
+        record_session(args.out, config, resume=args.resume, workers=args.workers, on_episode=on_episode, on_rebuild=on_rebuild, viewer=viewer)
     except KeyboardInterrupt:
         bar.close()
         done = len(Session(args.out).episode_paths())

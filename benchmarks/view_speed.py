@@ -1,0 +1,157 @@
+"""How long viewing a recorded episode takes: bulk (columnar) logging against a per-value loop.
+
+`patchdata view` logs a whole episode with one ``rr.send_columns`` call per entity
+(:func:`patchdata.viewer.episode_log.log_episode`). The baseline here logs the same
+entities and values with one ``rec.log`` call per value and frame, the way a loop over the
+episode would. Both write to an .rrd file in the same process, one after the other, each
+repeated; the best run of each is printed, and their ratio. Also printed: the time to read
+the MCAP file, and what ``record --viz`` adds per recorded frame (the live logger, with raw
+images, here into a file instead of a viewer).
+
+    uv run python benchmarks/view_speed.py [DIR] [--episode 0] [--repeat 3]
+
+Without DIR it first records one 128 px episode into a temporary session (about a minute).
+"""
+
+from __future__ import annotations
+
+import argparse
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+
+def log_per_value(rec, episode, fps: int) -> None:
+    """The baseline: the entities of ``log_episode``, one ``log`` call per value and frame."""
+    import rerun as rr
+
+    from patchdata.viewer import entities as E
+    from patchdata.viewer.episode_log import episode_markdown, log_outcome, log_phase_event, log_plan, log_series_styles, log_transition, set_frame_time
+    from patchdata.viewer.scene import log_frame_geometry, log_world
+
+    log_world(rec, episode.metadata.get("task", ""))
+    rec.log(E.EPISODE_INFO, rr.TextDocument(episode_markdown(episode.metadata, episode.summary), media_type=rr.MediaType.MARKDOWN), static=True)
+    log_series_styles(rec)
+    names: dict[str, None] = {}
+    for tfs in episode.transforms:
+        names.update(dict.fromkeys(tfs))
+    log_frame_geometry(rec, names)
+    pos = episode.state[:, :3]
+    for i in range(episode.n_frames):
+        set_frame_time(rec, i, fps)
+        for camera, blobs in episode.images.items():
+            rec.log(E.camera_entity(camera), rr.EncodedImage(contents=blobs[i], media_type="image/png"))
+        for name, (p, q) in episode.transforms[i].items():
+            rec.log(E.frame_entity(name), rr.Transform3D(translation=p, quaternion=q))
+        rec.log(E.TRAJECTORY, rr.LineStrips3D([[pos[max(i - 1, 0)], pos[i]]], colors=[E.phase_color(episode.phase[i])], radii=0.0015))
+        for dim, k in E.ACTION_DIMS:
+            rec.log(E.action_entity(dim), rr.Scalars([float(episode.intended[i, k]), float(episode.executed[i, k])]))
+        rec.log(E.CONTACT, rr.Scalars(float(episode.contact[i])))
+        rec.log(E.PHASE, rr.Scalars(float(E.PHASE_CODES.get(episode.phase[i], -1))))
+    for record in episode.plans:
+        set_frame_time(rec, record["frame_index"], fps)
+        log_plan(rec, record["plan"])
+    for record in episode.transitions:
+        set_frame_time(rec, record["frame_index"], fps)
+        log_transition(rec, record)
+    for event in episode.phase_events:
+        set_frame_time(rec, event["frame_index"], fps)
+        log_phase_event(rec, event["phase"], event.get("note", ""))
+    set_frame_time(rec, episode.n_frames, fps)
+    log_outcome(rec, episode.summary)
+
+
+def frames_of(episode) -> list:
+    """Rebuild the recorder's Frames (decoded images) from an episode, for the live logger."""
+    from patchdata.dataset.mcap_episode import Frame
+
+    out = []
+    for i in range(episode.n_frames):
+        s = episode.state[i]
+        out.append(Frame(
+            index=i, images={c: episode.image(c, i) for c in episode.images}, state=s, eef_pos=s[:3], eef_quat=s[3:7],
+            gripper_width=float(s[7]), contact=bool(episode.contact[i]), force=np.zeros(3), joint_pos=np.zeros(7),
+            intended=episode.intended[i], executed=episode.executed[i], phase=episode.phase[i],
+            waypoint_index=int(episode.waypoint_index[i]), anomaly=bool(episode.anomaly[i]), sim_state=episode.sim_states[i],
+            poses={k: (np.array(p), np.array(q)) for k, (p, q) in episode.transforms[i].items()},
+        ))
+    return out
+
+
+def _timed(fn, repeat: int) -> float:
+    best = float("inf")
+    for _ in range(repeat):
+        start = time.perf_counter()
+        fn()
+        best = min(best, time.perf_counter() - start)
+    return best
+
+
+def main() -> None:
+    """Time bulk logging, the per-value loop and the live logger on one episode."""
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("dir", type=Path, nargs="?", help="session directory (default: record one episode first)")
+    parser.add_argument("--episode", type=int, default=0)
+    parser.add_argument("--repeat", type=int, default=3)
+    args = parser.parse_args()
+
+    import rerun as rr
+
+    import patchdata.tasks.shape_insertion  # noqa: F401  (scene geometry; imported once, not timed)
+    import patchdata.viewer.blueprint  # noqa: F401
+    from patchdata.dataset.mcap_episode import read_episode
+    from patchdata.dataset.session import Session
+    from patchdata.viewer.blueprint import episode_blueprint
+    from patchdata.viewer.episode_log import episode_fps, log_episode, new_recording
+    from patchdata.viewer.live import LiveEpisode
+
+    tmp = tempfile.TemporaryDirectory()
+    root = args.dir
+    if root is None:
+        from recorders.config import RecorderConfig
+        from recorders.record import record_session
+
+        root = Path(tmp.name) / "session"
+        print("recording one 128 px episode first ...", flush=True)
+        record_session(root, RecorderConfig(episodes=1, camera_size=128))
+    path = Session(root).episode_path(args.episode)
+    read_s = _timed(lambda: read_episode(path), args.repeat)
+    episode = read_episode(path)
+    fps = episode_fps(episode)
+    episode_blueprint()  # the first blueprint imports pandas (visible time ranges): not timed
+    out = Path(tmp.name)
+
+    def run(log, name: str) -> None:
+        rec = new_recording(episode)
+        rec.save(out / f"{name}.rrd", default_blueprint=episode_blueprint(fps=fps))
+        log(rec)
+        rec.flush()
+        rec.disconnect()
+
+    bulk_s = _timed(lambda: run(lambda rec: log_episode(rec, episode, fps), "bulk"), args.repeat)
+    loop_s = _timed(lambda: run(lambda rec: log_per_value(rec, episode, fps), "loop"), args.repeat)
+    frames = frames_of(episode)
+
+    def live(rec) -> None:
+        ep = LiveEpisode(rec, episode.metadata, fps)
+        for frame in frames:
+            ep.log_frame(frame)
+
+    live_s = _timed(lambda: run(live, "live"), args.repeat)
+    n = episode.n_frames
+    h, w = episode.image(next(iter(episode.images)), 0).shape[:2]
+    size = (out / "bulk.rrd").stat().st_size / 1e6
+    print(f"episode {path.name}: {n} frames, {len(episode.images)} cameras {w}x{h}, {len(episode.transitions)} transitions; .rrd {size:.1f} MB")
+    print(f"read MCAP            {read_s:7.3f} s")
+    print(f"bulk (send_columns)  {bulk_s:7.3f} s   {1e3 * bulk_s / n:6.2f} ms/frame")
+    print(f"per-value log loop   {loop_s:7.3f} s   {1e3 * loop_s / n:6.2f} ms/frame")
+    print(f"bulk vs loop         {loop_s / bulk_s:7.1f}x faster")
+    print(f"view = read + bulk   {read_s + bulk_s:7.3f} s")
+    print(f"live logger (--viz)  {1e3 * live_s / n:7.2f} ms per recorded frame")
+    tmp.cleanup()
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,79 @@
+"""The default viewer layout: cameras, the 3D scene and the time series side by side.
+
+::
+
+    +-----------+------------------------------+-----------------------------+
+    | overhead  |                              | actions: dx dy dz           |
+    | camera    |   3D scene (world, Z up)     | intended vs executed        |
+    +-----------+   table, board, slots, piece,+-----------------------------+
+    | angled    |   obstacle, eef trail, plan, | gripper, contact, phase     |
+    | camera    |   expected vs observed       +-----------------------------+
+    +-----------+------------------------------+ transition error / sigma    |
+    | episode   | events (phases, transitions, |   with bound and unexpected |
+    | info      | unexpected reasons, outcome) |   markers                   |
+    +-----------+------------------------------+-----------------------------+
+    time panel on the frame_index timeline
+
+The 3D view shows everything logged up to the time cursor (a visible time range from the
+start), so the end-effector trail and the transitions accumulate as the episode plays;
+transforms and images always show the cursor's frame.
+
+Usage::
+
+    rec.save("episode.rrd", default_blueprint=episode_blueprint(["overhead", "angled"]))
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import rerun as rr
+import rerun.blueprint as rrb
+
+from patchdata.viewer import entities as E
+
+
+EYE_POSITION = (0.5, -0.5, 1.2)
+"""Where the 3D view's camera starts: across the table from the robot, to its right, above."""
+EYE_TARGET = (0.0, -0.05, 0.82)
+"""What it looks at: the board's centre, just above the table."""
+
+
+def _up_to_cursor() -> list[rr.VisibleTimeRange]:
+    ranges = []
+    for timeline in (E.TIMELINE_FRAME, E.TIMELINE_TIME):
+        ranges.append(rr.VisibleTimeRange(timeline, start=rr.TimeRangeBoundary.infinite(), end=rr.TimeRangeBoundary.cursor_relative()))
+    return ranges
+
+
+def episode_blueprint(cameras: Sequence[str] = ("overhead", "angled"), fps: int = 20) -> rrb.Blueprint:
+    """The default blueprint of an episode recording (the layout in the module docstring).
+
+    ``fps`` is the playback rate of the ``frame_index`` timeline: the control rate plays
+    the episode in real time.
+    """
+    camera_views = [rrb.Spatial2DView(origin=E.camera_entity(c), name=f"{c} camera") for c in cameras]
+    left = rrb.Vertical(*camera_views, rrb.TextDocumentView(origin=E.EPISODE_INFO, name="episode"), row_shares=[3] * len(camera_views) + [2])
+    scene = rrb.Spatial3DView(
+        origin=E.WORLD,
+        name="scene (Z up)",
+        time_ranges=_up_to_cursor(),
+        eye_controls=rrb.EyeControls3D(position=EYE_POSITION, look_target=EYE_TARGET, eye_up=(0.0, 0.0, 1.0)),
+    )
+    events = rrb.TextLogView(origin=E.EVENTS, name="events")
+    middle = rrb.Vertical(scene, events, row_shares=[3, 1])
+    action = rrb.TimeSeriesView(
+        name="action: intended vs executed (m per step)",
+        origin=E.ACTION,
+        contents=[E.action_entity(d) for d, _ in E.ACTION_DIMS if d != "gripper"],
+    )
+    state = rrb.TimeSeriesView(name="gripper, contact, phase", origin=E.TIMESERIES, contents=[E.action_entity("gripper"), E.CONTACT, E.PHASE])
+    transitions = rrb.TimeSeriesView(name="transition error / sigma", origin=E.TRANSITION_SERIES)
+    right = rrb.Vertical(action, state, transitions)
+    return rrb.Blueprint(
+        rrb.Horizontal(left, middle, right, column_shares=[1, 2, 2]),
+        rrb.TimePanel(timeline=E.TIMELINE_FRAME, fps=float(fps), state="collapsed"),
+        rrb.SelectionPanel(expanded=False),
+        rrb.BlueprintPanel(expanded=False),
+        collapse_panels=False,
+    )

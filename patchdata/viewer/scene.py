@@ -1,0 +1,156 @@
+"""Static 3D geometry of a task scene for Rerun: table, board, slots, pieces, obstacle.
+
+The geometry comes from the task definitions themselves (:mod:`patchdata.tasks.board` and
+the geom lists of :mod:`patchdata.tasks.shape_insertion`), so the viewer draws the board the
+simulator builds. Everything here is logged once, statically; what moves is the transform of
+each /tf frame, logged per frame under ``world/<frame>`` by the episode loggers, and each
+frame's shape is logged here in its own local coordinates under that same path.
+
+Usage::
+
+    import rerun as rr
+    rec = rr.RecordingStream("patchdata")
+    log_world(rec, "shape-insertion-v0")
+    log_frame_geometry(rec, ["eef", "true/slot/rectangle", "perceived/slot/rectangle"])
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+
+import numpy as np
+import rerun as rr
+
+from patchdata.viewer import entities as E
+
+TABLE_TOP_Z = 0.8
+"""Table surface height; both tasks build robosuite's TableArena with its top here."""
+
+TABLE_HALF_SIZE = (0.4, 0.5, 0.025)
+"""Half size of the table both tasks build (``table_full_size=(0.8, 1.0, 0.05)``)."""
+
+TABLE_COLOR = (95, 95, 100, 255)
+WIREFRAME = rr.components.FillMode.MajorWireframe
+SOLID = rr.components.FillMode.Solid
+
+
+def _rgba(rgba: Iterable[float], alpha: float | None = None) -> tuple[int, int, int, int]:
+    r, g, b, a = (list(rgba) + [1.0])[:4]
+    a = a if alpha is None else alpha
+    return (int(r * 255), int(g * 255), int(b * 255), int(a * 255))
+
+
+def _xyzw(wxyz: Iterable[float] | None) -> list[float]:
+    if wxyz is None:
+        return [0.0, 0.0, 0.0, 1.0]
+    w, x, y, z = wxyz
+    return [x, y, z, w]
+
+
+def task_family(task_id: str) -> str:
+    """The unversioned task name (``shape-insertion-v0`` -> ``shape-insertion``)."""
+    return task_id.rsplit("-v", 1)[0] if "-v" in task_id else task_id
+
+
+def log_world(rec: rr.RecordingStream, task_id: str) -> None:
+    """Log the static scene: Z-up world coordinates, the table and (shape-insertion) the board."""
+    rec.log(E.WORLD, rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+    rec.log(
+        E.TABLE,
+        rr.Boxes3D(
+            centers=[[0.0, 0.0, TABLE_TOP_Z - TABLE_HALF_SIZE[2]]], half_sizes=[TABLE_HALF_SIZE],
+            colors=[TABLE_COLOR], fill_mode=SOLID,
+        ),
+        static=True,
+    )
+    if task_family(task_id) == "shape-insertion":
+        _log_board(rec)
+
+
+def _log_board(rec: rr.RecordingStream) -> None:
+    from patchdata.tasks.shape_insertion import BOARD_ORIGIN, board_geoms
+
+    boxes = [g for g in board_geoms() if g["type"] == "box"]
+    discs = [g for g in board_geoms() if g["type"] == "cylinder"]
+    rec.log(
+        E.BOARD,
+        rr.Boxes3D(
+            centers=[np.add(BOARD_ORIGIN, g["loc"]) for g in boxes],
+            half_sizes=[g["size"] for g in boxes],
+            quaternions=[_xyzw(g["quat"]) for g in boxes],
+            colors=[_rgba(g["rgba"]) for g in boxes],
+            fill_mode=SOLID,
+        ),
+        static=True,
+    )
+    if discs:
+        rec.log(
+            f"{E.BOARD}/decorations",
+            rr.Cylinders3D(
+                centers=[np.add(BOARD_ORIGIN, g["loc"]) for g in discs],
+                radii=[g["size"][0] for g in discs],
+                lengths=[2 * g["size"][1] for g in discs],
+                colors=[_rgba(g["rgba"]) for g in discs],
+                fill_mode=SOLID,
+            ),
+            static=True,
+        )
+
+
+def frame_geometry(frame: str) -> list[tuple[str, object]]:
+    """What draws a /tf frame, in its own local coordinates: (sub-path, archetype) pairs.
+
+    ``frame`` is a /tf child frame name (``eef``, ``true/slot/<shape>``,
+    ``perceived/piece/<shape>``, ``true/obstacle/box``, ``true/handle/door`` ...); the sub-path
+    is appended to ``world/<frame>`` ("" for the frame's own entity). True objects are solid
+    or green, perceived ones orange wireframes; unknown frames get axes and a dot.
+    """
+    from patchdata.tasks import board
+
+    if frame == "eef":
+        return [("", rr.TransformAxes3D(axis_length=0.05)), ("", rr.Points3D([[0.0, 0.0, 0.0]], radii=0.006, colors=[(255, 255, 255)], labels=["end effector"], show_labels=False))]
+    source, _, name = frame.partition("/")
+    kind, _, shape = name.partition("/")
+    truth = source == "true"
+    color = E.TRUE_COLOR if truth else E.PERCEIVED_COLOR
+    who = "true" if truth else "perceived"
+    if kind == "slot" and shape in board.SLOTS:
+        spec = board.SLOTS[shape]
+        centre = [[0.0, 0.0, -board.SLOT_DEPTH / 2]]
+        label = [f"{who} {shape} slot"]
+        if spec.kind == "disc":
+            return [("", rr.Cylinders3D(centers=centre, radii=[spec.radius], lengths=[board.SLOT_DEPTH], colors=[color], fill_mode=WIREFRAME, labels=label, show_labels=False))]
+        half = [[spec.half_x, spec.half_y, board.SLOT_DEPTH / 2]]
+        return [("", rr.Boxes3D(centers=centre, half_sizes=half, colors=[color], fill_mode=WIREFRAME, labels=label, show_labels=False))]
+    if kind == "piece" and shape in board.PIECES:
+        return _piece(shape, truth)
+    if kind == "obstacle":
+        half = [[s / 2 for s in board.OBSTACLE_SIZE]]
+        rgba = (150, 60, 60, 220) if truth else color + (255,)
+        return [("", rr.Boxes3D(half_sizes=half, colors=[rgba], fill_mode=SOLID if truth else WIREFRAME, labels=[f"{who} obstacle"], show_labels=False))]
+    return [("", rr.TransformAxes3D(axis_length=0.04)), ("", rr.Points3D([[0.0, 0.0, 0.0]], radii=0.008, colors=[color], labels=[f"{who} {kind}"]))]
+
+
+def _piece(shape: str, truth: bool) -> list[tuple[str, object]]:
+    from patchdata.tasks.shape_insertion import piece_geoms
+
+    out: list[tuple[str, object]] = []
+    who = "true" if truth else "perceived"
+    fill = SOLID if truth else WIREFRAME
+    for g in piece_geoms(shape):
+        rgba = _rgba(g["rgba"]) if truth else E.PERCEIVED_COLOR + (255,)
+        label = [f"{who} {shape} piece ({g['name']})"]
+        if g["type"] == "box":
+            arch = rr.Boxes3D(centers=[g["loc"]], half_sizes=[g["size"]], colors=[rgba], fill_mode=fill, labels=label, show_labels=False)
+        else:
+            arch = rr.Cylinders3D(centers=[g["loc"]], radii=[g["size"][0]], lengths=[2 * g["size"][1]], colors=[rgba], fill_mode=fill, labels=label, show_labels=False)
+        out.append((g["name"], arch))
+    return out
+
+
+def log_frame_geometry(rec: rr.RecordingStream, frames: Iterable[str]) -> None:
+    """Log each frame's shape statically under ``world/<frame>`` (its transform moves it)."""
+    for frame in frames:
+        path = E.frame_entity(frame)
+        for sub, archetype in frame_geometry(frame):
+            rec.log(f"{path}/{sub}" if sub else path, archetype, static=True)
