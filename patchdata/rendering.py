@@ -64,6 +64,19 @@ class CameraRig:
         renderer.update_scene(self.data, camera=camera, scene_option=self._scene_option())
         return renderer.render().copy()
 
+    def project(self, camera: str, point: np.ndarray) -> tuple[int, int]:
+        """Pixel (row, column) where a world point appears in ``camera``'s upright image."""
+        import math
+
+        cam = self.model.camera(camera).id
+        rot = self.data.cam_xmat[cam].reshape(3, 3)
+        local = rot.T @ (np.asarray(point, dtype=float) - self.data.cam_xpos[cam])
+        height, width = self.cameras[camera]
+        focal = (height / 2) / math.tan(math.radians(self.model.cam_fovy[cam]) / 2)
+        col = width / 2 + focal * local[0] / -local[2]
+        row = height / 2 - focal * local[1] / -local[2]
+        return int(round(row)), int(round(col))
+
     def render_all(self) -> dict[str, np.ndarray]:
         """One image from every camera."""
         return {name: self.render(name) for name in self.cameras}

@@ -34,6 +34,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from patchdata._runtime import import_robosuite
 from patchdata.geometry import Pose, quat_xyzw
 from patchdata.perception import ContactSensor, PerceptionConfig, TagPoseEstimator
 from patchdata.rendering import CameraRig
@@ -119,6 +120,23 @@ class Task(abc.ABC):
         self.trial_index: int | None = None
         self.seed: int | None = None
         self._force_site = self._find_force_site()
+
+    def _env_kwargs(self) -> dict:
+        """robosuite settings every task shares: Panda, absolute world-frame OSC, no
+        robosuite cameras or renderer (see :mod:`patchdata.rendering`), no episode end."""
+        robosuite = import_robosuite()
+        return {
+            "robots": "Panda",
+            "controller_configs": robosuite_controller_config(robosuite),
+            "initialization_noise": None,
+            "has_renderer": False,
+            "has_offscreen_renderer": False,
+            "use_camera_obs": False,
+            "control_freq": self.config.control_freq,
+            "horizon": 10**9,
+            "ignore_done": True,
+            "hard_reset": False,
+        }
 
     # -- to implement -------------------------------------------------------------------
     @abc.abstractmethod

@@ -46,7 +46,7 @@ from scipy.spatial.transform import Rotation
 
 from patchdata._runtime import import_robosuite
 from patchdata.geometry import Pose
-from patchdata.tasks.base import Task, TaskConfig, look_at_quat, robosuite_controller_config
+from patchdata.tasks.base import Task, TaskConfig, look_at_quat
 from patchdata.tasks.outcome import Outcome, classify_door
 
 TABLE_TOP_Z = 0.8
@@ -481,19 +481,7 @@ class DoorOpeningTask(Task):
         super().__init__(config)
 
     def _make_env(self):
-        robosuite = import_robosuite()
-        return env_class()(
-            robots="Panda",
-            controller_configs=robosuite_controller_config(robosuite),
-            initialization_noise=None,
-            has_renderer=False,
-            has_offscreen_renderer=False,
-            use_camera_obs=False,
-            control_freq=self.config.control_freq,
-            horizon=10**9,
-            ignore_done=True,
-            hard_reset=False,
-        )
+        return env_class()(**self._env_kwargs())
 
     def describe_trial(self, trial: int) -> str:
         p = TRIAL_PLACEMENTS[trial]

@@ -25,7 +25,7 @@ import numpy as np
 from patchdata._runtime import import_robosuite
 from patchdata.geometry import Pose, yaw_quat
 from patchdata.tasks import board
-from patchdata.tasks.base import Task, TaskConfig, look_at_quat, robosuite_controller_config
+from patchdata.tasks.base import Task, TaskConfig, look_at_quat
 from patchdata.tasks.outcome import Outcome, classify_insertion
 
 TABLE_TOP_Z = 0.8
@@ -283,20 +283,7 @@ class ShapeInsertionTask(Task):
         super().__init__(config)
 
     def _make_env(self):
-        robosuite = import_robosuite()
-        return env_class()(
-            obstacle=self.config.obstacle,
-            robots="Panda",
-            controller_configs=robosuite_controller_config(robosuite),
-            initialization_noise=None,
-            has_renderer=False,
-            has_offscreen_renderer=False,
-            use_camera_obs=False,
-            control_freq=self.config.control_freq,
-            horizon=10**9,
-            ignore_done=True,
-            hard_reset=False,
-        )
+        return env_class()(obstacle=self.config.obstacle, **self._env_kwargs())
 
     def describe_trial(self, trial: int) -> str:
         t = self.trials[trial]

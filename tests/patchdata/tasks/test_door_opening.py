@@ -26,19 +26,6 @@ def door_task():
     task.close()
 
 
-def project(task, camera: str, point: np.ndarray) -> tuple[int, int]:
-    """Pixel (row, col) of a world point in an upright image of ``camera``."""
-    model, data = task.sim.model._model, task.sim.data._data
-    cam = model.camera(camera).id
-    rot = data.cam_xmat[cam].reshape(3, 3)
-    local = rot.T @ (point - data.cam_xpos[cam])
-    height, width = task.cameras.cameras[camera]
-    focal = (height / 2) / math.tan(math.radians(model.cam_fovy[cam]) / 2)
-    col = width / 2 + focal * local[0] / -local[2]
-    row = height / 2 - focal * local[1] / -local[2]
-    return int(round(row)), int(round(col))
-
-
 def test_loads_through_the_registry(door_task):
     assert isinstance(door_task, door.DoorOpeningTask)
     assert door_task.task_id == "door-opening-v0"
@@ -114,7 +101,7 @@ def test_cameras_render_upright_images_of_the_handle(door_task):
         assert image.shape == (HEIGHT, WIDTH, 3)
         assert image.dtype == np.uint8
         assert image.std() > 10, f"{camera} image is blank"
-        row, col = project(door_task, camera, lever)
+        row, col = door_task.cameras.project(camera, lever)
         assert 2 <= row < HEIGHT - 2 and 2 <= col < WIDTH - 2, f"{camera}: handle out of view"
 
         def brass(img: np.ndarray) -> float:

@@ -2,26 +2,11 @@
 
 from __future__ import annotations
 
-import math
 
 import numpy as np
 
 from patchdata.tasks import board
 from patchdata.tasks.shape_insertion import PIECE_RGBA
-
-
-def project(task, camera: str, point: np.ndarray) -> tuple[int, int]:
-    """Pixel (row, col) of a world point in an upright image of ``camera``."""
-    model, data = task.sim.model._model, task.sim.data._data
-    cam = model.camera(camera).id
-    pos = data.cam_xpos[cam]
-    rot = data.cam_xmat[cam].reshape(3, 3)
-    local = rot.T @ (point - pos)
-    height, width = task.cameras.cameras[camera]
-    focal = (height / 2) / math.tan(math.radians(model.cam_fovy[cam]) / 2)
-    col = width / 2 + focal * local[0] / -local[2]
-    row = height / 2 - focal * local[1] / -local[2]
-    return int(round(row)), int(round(col))
 
 
 def test_images_are_upright_and_show_the_piece(insertion_task):
@@ -32,7 +17,7 @@ def test_images_are_upright_and_show_the_piece(insertion_task):
     colour = np.array(PIECE_RGBA[shape][:3]) * 255
     for camera in ("overhead", "angled"):
         image = task.render(camera).astype(float)
-        row, col = project(task, camera, centre)
+        row, col = task.cameras.project(camera, centre)
         patch = image[max(row - 2, 0) : row + 3, max(col - 2, 0) : col + 3].reshape(-1, 3)
         # the brightest-in-red pixel around the projected centre has the piece's hue
         red_dominant = patch[:, 0] - patch[:, 1:].mean(axis=1)
