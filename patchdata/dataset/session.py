@@ -181,7 +181,7 @@ def build_lerobot(session: Session, episodes: list[EpisodeData], use_videos: boo
     features = schema.lerobot_features((height, width), use_videos)
     repo_id = f"patchdata/{session.root.name}"
     with _QuietStderr():
-        dataset = LeRobotDataset.create(repo_id, fps=fps, features=features, root=session.lerobot_root, robot_type="franka_panda", use_videos=use_videos)
+        dataset = LeRobotDataset.create(repo_id, fps=fps, features=features, root=session.lerobot_root, robot_type="franka_panda", use_videos=use_videos, streaming_encoding=use_videos)
         try:
             for ep in episodes:
                 if ep.n_frames == 0:
