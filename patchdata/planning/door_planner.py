@@ -48,10 +48,8 @@ from patchdata.planning.plan import NoPlanError, Plan, PlanBuilder
 from patchdata.planning.rrt import RRTConfig, birrt, interpolate
 from patchdata.planning.segments import cartesian_line, path_waypoints, screw_interpolate
 from patchdata.planning.world_model import ObjectModel, Scene, Shape, WorldModel
-from patchdata.tasks.base import Observation
+from patchdata.tasks.base import Observation, TABLE_HALF_SIZE, TABLE_TOP_Z
 
-TABLE_TOP_Z = 0.8
-TABLE_HALF = (0.4, 0.5, 0.025)
 
 
 @dataclass(frozen=True)
@@ -85,7 +83,7 @@ def door_scene(handle: Pose, model) -> Scene:
         Shape.box("neck", model.neck_half_size, model.neck_in_handle),
         Shape.box("bar", model.bar_half_size, model.bar_in_handle),
     )
-    table = Shape.box("table", TABLE_HALF, Pose.of([0.0, 0.0, TABLE_TOP_Z - TABLE_HALF[2]]))
+    table = Shape.box("table", TABLE_HALF_SIZE, Pose.of([0.0, 0.0, TABLE_TOP_Z - TABLE_HALF_SIZE[2]]))
     return Scene(static=(table,), objects=(ObjectModel("door", handle, parts),))
 
 

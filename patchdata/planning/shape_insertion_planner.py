@@ -46,10 +46,8 @@ from patchdata.planning.rrt import RRTConfig, birrt
 from patchdata.planning.segments import PathPoint, cartesian_line, path_waypoints
 from patchdata.planning.world_model import ObjectModel, Scene, Shape, WorldModel, compose
 from patchdata.tasks import board
-from patchdata.tasks.base import Observation, down_quat
+from patchdata.tasks.base import Observation, TABLE_HALF_SIZE, TABLE_TOP_Z, down_quat
 
-TABLE_TOP_Z = 0.8
-TABLE_HALF = (0.4, 0.5, 0.025)
 """The table the board is mounted on (known, fixed; as in the task's arena)."""
 SYMMETRY = {"rectangle": math.pi, "square": math.pi / 2, "circle": 0.0}
 """Rotation that maps each piece onto itself (0 for the disc: any rotation)."""
@@ -171,7 +169,7 @@ def insertion_scene(
     piece_seen = objects[f"piece/{shape}"]
     # The piece rests flat on the board: perceived x, y and yaw, height from the board model.
     piece = Pose.of([piece_seen.pos[0], piece_seen.pos[1], surface_z], yaw_quat(piece_seen.yaw))
-    static = [Shape.box("table", TABLE_HALF, Pose.of([0.0, 0.0, TABLE_TOP_Z - TABLE_HALF[2]]))]
+    static = [Shape.box("table", TABLE_HALF_SIZE, Pose.of([0.0, 0.0, TABLE_TOP_Z - TABLE_HALF_SIZE[2]]))]
     static += board_shapes(board_pose, shape)
     if "obstacle/box" in objects:
         ob = objects["obstacle/box"]

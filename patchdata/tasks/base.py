@@ -40,6 +40,11 @@ from patchdata.perception import ContactSensor, PerceptionConfig, TagPoseEstimat
 from patchdata.rendering import CameraRig
 from patchdata.tasks.outcome import Outcome
 
+TABLE_TOP_Z = 0.8
+"""Height of the table surface, world frame; every task builds the same table."""
+TABLE_HALF_SIZE = (0.4, 0.5, 0.025)
+"""Half size of the table (robosuite's ``TableArena`` takes the full size)."""
+
 ACTION_NAMES = ("dx", "dy", "dz", "qx", "qy", "qz", "qw", "gripper")
 STATE_NAMES = ("eef_x", "eef_y", "eef_z", "eef_qx", "eef_qy", "eef_qz", "eef_qw", "gripper_width", "contact")
 CAMERAS = ("overhead", "angled")
@@ -290,6 +295,24 @@ def robosuite_controller_config(robosuite) -> dict:
     arm["input_type"] = "absolute"
     arm["input_ref_frame"] = "world"
     return config
+
+
+def table_arena(env, cameras: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray, float]]):
+    """The shared table with the robot placed at its edge and the task's cameras.
+
+    ``cameras`` maps a camera name to (position, target, image-up vector, vertical field of
+    view in degrees). Call from a robosuite environment's ``_load_model``.
+    """
+    from robosuite.models.arenas import TableArena
+
+    full = tuple(2 * v for v in TABLE_HALF_SIZE)
+    robot = env.robots[0].robot_model
+    robot.set_base_xpos(robot.base_xpos_offset["table"](full[0]))
+    arena = TableArena(table_full_size=full, table_offset=np.array((0.0, 0.0, TABLE_TOP_Z)), has_legs=False)
+    arena.set_origin([0, 0, 0])
+    for name, (pos, target, up, fovy) in cameras.items():
+        arena.set_camera(name, pos, look_at_quat(pos, target, up), {"fovy": str(fovy)})
+    return arena
 
 
 def look_at_quat(pos: np.ndarray, target: np.ndarray, up: np.ndarray = np.array([0.0, 0.0, 1.0])) -> np.ndarray:

@@ -46,10 +46,9 @@ from scipy.spatial.transform import Rotation
 
 from patchdata._runtime import import_robosuite
 from patchdata.geometry import Pose
-from patchdata.tasks.base import Task, TaskConfig, look_at_quat
+from patchdata.tasks.base import TABLE_TOP_Z, Task, TaskConfig, table_arena
 from patchdata.tasks.outcome import Outcome, classify_door
 
-TABLE_TOP_Z = 0.8
 
 # -- door -----------------------------------------------------------------------------
 DOOR_WIDTH = 0.42
@@ -392,27 +391,17 @@ def _build_env_class() -> type:
     import_robosuite()
     from robosuite.environments.manipulation.manipulation_env import ManipulationEnv
     from robosuite.models import objects as rs_objects
-    from robosuite.models.arenas import TableArena
     from robosuite.models.tasks import ManipulationTask
 
     class DoorOpeningEnv(ManipulationEnv):
         """robosuite environment of the hinged door with the curved handle (true physics)."""
 
-        def __init__(self, **kwargs):
-            self.table_full_size = (0.8, 1.0, 0.05)
-            self.table_offset = np.array((0.0, 0.0, TABLE_TOP_Z))
-            super().__init__(**kwargs)
-
         def _load_model(self):
             super()._load_model()
-            xpos = self.robots[0].robot_model.base_xpos_offset["table"](self.table_full_size[0])
-            self.robots[0].robot_model.set_base_xpos(xpos)
-            arena = TableArena(table_full_size=self.table_full_size, table_offset=self.table_offset, has_legs=False)
-            arena.set_origin([0, 0, 0])
-            overhead = CAMERA_TARGET + np.array([0.0, -0.05, 0.85])
-            angled = CAMERA_TARGET + np.array([0.5, -0.4, 0.35])
-            arena.set_camera("overhead", overhead, look_at_quat(overhead, CAMERA_TARGET, up=np.array([1.0, 0.0, 0.0])), {"fovy": "55"})
-            arena.set_camera("angled", angled, look_at_quat(angled, CAMERA_TARGET), {"fovy": "50"})
+            arena = table_arena(self, {
+                "overhead": (CAMERA_TARGET + np.array([0.0, -0.05, 0.85]), CAMERA_TARGET, np.array([1.0, 0.0, 0.0]), 55),
+                "angled": (CAMERA_TARGET + np.array([0.5, -0.4, 0.35]), CAMERA_TARGET, np.array([0.0, 0.0, 1.0]), 50),
+            })
 
             geoms = door_geoms()
             densities = [600.0 if g["name"] == "panel" else 7800.0 if g["rgba"] == BRASS else 100.0 for g in geoms]

@@ -25,10 +25,9 @@ import numpy as np
 from patchdata._runtime import import_robosuite
 from patchdata.geometry import Pose, yaw_quat
 from patchdata.tasks import board
-from patchdata.tasks.base import Task, TaskConfig, look_at_quat
+from patchdata.tasks.base import TABLE_TOP_Z, Task, TaskConfig, table_arena
 from patchdata.tasks.outcome import Outcome, classify_insertion
 
-TABLE_TOP_Z = 0.8
 BOARD_ORIGIN = np.array([0.0, 0.0, TABLE_TOP_Z])
 """Board frame origin in the world: on the table surface under the board centre."""
 PARK_POSITIONS = {"rectangle": (0.33, -0.3), "circle": (0.33, 0.3), "square": (0.2, 0.4)}
@@ -161,7 +160,6 @@ def _build_env_class():
     robosuite = import_robosuite()
     from robosuite.environments.manipulation.manipulation_env import ManipulationEnv
     from robosuite.models import objects as rs_objects
-    from robosuite.models.arenas import TableArena
     from robosuite.models.tasks import ManipulationTask
 
     class ShapeInsertionEnv(ManipulationEnv):
@@ -169,21 +167,15 @@ def _build_env_class():
 
         def __init__(self, obstacle: bool = False, **kwargs):
             self.use_obstacle = obstacle
-            self.table_full_size = (0.8, 1.0, 0.05)
-            self.table_offset = np.array((0.0, 0.0, TABLE_TOP_Z))
             super().__init__(**kwargs)
 
         def _load_model(self):
             super()._load_model()
-            xpos = self.robots[0].robot_model.base_xpos_offset["table"](self.table_full_size[0])
-            self.robots[0].robot_model.set_base_xpos(xpos)
-            arena = TableArena(table_full_size=self.table_full_size, table_offset=self.table_offset, has_legs=False)
-            arena.set_origin([0, 0, 0])
             target = BOARD_ORIGIN + np.array([0.0, 0.0, board.BOARD_HEIGHT])
-            overhead = target + np.array([0.0, 0.0, 0.80])
-            angled = target + np.array([0.42, 0.0, 0.30])
-            arena.set_camera("overhead", overhead, look_at_quat(overhead, target, up=np.array([1.0, 0.0, 0.0])), {"fovy": "45"})
-            arena.set_camera("angled", angled, look_at_quat(angled, target), {"fovy": "50"})
+            arena = table_arena(self, {
+                "overhead": (target + np.array([0.0, 0.0, 0.80]), target, np.array([1.0, 0.0, 0.0]), 45),
+                "angled": (target + np.array([0.42, 0.0, 0.30]), target, np.array([0.0, 0.0, 1.0]), 50),
+            })
 
             half = board.BOARD_HEIGHT / 2
             geoms = board_geoms()

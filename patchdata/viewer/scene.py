@@ -21,13 +21,8 @@ from collections.abc import Iterable
 import numpy as np
 import rerun as rr
 
+from patchdata.tasks.base import TABLE_HALF_SIZE, TABLE_TOP_Z
 from patchdata.viewer import entities as E
-
-TABLE_TOP_Z = 0.8
-"""Table surface height; both tasks build robosuite's TableArena with its top here."""
-
-TABLE_HALF_SIZE = (0.4, 0.5, 0.025)
-"""Half size of the table both tasks build (``table_full_size=(0.8, 1.0, 0.05)``)."""
 
 TABLE_COLOR = (95, 95, 100, 255)
 WIREFRAME = rr.components.FillMode.MajorWireframe
