@@ -202,7 +202,12 @@ class EpisodeRunner:
             log.record(intended, executed)
 
 
-def config_attachment(config: RecorderConfig, task: Task) -> dict[str, bytes]:
-    """The session's configuration as an MCAP attachment."""
-    payload = {"recorder": config.to_dict(), "task": task.config.to_dict(), "detector": None}
-    return {"config.json": json.dumps(payload, indent=2, default=str).encode()}
+    def config_attachment(self) -> dict[str, bytes]:
+        """Everything that configures an episode, as the MCAP attachment ``config.json``."""
+        payload = {
+            "recorder": self.config.to_dict(),
+            "task": self.task.config.to_dict(),
+            "detector": self.detector.model.to_dict(),
+            "executor": dataclasses.asdict(self.executor),
+        }
+        return {"config.json": json.dumps(payload, indent=2, default=str).encode()}

@@ -57,13 +57,13 @@ def _make_task(config: RecorderConfig):
 
 
 def _run_episodes(root: str, config: RecorderConfig, episodes: list[int], report: Callable[[dict], None], viewer: LiveViewer | None = None) -> None:
-    from recorders.episode import EpisodeRunner, config_attachment
+    from recorders.episode import EpisodeRunner
 
     session = Session(Path(root))
     task = _make_task(config)
     try:
         runner = EpisodeRunner(task, config, viewer=viewer)
-        attachments = config_attachment(config, task)
+        attachments = runner.config_attachment()
         for episode in episodes:
             report(runner.run(episode, session.episode_path(episode), attachments))
     finally:
