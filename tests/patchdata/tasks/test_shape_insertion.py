@@ -2,9 +2,6 @@
 
 from __future__ import annotations
 
-
-import numpy as np
-
 from patchdata.tasks import board
 from patchdata.tasks.shape_insertion import PIECE_RGBA
 
@@ -13,20 +10,20 @@ def test_images_are_upright_and_show_the_piece(insertion_task):
     task = insertion_task
     task.reset(trial=3, seed=0)
     shape = task.trial.shape
+    red, green, blue, _ = PIECE_RGBA[shape]
+    assert red > max(green, blue) + 0.5, "this check needs a red piece in trial 3"
     centre = task.piece_pose(shape).position + [0, 0, board.PIECE_THICKNESS]
-    colour = np.array(PIECE_RGBA[shape][:3]) * 255
     for camera in ("overhead", "angled"):
         image = task.render(camera).astype(float)
         row, col = task.cameras.project(camera, centre)
         patch = image[max(row - 2, 0) : row + 3, max(col - 2, 0) : col + 3].reshape(-1, 3)
-        # the brightest-in-red pixel around the projected centre has the piece's hue
+        # around the projected centre the image shows the red piece
         red_dominant = patch[:, 0] - patch[:, 1:].mean(axis=1)
         assert red_dominant.max() > 60, f"{camera}: piece not where projection says"
-        # and an upside-down image would put the table's far edge at the bottom
+        # and the same pixels of the image flipped upside down do not
         flipped = image[::-1]
         patch_f = flipped[max(row - 2, 0) : row + 3, max(col - 2, 0) : col + 3].reshape(-1, 3)
         assert (patch_f[:, 0] - patch_f[:, 1:].mean(axis=1)).max() < red_dominant.max()
-    assert colour[0] > colour[1]
 
 
 def test_only_the_goal_slot_is_open(insertion_task):
