@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import numpy as np
+
 from patchdata.tasks import board
 from patchdata.tasks.shape_insertion import PIECE_RGBA
 
