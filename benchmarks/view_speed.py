@@ -97,10 +97,7 @@ def main() -> None:
     parser.add_argument("--repeat", type=int, default=3)
     args = parser.parse_args()
 
-    import rerun as rr
-
     import patchdata.tasks.shape_insertion  # noqa: F401  (scene geometry; imported once, not timed)
-    import patchdata.viewer.blueprint  # noqa: F401
     from patchdata.dataset.mcap_episode import read_episode
     from patchdata.dataset.session import Session
     from patchdata.viewer.blueprint import episode_blueprint

@@ -38,6 +38,7 @@ Usage::
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -446,15 +447,10 @@ def _build_env_class() -> type:
     return DoorOpeningEnv
 
 
-_ENV_CLASS = None
-
-
+@functools.cache
 def env_class() -> type:
     """The robosuite environment class (built on first use, registered with robosuite)."""
-    global _ENV_CLASS
-    if _ENV_CLASS is None:
-        _ENV_CLASS = _build_env_class()
-    return _ENV_CLASS
+    return _build_env_class()
 
 
 class DoorOpeningTask(Task):

@@ -18,6 +18,7 @@ Usage::
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -156,8 +157,8 @@ PIECE_HALF_Z = (board.PIECE_THICKNESS + board.KNOB_HEIGHT) / 2
 """Half height of a piece; its body origin sits this far above its bottom face."""
 
 
-def _build_env_class():
-    robosuite = import_robosuite()
+def _build_env_class() -> type:
+    import_robosuite()
     from robosuite.environments.manipulation.manipulation_env import ManipulationEnv
     from robosuite.models import objects as rs_objects
     from robosuite.models.tasks import ManipulationTask
@@ -250,15 +251,10 @@ def _build_env_class():
     return ShapeInsertionEnv
 
 
-_ENV_CLASS = None
-
-
-def env_class():
+@functools.cache
+def env_class() -> type:
     """The robosuite environment class (built on first use, registered with robosuite)."""
-    global _ENV_CLASS
-    if _ENV_CLASS is None:
-        _ENV_CLASS = _build_env_class()
-    return _ENV_CLASS
+    return _build_env_class()
 
 
 class ShapeInsertionTask(Task):
