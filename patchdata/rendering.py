@@ -15,12 +15,14 @@ from patchdata._runtime import prepare
 class CameraRig:
     """Renders named cameras of a MuJoCo model on demand."""
 
-    def __init__(self, model, data, cameras: dict[str, tuple[int, int]]) -> None:
-        """``cameras`` maps camera name to (height, width)."""
+    def __init__(self, model, data, cameras: dict[str, tuple[int, int]], sources: dict[str, str] | None = None) -> None:
+        """``cameras`` maps camera name to (height, width); ``sources`` maps a camera name to
+        the MuJoCo camera it renders where the two differ."""
         prepare()
         self.model = model
         self.data = data
         self.cameras = dict(cameras)
+        self.sources = {name: (sources or {}).get(name, name) for name in self.cameras}
         self._renderers: dict[tuple[int, int], object] = {}
 
     def _renderer(self, height: int, width: int):
@@ -61,14 +63,14 @@ class CameraRig:
             raise KeyError(f"unknown camera {camera!r}; cameras: {', '.join(self.cameras)}")
         height, width = self.cameras[camera]
         renderer = self._renderer(height, width)
-        renderer.update_scene(self.data, camera=camera, scene_option=self._scene_option())
+        renderer.update_scene(self.data, camera=self.sources[camera], scene_option=self._scene_option())
         return renderer.render().copy()
 
     def project(self, camera: str, point: np.ndarray) -> tuple[int, int]:
         """Pixel (row, column) where a world point appears in ``camera``'s upright image."""
         import math
 
-        cam = self.model.camera(camera).id
+        cam = self.model.camera(self.sources[camera]).id
         rot = self.data.cam_xmat[cam].reshape(3, 3)
         local = rot.T @ (np.asarray(point, dtype=float) - self.data.cam_xpos[cam])
         height, width = self.cameras[camera]
@@ -76,10 +78,6 @@ class CameraRig:
         col = width / 2 + focal * local[0] / -local[2]
         row = height / 2 - focal * local[1] / -local[2]
         return int(round(row)), int(round(col))
-
-    def render_all(self) -> dict[str, np.ndarray]:
-        """One image from every camera."""
-        return {name: self.render(name) for name in self.cameras}
 
     def close(self) -> None:
         """Free the GL contexts."""

@@ -40,7 +40,7 @@ def print_info(info: dict) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Print the summary; exit 1 if validation finds problems."""
-    from recorders.info import session_info
+    from patchdata.dataset.validate import session_info
     from patchdata.dataset.mcap_episode import DamagedEpisodeError
     from patchdata.dataset.session import SessionError
 

@@ -135,7 +135,7 @@ def run(args: argparse.Namespace) -> int:
         if rebuild["bar"] is not None:
             rebuild["bar"].close()
     from patchdata.commands.info import print_info
-    from recorders.info import session_info
+    from patchdata.dataset.validate import session_info
 
     print_info(session_info(args.out))
     return 0

@@ -36,7 +36,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"moved damaged episode file {name} to episodes/damaged/")
     print(f"rebuilt {args.dir}: {report['episodes']} episodes, {report['frames']} frames, {report['transitions']} transitions")
     from patchdata.commands.info import print_info
-    from recorders.info import session_info
+    from patchdata.dataset.validate import session_info
 
     info = session_info(args.dir)
     print_info(info)

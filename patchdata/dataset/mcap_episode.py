@@ -168,6 +168,10 @@ class EpisodeWriter:
         """Log one labelled plan transition."""
         self._json(schema.TOPIC_TRANSITION, frame_index, {"frame_index": frame_index, "waypoint_index": waypoint_index, "phase": phase, "transition": transition})
 
+    def write_decision(self, frame_index: int, kind: str, details: dict) -> None:
+        """Log a controller's decision (see :data:`patchdata.dataset.schema.TOPIC_DECISION`)."""
+        self._json(schema.TOPIC_DECISION, frame_index, {"frame_index": frame_index, "kind": kind, "details": details})
+
     def write_summary(self, frame_index: int, summary: dict) -> None:
         """Log the episode's summary (outcome, counts); a file without one is unfinished."""
         self._json(schema.TOPIC_SUMMARY, frame_index, summary)
@@ -214,6 +218,9 @@ class EpisodeData:
     phase_events: list[dict]
     transforms: list[dict]
     sim_states: np.ndarray
+    decisions: list[dict] = field(default_factory=list)
+    joint_pos: np.ndarray | None = None
+    force: np.ndarray | None = None
 
     @property
     def n_frames(self) -> int:
@@ -239,9 +246,9 @@ def read_episode(path: Path, with_images: bool = True) -> EpisodeData:
     from mcap.reader import make_reader
 
     path = Path(path)
-    rows: dict[str, list] = {k: [] for k in ("state", "intended", "executed", "phase", "waypoint", "contact", "anomaly", "sim")}
+    rows: dict[str, list] = {k: [] for k in ("state", "intended", "executed", "phase", "waypoint", "contact", "anomaly", "sim", "joint_pos", "force")}
     images: dict[str, list[bytes]] = {}
-    transitions, plans, phases, transforms = [], [], [], []
+    transitions, plans, phases, transforms, decisions = [], [], [], [], []
     summary: dict | None = None
     try:
         with open(path, "rb") as f:
@@ -272,6 +279,8 @@ def read_episode(path: Path, with_images: bool = True) -> EpisodeData:
                     if topic == schema.TOPIC_STATE:
                         rows["state"].append(payload["state"])
                         rows["contact"].append(payload["contact"])
+                        rows["joint_pos"].append(payload.get("joint_pos", []))
+                        rows["force"].append(payload.get("force", []))
                     elif topic == schema.TOPIC_ACTION:
                         rows["intended"].append(payload["intended"])
                         rows["executed"].append(payload["executed"])
@@ -286,6 +295,8 @@ def read_episode(path: Path, with_images: bool = True) -> EpisodeData:
                         plans.append(payload)
                     elif topic == schema.TOPIC_PHASE:
                         phases.append(payload)
+                    elif topic == schema.TOPIC_DECISION:
+                        decisions.append(payload)
                     elif topic == schema.TOPIC_SUMMARY:
                         summary = payload
     except DamagedEpisodeError:
@@ -315,4 +326,7 @@ def read_episode(path: Path, with_images: bool = True) -> EpisodeData:
         phase_events=phases,
         transforms=transforms,
         sim_states=np.array(rows["sim"], dtype=np.float64).reshape(n, -1) if n else np.zeros((0, 0)),
+        decisions=decisions,
+        joint_pos=np.array(rows["joint_pos"], dtype=np.float64).reshape(n, -1) if n else np.zeros((0, 7)),
+        force=np.array(rows["force"], dtype=np.float64).reshape(n, -1) if n else np.zeros((0, 3)),
     )

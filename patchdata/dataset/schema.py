@@ -13,15 +13,28 @@ from __future__ import annotations
 
 from patchdata.tasks.base import ACTION_NAMES, CAMERAS, STATE_NAMES
 
-SCHEMA_VERSION = "1.0"
+SCHEMA_VERSION = "2.0"
+"""Major.minor. 2.0: the executed action is the LeRobot feature ``executed_action`` (1.0
+called it ``action.executed``, which lerobot's training code takes for a policy output),
+every LeRobot frame carries ``patchdata_episode``, the wrist camera, the phases of learned
+controllers and the ``/decision`` topic. Readers accept 1.x and 2.x."""
+READABLE_MAJORS = (1, 2)
+EXECUTED_ACTION_FEATURE = "executed_action"
+EXECUTED_ACTION_FEATURE_V1 = "action.executed"
+EPISODE_FEATURE = "patchdata_episode"
+"""Per-frame LeRobot column with patchdata's episode number (LeRobot numbers only the
+episodes it holds; an episode without frames has no LeRobot episode)."""
 EPISODE_DIR = "episodes"
 LEROBOT_DIR = "lerobot"
 TRANSITIONS_FILE = "transitions.parquet"
 MANIFEST_FILE = "manifest.json"
 
-PHASES = ("plan", "expert_reset", "expert_skill")
-"""Per-frame phase codes: index in this tuple. ``expert_reset`` takes the piece to the
-skill's start location; ``expert_skill`` is the demonstrated skill itself."""
+PHASES = ("plan", "expert_reset", "expert_skill", "skill", "dmp", "policy", "replan")
+"""Per-frame phase codes: index in this tuple (append only: codes are stored). ``plan``: the
+planner's plan is executing; ``expert_reset`` takes the piece to the skill's start location;
+``expert_skill`` is the demonstrated skill itself; ``skill`` the learned skill acting (the
+hybrid controller); ``dmp`` the DMP baseline; ``policy`` a whole-task imitation policy;
+``replan`` the hybrid's plan to a sample of the skill's initiation set."""
 
 TOPIC_IMAGE = "/camera/{camera}"
 TOPIC_TF = "/tf"
@@ -32,6 +45,10 @@ TOPIC_PLAN = "/plan"
 TOPIC_TRANSITION = "/transition"
 TOPIC_SIM_STATE = "/sim/state"
 TOPIC_SUMMARY = "/episode/summary"
+TOPIC_DECISION = "/decision"
+"""A controller's decision, e.g. the hybrid's ``predicted_failure`` (waypoint, probability),
+``initiation_sample`` (the sampled start state of the skill) or ``handover`` (who takes over
+and why)."""
 
 
 def _schema(title: str, properties: dict, required: list[str] | None = None) -> dict:
@@ -65,6 +82,9 @@ JSON_SCHEMAS: dict[str, dict] = {
         "patchdata.Transition", {"frame_index": _INT, "waypoint_index": _INT, "phase": _STR, "transition": {"type": "object"}}
     ),
     "patchdata.SimState": _schema("patchdata.SimState", {"frame_index": _INT, "qpos_qvel": _VEC}),
+    "patchdata.Decision": _schema(
+        "patchdata.Decision", {"frame_index": _INT, "kind": _STR, "details": {"type": "object"}},
+    ),
     "patchdata.EpisodeSummary": _schema(
         "patchdata.EpisodeSummary",
         {"episode": _INT, "trial": _INT, "seed": _INT, "frames": _INT, "outcome": _STR, "reason": _STR,
@@ -81,22 +101,34 @@ TOPIC_SCHEMA = {
     TOPIC_TRANSITION: "patchdata.Transition",
     TOPIC_SIM_STATE: "patchdata.SimState",
     TOPIC_SUMMARY: "patchdata.EpisodeSummary",
+    TOPIC_DECISION: "patchdata.Decision",
 }
 
 
-def lerobot_features(camera_shape: tuple[int, int], use_videos: bool = True) -> dict:
-    """Feature specification of the session's LeRobot dataset."""
+def schema_major(version: str | None) -> int:
+    """The major number of a schema version string such as ``"2.0"`` (1 when absent)."""
+    if not version:
+        return 1
+    try:
+        return int(str(version).split(".", 1)[0])
+    except ValueError:
+        raise ValueError(f"schema version {version!r} is not of the form MAJOR.MINOR") from None
+
+
+def lerobot_features(camera_shape: tuple[int, int], use_videos: bool = True, cameras: tuple[str, ...] = CAMERAS) -> dict:
+    """Feature specification of the session's LeRobot dataset (``cameras``: those recorded)."""
     height, width = camera_shape
     image = {"dtype": "video" if use_videos else "image", "shape": (height, width, 3), "names": ["height", "width", "channels"]}
     features = {
         "observation.state": {"dtype": "float32", "shape": (len(STATE_NAMES),), "names": list(STATE_NAMES)},
         "action": {"dtype": "float32", "shape": (len(ACTION_NAMES),), "names": list(ACTION_NAMES)},
-        "action.executed": {"dtype": "float32", "shape": (len(ACTION_NAMES),), "names": list(ACTION_NAMES)},
+        EXECUTED_ACTION_FEATURE: {"dtype": "float32", "shape": (len(ACTION_NAMES),), "names": list(ACTION_NAMES)},
+        EPISODE_FEATURE: {"dtype": "int64", "shape": (1,), "names": None},
         "phase": {"dtype": "int64", "shape": (1,), "names": None},
         "waypoint_index": {"dtype": "int64", "shape": (1,), "names": None},
         "contact": {"dtype": "int64", "shape": (1,), "names": None},
         "anomaly": {"dtype": "int64", "shape": (1,), "names": None},
     }
-    for camera in CAMERAS:
+    for camera in cameras:
         features[f"observation.images.{camera}"] = dict(image)
     return features

@@ -164,41 +164,53 @@ class _QuietStderr:
         os.close(self._saved)
 
 
-def build_lerobot(session: Session, episodes: list[EpisodeData], use_videos: bool, fps: int, on_episode: Callable[[int], None] | None = None) -> None:
-    """(Re)write the LeRobot v3 dataset from episode data through ``LeRobotDataset``."""
-    from lerobot.datasets.lerobot_dataset import LeRobotDataset
-
+def recorded_cameras(episodes: list[EpisodeData]) -> tuple[str, ...]:
+    """The cameras the episodes hold images of, in :data:`~patchdata.tasks.base.CAMERAS` order."""
     from patchdata.tasks.base import CAMERAS
+
+    names: set[str] = set()
+    for ep in episodes:
+        if ep.n_frames:
+            names.update(name for name, frames in ep.images.items() if frames)
+    return tuple(c for c in CAMERAS if c in names) + tuple(sorted(names - set(CAMERAS)))
+
+
+def build_lerobot(session: Session, episodes: list[EpisodeData], use_videos: bool, fps: int, on_episode: Callable[[int], None] | None = None) -> None:
+    """(Re)write the LeRobot v3 dataset from episode data through ``LeRobotDataset``.
+
+    Episodes without frames have no LeRobot episode; every frame carries patchdata's
+    episode number (:data:`~patchdata.dataset.schema.EPISODE_FEATURE`) to join on.
+    """
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
     if session.lerobot_root.exists():
         shutil.rmtree(session.lerobot_root)
-    if not episodes:
+    sized = [ep for ep in episodes if ep.n_frames]
+    if not sized:
         return
-    sized = next((ep for ep in episodes if ep.n_frames), None)
-    if sized is None:
-        return
-    height, width = sized.image(CAMERAS[0], 0).shape[:2]
-    features = schema.lerobot_features((height, width), use_videos)
+    cameras = recorded_cameras(sized)
+    height, width = sized[0].image(cameras[0], 0).shape[:2] if cameras else (0, 0)
+    features = schema.lerobot_features((height, width), use_videos, cameras)
     repo_id = f"patchdata/{session.root.name}"
     with _QuietStderr():
-        dataset = LeRobotDataset.create(repo_id, fps=fps, features=features, root=session.lerobot_root, robot_type="franka_panda", use_videos=use_videos, streaming_encoding=use_videos)
+        dataset = LeRobotDataset.create(repo_id, fps=fps, features=features, root=session.lerobot_root, robot_type="franka_panda", use_videos=use_videos and bool(cameras), streaming_encoding=use_videos and bool(cameras))
         try:
-            for ep in episodes:
-                if ep.n_frames == 0:
-                    continue
+            for ep in sized:
                 task = task_string(ep.metadata)
+                number = np.array([int(ep.summary["episode"])], dtype=np.int64)
                 for i in range(ep.n_frames):
                     frame = {
                         "observation.state": ep.state[i],
                         "action": ep.intended[i],
-                        "action.executed": ep.executed[i],
+                        schema.EXECUTED_ACTION_FEATURE: ep.executed[i],
+                        schema.EPISODE_FEATURE: number,
                         "phase": np.array([schema.PHASES.index(ep.phase[i])], dtype=np.int64),
                         "waypoint_index": np.array([ep.waypoint_index[i]], dtype=np.int64),
                         "contact": np.array([int(ep.contact[i])], dtype=np.int64),
                         "anomaly": np.array([int(ep.anomaly[i])], dtype=np.int64),
                         "task": task,
                     }
-                    for camera in CAMERAS:
+                    for camera in cameras:
                         frame[f"observation.images.{camera}"] = ep.image(camera, i)
                     dataset.add_frame(frame)
                 dataset.save_episode()

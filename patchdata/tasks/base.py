@@ -47,7 +47,12 @@ TABLE_HALF_SIZE = (0.4, 0.5, 0.025)
 
 ACTION_NAMES = ("dx", "dy", "dz", "qx", "qy", "qz", "qw", "gripper")
 STATE_NAMES = ("eef_x", "eef_y", "eef_z", "eef_qx", "eef_qy", "eef_qz", "eef_qw", "gripper_width", "contact")
-CAMERAS = ("overhead", "angled")
+CAMERAS = ("overhead", "angled", "wrist")
+"""Cameras every task records: two fixed ones aimed at the scene and the Panda's
+eye-in-hand camera."""
+CAMERA_SOURCES = {"wrist": "robot0_eye_in_hand"}
+"""MuJoCo camera behind a patchdata camera name, where the two differ (robosuite's own
+eye-in-hand camera on the Panda's hand)."""
 DOWN_MATRIX = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
 """Panda grip-site orientation pointing straight down with zero yaw: the fingers close
 along world y (site x), the approach axis (site z) points down."""
@@ -120,6 +125,7 @@ class Task(abc.ABC):
             self.sim.model._model,
             self.sim.data._data,
             {name: (self.config.camera_height, self.config.camera_width) for name in CAMERAS},
+            sources=CAMERA_SOURCES,
         )
         self._setpoint = np.zeros(3)
         self.trial_index: int | None = None
@@ -279,7 +285,7 @@ class Task(abc.ABC):
 
     # -- images -------------------------------------------------------------------------
     def render(self, camera: str) -> np.ndarray:
-        """An upright RGB image from ``camera`` (``overhead`` or ``angled``)."""
+        """An upright RGB image from ``camera`` (one of :data:`CAMERAS`)."""
         return self.cameras.render(camera)
 
     def close(self) -> None:

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-from recorders.info import session_info
+from patchdata.dataset.validate import session_info
 from patchdata.dataset.mcap_episode import DamagedEpisodeError, read_episode
 from recorders.recover import recover_session
 from patchdata.dataset.session import Session

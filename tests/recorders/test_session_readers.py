@@ -14,7 +14,7 @@ import pytest
 
 from patchdata.tasks.base import ACTION_NAMES, CAMERAS, STATE_NAMES
 from patchdata.dataset import schema
-from recorders.info import session_info
+from patchdata.dataset.validate import session_info
 from patchdata.dataset.mcap_episode import read_episode
 from patchdata.dataset.session import Session
 

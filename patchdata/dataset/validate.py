@@ -1,5 +1,5 @@
 """Summarise and validate a session: counts must agree across the MCAP files, the LeRobot
-dataset, the transition table and the manifest.
+dataset, the transition table and the manifest (``patchdata info``).
 
 Usage::
 
@@ -25,9 +25,9 @@ def session_info(root: Path) -> dict:
     """The session's summary and the problems found validating it."""
     session = Session(root)
     if not session.root.exists():
-        raise SessionError(f"no session at {root}: the directory does not exist")
+        raise SessionError(f"no session at {root}: the directory does not exist; record one with `patchdata record --out {root}` or give the directory a recorder wrote")
     if not session.exists():
-        raise SessionError(f"no session at {root}: it has neither a manifest nor episode files")
+        raise SessionError(f"no session at {root}: it has neither a manifest nor episode files; give the directory `patchdata record --out` wrote")
     manifest = session.read_manifest()
     episodes, _ = read_episodes(session, with_images=False)
     problems: list[str] = []
