@@ -1,6 +1,7 @@
 """The pure-planner baseline: plan on the approximate model, execute, label, judge.
 
-For every selected trial: reset the task, plan from the observation (the planner sees only
+It is :func:`patchdata.rollout.run_episode` with no hand-over and no finisher. For every
+selected trial: reset the task, plan from the observation (the planner sees only
 perceived poses), run the whole plan on the true simulation waypoint by waypoint with the
 anomaly detector labelling every transition, and judge the outcome on the true state. A trial
 without a plan is recorded as a failure with reason ``no_plan`` (the planner's reason kept
@@ -15,15 +16,13 @@ Usage::
 
 from __future__ import annotations
 
-import time
 import traceback
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
 
 from patchdata.anomaly import AnomalyDetector, TransitionModel
-from patchdata.planning import make_planner
-from patchdata.planning.executor import ExecutorConfig, execute_plan
-from patchdata.planning.plan import NoPlanError
+from patchdata.planning.executor import ExecutorConfig
+from patchdata.rollout import EpisodeResult, Rollout, run_episode
 
 OUTCOMES = ("success", "partial", "failure")
 
@@ -39,7 +38,6 @@ class BaselineConfig:
     """Trial indices; None means all of the task's trials."""
     transition_model: TransitionModel = field(default_factory=TransitionModel)
     executor: ExecutorConfig = field(default_factory=ExecutorConfig)
-    planner_seed: int = 0
 
     def to_dict(self) -> dict:
         """JSON-ready form (with the detector's implied bound)."""
@@ -70,6 +68,8 @@ class TrialResult:
     outcome_details: dict = field(default_factory=dict)
     plan_stats: dict = field(default_factory=dict)
     transition_log: tuple[dict, ...] = ()
+    force: dict = field(default_factory=dict)
+    """Median, 95th percentile and maximum external wrist force over the executed steps (N)."""
 
     def to_dict(self, with_transitions: bool = True) -> dict:
         """JSON-ready form."""
@@ -80,39 +80,45 @@ class TrialResult:
         return out
 
 
-def run_trial(task, trial: int, seed: int, planner, detector: AnomalyDetector, executor: ExecutorConfig) -> TrialResult:
-    """Reset ``task`` to ``trial``, plan, execute and judge."""
-    obs = task.reset(trial=trial, seed=seed)
-    description = task.describe_trial(trial)
-    t0 = time.perf_counter()
-    try:
-        plan = planner.plan(obs)
-    except NoPlanError as exc:
-        return TrialResult(trial, description, "failure", "no_plan", 0, 0, time.perf_counter() - t0, 0.0, False, exc.reason, str(exc), outcome_details=task.outcome().details)
-    planning = time.perf_counter() - t0
-    t1 = time.perf_counter()
-    try:
-        result = execute_plan(task, plan, detector, executor)
-    except Exception as exc:  # a simulator error ends this trial only
-        message = f"{type(exc).__name__}: {exc}"
-        traceback.print_exc()
-        return TrialResult(trial, description, "failure", "execution_error", 0, 0, planning, time.perf_counter() - t1, True, "", message, plan_stats=plan.stats)
+def trial_result(result: EpisodeResult) -> TrialResult:
+    """The baseline's record of one episode of the rollout loop."""
     first = result.first_unexpected
+    planned = result.plan is not None
+    if not planned:
+        no_plan = result.no_plan or {"reason": "", "message": ""}
+        return TrialResult(
+            result.trial, result.description, "failure", "no_plan", 0, 0, result.planning_time_s, 0.0, False,
+            no_plan["reason"], no_plan["message"], outcome_details=result.outcome.details, force=result.force_stats(),
+        )
+    plan = result.plan
     return TrialResult(
-        trial,
-        description,
+        result.trial,
+        result.description,
         result.outcome.outcome,
         result.outcome.reason,
         result.n_unexpected,
         len(result.transitions),
-        planning,
-        time.perf_counter() - t1,
+        result.planning_time_s,
+        result.execution_time_s,
         True,
         first_unexpected=None if first is None else {"index": first.index, "phase": first.phase, "reason": first.reason},
         outcome_details=result.outcome.details,
         plan_stats={**plan.stats, "waypoints": len(plan.waypoints), "grasp": plan.grasp},
         transition_log=tuple(t.to_dict() for t in result.transitions),
+        force=result.force_stats(),
     )
+
+
+def run_trial(task, trial: int, seed: int, detector: AnomalyDetector, executor: ExecutorConfig) -> TrialResult:
+    """Reset ``task`` to ``trial``, plan, execute the whole plan and judge (no logging)."""
+    rollout = Rollout(task, detector)
+    try:
+        result = run_episode(rollout, trial, seed, task.spec.make_planner, executor)
+    except Exception as exc:  # a simulator error ends this trial only
+        message = f"{type(exc).__name__}: {exc}"
+        traceback.print_exc()
+        return TrialResult(trial, task.describe_trial(trial), "failure", "execution_error", 0, 0, 0.0, 0.0, True, "", message)
+    return trial_result(result)
 
 
 def run_baseline(config: BaselineConfig, task=None, on_trial: Callable[[TrialResult], None] | None = None, trials: Sequence[int] | None = None) -> list[TrialResult]:
@@ -128,12 +134,11 @@ def run_baseline(config: BaselineConfig, task=None, on_trial: Callable[[TrialRes
     if own:
         task = make(task_spec.id, obstacle=config.obstacle) if config.obstacle else make(task_spec.id)
     indices = list(trials if trials is not None else (config.trials if config.trials is not None else range(task_spec.n_trials)))
-    planner = make_planner(task_spec.name, config.planner_seed)
     detector = AnomalyDetector(config.transition_model)
     results = []
     try:
         for index in indices:
-            result = run_trial(task, index, config.seed, planner, detector, config.executor)
+            result = run_trial(task, index, config.seed, detector, config.executor)
             results.append(result)
             if on_trial is not None:
                 on_trial(result)

@@ -6,22 +6,28 @@ Two sensors, after the paper's robot (section V-A):
   door handle. Each object gets a systematic error drawn once per episode (tag detection
   and camera calibration errors do not average out between frames) plus a small
   independent jitter on every reading. The defaults give about 1 cm of horizontal error on
-  a slot, as the paper reports for its holes.
+  a slot, as the paper reports for its holes. Both are deterministic functions of the
+  episode's seed: the systematic errors come from their own random stream, and the jitter
+  of reading ``k`` (the control step it is taken at) of object ``key`` comes from a stream
+  keyed by ``(key, k)``. Reading twice at the same step gives the same estimate, and no
+  caller's extra readings change another caller's -- so every controller and every
+  condition sees the same perception for the same ``(trial, seed)``.
 * :class:`ContactSensor` -- binary contact from the end-effector force, compensated for the
   hand's own weight and thresholded above what free-space acceleration produces (the
   authors used 4.5 N).
 
 Usage::
 
-    est = TagPoseEstimator(PerceptionConfig(), np.random.default_rng(0))
+    est = TagPoseEstimator(PerceptionConfig(), seed=(0, 3))
     est.new_episode(["slot/circle", "piece/circle"])
-    perceived = est.estimate("slot/circle", true_pose)
+    perceived = est.estimate("slot/circle", true_pose, reading=0)
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
+import zlib
+from dataclasses import asdict, dataclass, fields
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -78,23 +84,36 @@ class PerceptionConfig:
         return cls(slot=zero, piece=zero, obstacle=zero, handle=zero, jitter_std_m=0.0)
 
 
-class TagPoseEstimator:
-    """Noisy pose estimates, with one systematic error per object and episode."""
+BIAS_STREAM = 1
+JITTER_STREAM = 2
+JITTER_BLOCK = 512
+"""Readings per jitter block: one random generator draws the jitter of this many steps."""
 
-    def __init__(self, config: PerceptionConfig, rng: np.random.Generator) -> None:
+
+class TagPoseEstimator:
+    """Noisy pose estimates, with one systematic error per object and episode.
+
+    ``seed`` is the episode's entropy (e.g. ``(seed, trial)``); see the module docstring.
+    """
+
+    def __init__(self, config: PerceptionConfig, seed: tuple[int, ...] | int = 0) -> None:
         self.config = config
-        self.rng = rng
+        self.seed = tuple(seed) if isinstance(seed, (tuple, list)) else (int(seed),)
         self._bias: dict[str, tuple[np.ndarray, float]] = {}
+        self._bias_rng = np.random.default_rng([*self.seed, BIAS_STREAM])
+        self._jitter: dict[tuple[str, int], np.ndarray] = {}
 
     def new_episode(self, keys: list[str]) -> None:
-        """Draw the systematic error of every object for a new episode."""
+        """Draw the systematic error of every object for a new episode (in ``keys`` order)."""
         self._bias = {}
+        self._jitter = {}
+        self._bias_rng = np.random.default_rng([*self.seed, BIAS_STREAM])
         for key in keys:
             self._bias[key] = self._draw(self.config.model_for(key))
 
     def _draw(self, model: ErrorModel) -> tuple[np.ndarray, float]:
-        offset = self.rng.normal(0.0, 1.0, 3) * np.array([model.xy_std_m, model.xy_std_m, model.z_std_m])
-        yaw = math.radians(model.yaw_std_deg) * float(self.rng.normal())
+        offset = self._bias_rng.normal(0.0, 1.0, 3) * np.array([model.xy_std_m, model.xy_std_m, model.z_std_m])
+        yaw = math.radians(model.yaw_std_deg) * float(self._bias_rng.normal())
         return offset, yaw
 
     def bias(self, key: str) -> tuple[np.ndarray, float]:
@@ -104,11 +123,23 @@ class TagPoseEstimator:
         offset, yaw = self._bias[key]
         return offset.copy(), yaw
 
-    def estimate(self, key: str, true_pose: Pose) -> Pose:
-        """A perceived pose of object ``key`` whose true pose is ``true_pose``."""
+    def jitter(self, key: str, reading: int) -> np.ndarray:
+        """The independent noise of reading ``reading`` of object ``key`` (metres, per axis)."""
+        if self.config.jitter_std_m <= 0:
+            return np.zeros(3)
+        block, offset = divmod(int(reading), JITTER_BLOCK)
+        cached = self._jitter.get((key, block))
+        if cached is None:
+            rng = np.random.default_rng([*self.seed, JITTER_STREAM, zlib.crc32(key.encode()), block])
+            cached = rng.normal(0.0, self.config.jitter_std_m, (JITTER_BLOCK, 3))
+            self._jitter = {k: v for k, v in self._jitter.items() if k[0] != key}
+            self._jitter[(key, block)] = cached
+        return cached[offset].copy()
+
+    def estimate(self, key: str, true_pose: Pose, reading: int = 0) -> Pose:
+        """A perceived pose of object ``key`` whose true pose is ``true_pose``, at ``reading``."""
         offset, yaw = self.bias(key)
-        jitter = self.rng.normal(0.0, self.config.jitter_std_m, 3) if self.config.jitter_std_m > 0 else 0.0
-        pos = true_pose.position + offset + jitter
+        pos = true_pose.position + offset + self.jitter(key, reading)
         rot = Rotation.from_euler("z", yaw) * true_pose.rotation
         return Pose.of(pos, rot.as_quat())
 

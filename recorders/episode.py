@@ -1,12 +1,20 @@
-"""One episode of Algorithm 1: plan, execute, label every transition, and at the first
-unexpected transition let the expert finish with DART noise. Every control step is logged.
+"""One recorded episode: the paper's Algorithm 1 on the rollout loop, logged to MCAP.
 
-In ``full-demo`` mode the planner only grasps and lifts the piece; the expert then carries
-it and inserts it the whole way (the data the DMP and imitation baselines learn from).
+Plan on the approximate model, execute, label every transition; at the first unexpected
+transition the plan stops and the expert finishes the task from that state, with DART noise
+on every executed action. Every control step is logged (:mod:`patchdata.rollout`).
+
+* ``patch`` mode (Algorithm 1): the expert takes over at the first unexpected transition.
+  An episode without a plan (the planner found none, e.g. the obstacle too close to the
+  piece) is a model failure at the start state: the expert does the whole task from there,
+  as the paper's operator would.
+* ``full-demo`` mode: the planner only grasps and lifts the piece (the task's
+  ``pick_phases``) and the expert carries and inserts it the whole way -- the data the DMP and
+  imitation baselines learn from. Without a plan the expert grasps too.
 
 Usage::
 
-    runner = EpisodeRunner(task, planner, RecorderConfig())
+    runner = EpisodeRunner(task, RecorderConfig())
     summary = runner.run(episode=0, path=Path("episodes/episode_000000.mcap"), attachments={})
 """
 
@@ -17,95 +25,87 @@ import json
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-import numpy as np
-
-from patchdata.anomaly import AnomalyDetector
-from patchdata.experts import DartNoise, ScriptedInsertionExpert
-from patchdata.planning import make_planner
-from patchdata.planning.executor import ExecutorConfig, execute_plan
-from patchdata.planning.plan import NoPlanError, Plan
-from patchdata.tasks.base import Task
+from patchdata.anomaly import AnomalyDetector, Transition
+from patchdata.control import Controller, GeneratorController
+from patchdata.dataset.mcap_episode import EpisodeWriter
+from patchdata.planning.executor import ExecutorConfig
+from patchdata.planning.plan import Plan
+from patchdata.rollout import EpisodeResult, Rollout, run_episode
+from patchdata.tasks.base import Observation, Task
 from recorders.config import RecorderConfig, episode_seed, episode_trial
-from patchdata.dataset.mcap_episode import EpisodeWriter, Frame
 
 if TYPE_CHECKING:
     from patchdata.viewer.live import LiveViewer
 
-FULL_DEMO_PLAN_PHASES = ("approach", "descend", "grasp", "lift")
 
-
-def make_expert(task: Task, config: RecorderConfig):
-    """The expert that finishes an episode after a model failure."""
+def make_expert(task: Task, config: RecorderConfig) -> Controller:
+    """The expert that finishes an episode after a model failure, as a controller."""
     if config.expert == "scripted":
-        if not hasattr(task, "piece_pose"):
-            raise ValueError(f"the scripted expert is written for shape-insertion, not {task.task_id}")
-        from patchdata.experts.scripted import ExpertConfig
-
-        return ScriptedInsertionExpert(task, ExpertConfig(max_steps=config.max_expert_steps))
+        expert = task.spec.make_expert(task)
+        return GeneratorController(expert.actions)
     from patchdata.experts.teleop import TeleopExpert
 
-    return TeleopExpert(task, device=config.expert, max_steps=config.max_expert_steps)
+    teleop = TeleopExpert(task, device=config.expert, max_steps=config.max_expert_steps)
+    return GeneratorController(teleop.actions)
 
 
-class StepLog:
-    """Turns (action, observation-after) callbacks into frames of (observation-before, action)."""
+@dataclasses.dataclass(frozen=True)
+class Algorithm1:
+    """The hooks of Algorithm 1 on :func:`patchdata.rollout.run_episode` (module docstring)."""
 
-    def __init__(self, task: Task, writer: EpisodeWriter) -> None:
-        self.task = task
-        self.writer = writer
-        self.index = 0
-        self.phase = "plan"
-        self.waypoint = -1
-        self._pending = self._snapshot()
+    task: Task
+    config: RecorderConfig
 
-    def _snapshot(self) -> dict:
-        task = self.task
-        obs = task.observe()
-        poses = {"eef": (obs.eef_pos, obs.eef_quat)}
-        for key, pose in task.true_objects().items():
-            poses[f"true/{key}"] = (pose.position, np.array(pose.quat))
-        for key, pose in obs.objects.items():
-            poses[f"perceived/{key}"] = (pose.position, np.array(pose.quat))
-        return {
-            "images": {camera: task.render(camera) for camera in task.cameras.cameras},
-            "obs": obs,
-            "poses": poses,
-            "sim": task.simulator_state(),
-            "anomaly": False,
-        }
+    def guard(self, plan: Plan | None, obs: Observation, rollout: Rollout) -> Plan | None:
+        """Full-demo mode keeps only the grasp of the plan."""
+        if plan is None or self.config.mode != "full-demo":
+            return plan
+        keep = set(self.task.spec.pick_phases)
+        return dataclasses.replace(plan, waypoints=tuple(wp for wp in plan.waypoints if wp.phase in keep))
 
-    def mark_anomaly(self) -> None:
-        """Flag the pending frame: its observation is the unexpected state."""
-        self._pending["anomaly"] = True
+    def handover(self, transition: Transition) -> bool:
+        """Patch mode stops the plan at the first unexpected transition."""
+        return self.config.mode == "patch" and transition.unexpected
 
-    def record(self, intended: np.ndarray, executed: np.ndarray) -> None:
-        """Write the frame of the step just taken, then observe for the next one."""
-        p = self._pending
-        obs = p["obs"]
-        self.writer.write_frame(Frame(
-            index=self.index,
-            images=p["images"],
-            state=obs.state_vector(),
-            eef_pos=obs.eef_pos,
-            eef_quat=obs.eef_quat,
-            gripper_width=obs.gripper_width,
-            contact=obs.contact,
-            force=obs.force,
-            joint_pos=obs.joint_pos,
-            intended=np.asarray(intended, dtype=np.float32),
-            executed=np.asarray(executed, dtype=np.float32),
-            phase=self.phase,
-            waypoint_index=self.waypoint,
-            anomaly=p["anomaly"],
-            sim_state=p["sim"],
-            poses=p["poses"],
-        ))
-        self.index += 1
-        self._pending = self._snapshot()
+    def finisher(self, reason: str) -> Controller | None:
+        """The expert, where Algorithm 1 asks for a demonstration."""
+        wanted = ("handover", "no_plan") if self.config.mode == "patch" else ("plan_done", "no_plan")
+        return make_expert(self.task, self.config) if reason in wanted else None
+
+
+def record_episode(rollout: Rollout, trial: int, seed: int, config: RecorderConfig, executor: ExecutorConfig | None = None) -> EpisodeResult:
+    """Run one Algorithm 1 episode of ``trial`` with ``seed`` on ``rollout``."""
+    hooks = Algorithm1(rollout.task, config)
+    return run_episode(
+        rollout, trial, seed, rollout.task.spec.make_planner, executor,
+        guard=hooks.guard, handover=hooks.handover, finisher=hooks.finisher,
+        finisher_max_steps=config.max_expert_steps,
+    )
+
+
+def episode_summary(episode: int, result: EpisodeResult) -> dict:
+    """The episode's summary record (MCAP ``/episode/summary`` and the manifest)."""
+    summary = {
+        "episode": episode,
+        "trial": result.trial,
+        "seed": result.seed,
+        "frames": result.frames,
+        "outcome": result.outcome.outcome,
+        "reason": result.outcome.reason,
+        "details": result.outcome.details,
+        "transitions": len(result.transitions),
+        "unexpected": result.n_unexpected,
+        "demo": result.finisher is not None and result.finisher_steps > 0,
+        "status": "complete",
+    }
+    if result.no_plan is not None:
+        summary["no_plan"] = result.no_plan["reason"]
+        summary["no_plan_message"] = result.no_plan["message"]
+    return summary
 
 
 class EpisodeRunner:
-    """Runs and logs episodes of one task with one planner and detector.
+    """Runs and logs episodes of one task with one detector and executor.
 
     With a ``viewer`` (:class:`patchdata.viewer.live.LiveViewer`) every episode is also
     streamed live to a Rerun viewer: the MCAP writer is wrapped so each write goes to both.
@@ -116,91 +116,22 @@ class EpisodeRunner:
         self.viewer = viewer
         self.config = config
         self.detector = detector or AnomalyDetector()
-        self.executor = executor or ExecutorConfig(stop_on_unexpected=config.mode == "patch")
-        self.task_name = task.task_id.rsplit("-v", 1)[0]
+        self.executor = executor or ExecutorConfig()
 
     def run(self, episode: int, path: Path, attachments: dict[str, bytes]) -> dict:
         """Record one episode into ``path``; returns its summary."""
-        cfg = self.config
-        task = self.task
+        cfg, task = self.config, self.task
         trial = episode_trial(episode, task.n_trials)
         seed = episode_seed(cfg, episode)
-        task.reset(trial=trial, seed=seed)
-        planner = make_planner(self.task_name, seed)
         metadata = {"episode": episode, "trial": trial, "seed": seed, "task": task.task_id, "description": task.describe_trial(trial), "mode": cfg.mode}
         with EpisodeWriter(path, fps=task.config.control_freq, metadata=metadata, attachments=attachments) as writer:
-            if self.viewer is not None:
-                writer = self.viewer.tee(writer, metadata)
-            log = StepLog(task, writer)
-            writer.write_phase(0, "plan")
-            transitions = []
-            summary_extra: dict = {}
-            try:
-                plan = planner.plan(task.observe())
-            except NoPlanError as exc:
-                plan = None
-                summary_extra = {"no_plan": exc.reason, "no_plan_message": str(exc)}
-            if plan is not None:
-                if cfg.mode == "full-demo":
-                    plan = dataclasses.replace(plan, waypoints=tuple(wp for wp in plan.waypoints if wp.phase in FULL_DEMO_PLAN_PHASES))
-                writer.write_plan(0, plan.to_dict())
-                transitions = self._execute(plan, log, writer)
-            unexpected = [t for t in transitions if t.unexpected]
-            demo = bool(unexpected) if cfg.mode == "patch" else plan is not None
-            if demo:
-                self._demonstrate(log, writer, np.random.default_rng([seed, 7]))
-            outcome = task.outcome()
-            writer.write_phase(log.index, "done", outcome.outcome)
-            summary = {
-                "episode": episode,
-                "trial": trial,
-                "seed": seed,
-                "frames": log.index,
-                "outcome": outcome.outcome,
-                "reason": outcome.reason,
-                "details": outcome.details,
-                "transitions": len(transitions),
-                "unexpected": len(unexpected),
-                "demo": demo,
-                "status": "complete",
-                **summary_extra,
-            }
-            writer.write_summary(log.index, summary)
+            sink = self.viewer.tee(writer, metadata) if self.viewer is not None else writer
+            rollout = Rollout(task, self.detector, writer=sink, noise=cfg.noise)
+            result = record_episode(rollout, trial, seed, cfg, self.executor)
+            summary = episode_summary(episode, result)
+            sink.write_phase(result.frames, "done", result.outcome.outcome)
+            sink.write_summary(result.frames, summary)
         return summary
-
-    def _execute(self, plan: Plan, log: StepLog, writer: EpisodeWriter) -> list:
-        done: list = []
-        waypoints = plan.waypoints
-        log.waypoint = waypoints[0].index if waypoints else -1
-
-        def on_step(action, obs):
-            log.record(action, action)
-
-        def on_transition(wp, transition, obs):
-            done.append(transition)
-            if transition.unexpected:
-                log.mark_anomaly()
-            writer.write_transition(log.index, wp.index, wp.phase, transition.to_dict())
-            if len(done) < len(waypoints):
-                log.waypoint = waypoints[len(done)].index
-
-        execute_plan(self.task, plan, self.detector, self.executor, on_step=on_step, on_transition=on_transition)
-        return done
-
-    def _demonstrate(self, log: StepLog, writer: EpisodeWriter, rng: np.random.Generator) -> None:
-        expert = make_expert(self.task, self.config)
-        noise = DartNoise(self.config.noise, rng)
-        log.waypoint = -1
-        current = None
-        for intended, segment in expert.actions():
-            phase = f"expert_{segment}"
-            if phase != current:
-                writer.write_phase(log.index, phase)
-                log.phase = current = phase
-            executed = noise.apply(intended)
-            self.task.step(executed)
-            log.record(intended, executed)
-
 
     def config_attachment(self) -> dict[str, bytes]:
         """Everything that configures an episode, as the MCAP attachment ``config.json``."""

@@ -1,6 +1,7 @@
 """Run a plan on the true simulation, waypoint by waypoint, labelling every transition.
 
-Each waypoint is reached through robosuite's operational-space controller with ordinary task
+The plan is a controller (:class:`PlanExecutor`) on the one rollout loop
+(:mod:`patchdata.rollout`). Each waypoint is reached through robosuite's operational-space controller with ordinary task
 actions (translation towards the waypoint's target, clipped to the waypoint's ``step_m``, the
 target orientation and the gripper command), until the grip site is within tolerance, the
 motion stalls (something blocks it) or a step budget runs out. A waypoint that changes the
@@ -18,19 +19,16 @@ Usage::
 
 from __future__ import annotations
 
-from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
-from patchdata.anomaly import AnomalyDetector, RobotState, Transition
-from patchdata.geometry import Pose, quat_angle
+from patchdata.anomaly import AnomalyDetector, Transition
+from patchdata.control import Checkpoint, Command, Controller
+from patchdata.geometry import quat_angle
 from patchdata.planning.plan import Plan, Waypoint
 from patchdata.tasks.base import Observation, Task
 from patchdata.tasks.outcome import Outcome
-
-StepHook = Callable[[np.ndarray, Observation], None]
-TransitionHook = Callable[[Waypoint, Transition, Observation], None]
 
 
 @dataclass(frozen=True)
@@ -59,7 +57,6 @@ class ExecutionResult:
     steps: int
     completed: bool
     stopped_at: int | None = None
-    waypoint_steps: tuple[int, ...] = field(default_factory=tuple)
 
     @property
     def n_unexpected(self) -> int:
@@ -72,44 +69,68 @@ class ExecutionResult:
         return next((t for t in self.transitions if t.unexpected), None)
 
 
-def drive_to(
-    task: Task,
-    target: Pose,
-    gripper: float,
-    step_m: float,
-    config: ExecutorConfig,
-    on_step: StepHook | None = None,
-    hold_steps: int = 0,
-) -> int:
-    """Walk the task's commanded pose to ``target`` in steps of at most ``step_m``.
+class PlanExecutor(Controller):
+    """The plan as a controller: drives to each waypoint, then reports a checkpoint.
 
-    Stops once the measured grip site is within tolerance, or the motion stalls (the grip
-    site stopped moving: something blocks it), or after ``config.max_steps``; with
-    ``hold_steps`` it keeps commanding the target at least that long (while the gripper
-    moves). Returns the number of control steps.
+    For each waypoint it walks the task's commanded pose towards the waypoint's target in
+    steps of at most ``waypoint.step_m``, until the measured grip site is within tolerance,
+    the motion stalls (the grip site stopped moving: something blocks it) or the step budget
+    runs out; a waypoint that changes the gripper command first holds the pose for
+    ``gripper_steps`` while the gripper moves. Then it returns a
+    :class:`~patchdata.control.Checkpoint` so the rollout loop labels the transition.
     """
-    quat = np.array(target.quat)
-    goal = target.position
-    history: list[np.ndarray] = []
-    steps = 0
-    budget = max(config.max_steps, hold_steps)
-    while steps < budget:
-        current = task.eef_pose()
-        history.append(current.position)
-        if steps >= hold_steps:
-            if np.linalg.norm(goal - current.position) <= config.tol_m and quat_angle(np.array(current.quat), quat) <= config.tol_rad:
-                break
-            if len(history) > config.stall_steps and np.linalg.norm(history[-1] - history[-1 - config.stall_steps]) < config.stall_m:
-                break
-        remaining = goal - task.commanded_position()
+
+    def __init__(self, plan: Plan, config: ExecutorConfig | None = None, phase: str = "plan") -> None:
+        self.plan = plan
+        self.config = config or ExecutorConfig()
+        self.phase = phase
+        self._index = 0
+        self._gripper = -1.0
+        self._history: list[np.ndarray] = []
+        self._steps = 0
+        self._hold = 0
+        self._task: Task | None = None
+
+    def start(self, task: Task, obs: Observation) -> None:
+        """Begin at the plan's first waypoint."""
+        self._task = task
+        self._begin(0)
+
+    def _begin(self, index: int) -> None:
+        self._index = index
+        self._history = []
+        self._steps = 0
+        if index < len(self.plan.waypoints):
+            wp = self.plan.waypoints[index]
+            self._hold = self.config.gripper_steps if wp.gripper != self._gripper else 0
+
+    def _arrived(self, wp: Waypoint, obs: Observation) -> bool:
+        cfg = self.config
+        pos = np.asarray(obs.eef_pos, dtype=float)
+        self._history.append(pos)
+        if self._steps >= max(cfg.max_steps, self._hold):
+            return True
+        if self._steps < self._hold:
+            return False
+        if np.linalg.norm(wp.target.position - pos) <= cfg.tol_m and quat_angle(np.asarray(obs.eef_quat), np.array(wp.target.quat)) <= cfg.tol_rad:
+            return True
+        h = self._history
+        return len(h) > cfg.stall_steps and np.linalg.norm(h[-1] - h[-1 - cfg.stall_steps]) < cfg.stall_m
+
+    def act(self, obs: Observation, images: dict[str, np.ndarray]) -> Command | Checkpoint | None:
+        """The next step towards the current waypoint, its checkpoint, or None at the end."""
+        if self._index >= len(self.plan.waypoints):
+            return None
+        wp = self.plan.waypoints[self._index]
+        if self._arrived(wp, obs):
+            self._gripper = wp.gripper
+            self._begin(self._index + 1)
+            return Checkpoint(wp)
+        remaining = wp.target.position - self._task.commanded_position()
         norm = float(np.linalg.norm(remaining))
-        delta = remaining if norm <= step_m else remaining * (step_m / norm)
-        action = np.concatenate([delta, quat, [gripper]])
-        obs = task.step(action)
-        steps += 1
-        if on_step is not None:
-            on_step(action, obs)
-    return steps
+        delta = remaining if norm <= wp.step_m else remaining * (wp.step_m / norm)
+        self._steps += 1
+        return Command(np.concatenate([delta, np.array(wp.target.quat), [wp.gripper]]), self.phase, wp.index)
 
 
 def execute_plan(
@@ -117,34 +138,17 @@ def execute_plan(
     plan: Plan,
     detector: AnomalyDetector | None = None,
     config: ExecutorConfig | None = None,
-    on_step: StepHook | None = None,
-    on_transition: TransitionHook | None = None,
 ) -> ExecutionResult:
-    """Execute ``plan`` on ``task`` from its current state and label every transition."""
+    """Execute ``plan`` on ``task`` from its current state and label every transition.
+
+    The plan runs on the rollout loop (:class:`patchdata.rollout.Rollout`) without logging;
+    with ``config.stop_on_unexpected`` it stops at the first unexpected transition.
+    """
+    from patchdata.rollout import Rollout
+
     cfg = config or ExecutorConfig()
-    detector = detector or AnomalyDetector()
-    obs = task.observe()
-    state = RobotState.of(obs)
-    gripper = -1.0
-    transitions: list[Transition] = []
-    per_wp: list[int] = []
-    total = 0
-    stopped = None
-    for wp in plan.waypoints:
-        hold = cfg.gripper_steps if wp.gripper != gripper else 0
-        steps = drive_to(task, wp.target, wp.gripper, wp.step_m, cfg, on_step, hold_steps=hold)
-        gripper = wp.gripper
-        total += steps
-        per_wp.append(steps)
-        obs = task.observe()
-        observed = RobotState.of(obs)
-        expected = RobotState(wp.expected.position, np.array(wp.expected.quat), wp.contact)
-        t = detector.label(state, expected, observed, action=wp.action, index=wp.index, phase=wp.phase)
-        transitions.append(t)
-        if on_transition is not None:
-            on_transition(wp, t, obs)
-        state = observed
-        if t.unexpected and cfg.stop_on_unexpected:
-            stopped = wp.index
-            break
-    return ExecutionResult(tuple(transitions), task.outcome(), total, stopped is None, stopped, tuple(per_wp))
+    rollout = Rollout(task, detector)
+    rollout.resume()
+    segment = rollout.run(PlanExecutor(plan, cfg), handover=(lambda t: t.unexpected) if cfg.stop_on_unexpected else None)
+    stopped = segment.handover.index if segment.handover is not None else None
+    return ExecutionResult(tuple(segment.transitions), task.outcome(), segment.steps, stopped is None, stopped)

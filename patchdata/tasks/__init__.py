@@ -6,7 +6,7 @@ Usage::
     task = make("shape-insertion")
 """
 
-from patchdata.tasks.registry import TaskSpec, UnknownTaskError, make, register, registered, spec
+from patchdata.tasks.registry import TaskSpec, UnknownTaskError, load_entry_point, make, register, registered, spec, unregister
 
 register(
     id="shape-insertion-v0",
@@ -14,12 +14,22 @@ register(
     description="Knob-puzzle insertion: 3 shapes x 7 start cells into a 4x2 board (2 mm clearance), optional obstacle",
     n_trials=21,
     supports_obstacle=True,
+    planner="patchdata.planning.shape_insertion_planner:InsertionPlanner",
+    expert="patchdata.experts.scripted:ScriptedInsertionExpert",
+    outcome="patchdata.tasks.shape_insertion:judge",
+    pick_phases=("approach", "descend", "grasp", "lift"),
+    probe="patchdata.probes:open_loop_insertion",
+    viewer_scene="patchdata.viewer.scene:log_board",
 )
 register(
     id="door-opening-v0",
     entry_point="patchdata.tasks.door_opening:DoorOpeningTask",
     description="Open a hinged door by its curved, decorative handle (the planner's model has a plain bar)",
     n_trials=10,
+    planner="patchdata.planning.door_planner:DoorPlanner",
+    expert="patchdata.experts.door_scripted:ScriptedDoorExpert",
+    outcome="patchdata.tasks.door_opening:judge",
+    pick_phases=("approach", "reach", "grasp"),
 )
 
-__all__ = ["TaskSpec", "UnknownTaskError", "make", "register", "registered", "spec"]
+__all__ = ["TaskSpec", "UnknownTaskError", "load_entry_point", "make", "register", "registered", "spec", "unregister"]

@@ -108,18 +108,26 @@ class Observation:
 
 
 class Task(abc.ABC):
-    """Base class: a robosuite environment plus perception, cameras and outcome."""
+    """Base class: a robosuite environment plus perception, cameras and outcome.
 
-    task_id: str = ""
-    n_trials: int = 0
+    Its id, trial count, planner, expert and outcome classifier live in its registry entry
+    (:class:`patchdata.tasks.registry.TaskSpec`), stamped on it as :attr:`spec` by ``make()``.
+    """
 
-    def __init__(self, config: TaskConfig | None = None) -> None:
+    def __init__(self, config: TaskConfig | None = None, spec=None) -> None:
+        from patchdata.tasks.registry import spec_of_class
+
+        self.spec = spec or spec_of_class(type(self))
+        if self.spec is None:
+            raise ValueError(f"{type(self).__name__} is not a registered task; register it (patchdata.tasks.register) and build it with make()")
         self.config = config or TaskConfig()
         self.env = self._make_env()
         self.sim = self.env.sim
         self.robot = self.env.robots[0]
         self.rng = np.random.default_rng(0)
-        self.estimator = TagPoseEstimator(self.config.perception, self.rng)
+        self.estimator = TagPoseEstimator(self.config.perception, (0, 0))
+        self.steps = 0
+        """Control steps since the last reset (the index of the next perception reading)."""
         self.contact_sensor = ContactSensor(self.config.perception.contact_threshold_n)
         self.cameras = CameraRig(
             self.sim.model._model,
@@ -163,15 +171,25 @@ class Task(abc.ABC):
         """True poses of every object perception can see, keyed like ``"slot/circle"``."""
 
     @abc.abstractmethod
-    def outcome(self) -> Outcome:
-        """Judge the current true state."""
-
-    @abc.abstractmethod
     def describe_trial(self, trial: int) -> str:
         """One line naming what ``trial`` is."""
 
     def _after_step(self) -> None:
         """Hook for per-step bookkeeping (contact with an obstacle, for instance)."""
+
+    @property
+    def task_id(self) -> str:
+        """The registered, versioned id."""
+        return self.spec.id
+
+    @property
+    def n_trials(self) -> int:
+        """Number of trials (from the registry)."""
+        return self.spec.n_trials
+
+    def outcome(self) -> Outcome:
+        """Judge the current true state with the spec's outcome classifier."""
+        return self.spec.judge(self)
 
     # -- episode ------------------------------------------------------------------------
     def reset(self, trial: int = 0, seed: int = 0) -> Observation:
@@ -181,7 +199,7 @@ class Task(abc.ABC):
         self.trial_index = trial
         self.seed = seed
         self.rng = np.random.default_rng([seed, trial])
-        self.estimator = TagPoseEstimator(self.config.perception, self.rng)
+        self.estimator = TagPoseEstimator(self.config.perception, (seed, trial))
         self.env.reset()
         self._configure_trial(trial, self.rng)
         self.sim.forward()
@@ -189,6 +207,7 @@ class Task(abc.ABC):
             self._raw_step(self._hold_raw())
         self.contact_sensor.calibrate(self.wrist_force_world())
         self._setpoint = self.eef_pose().position
+        self.steps = 0
         self.estimator.new_episode(sorted(self.true_objects()))
         self._on_episode_start()
         return self.observe()
@@ -213,6 +232,7 @@ class Task(abc.ABC):
         self._setpoint = target
         rotvec = Rotation.from_quat(action[3:7]).as_rotvec()
         self._raw_step(np.concatenate([target, rotvec, [np.clip(action[7], -1.0, 1.0)]]))
+        self.steps += 1
         return self.observe()
 
     def _raw_step(self, raw: np.ndarray) -> None:
@@ -257,8 +277,8 @@ class Task(abc.ABC):
         return rot @ local
 
     def perceived_objects(self) -> dict[str, Pose]:
-        """Perceived pose of every object (systematic episode error plus jitter)."""
-        return {key: self.estimator.estimate(key, pose) for key, pose in self.true_objects().items()}
+        """Perceived pose of every object (systematic episode error plus the jitter of this step)."""
+        return {key: self.estimator.estimate(key, pose, self.steps) for key, pose in self.true_objects().items()}
 
     def observe(self) -> Observation:
         """The current observation."""

@@ -456,14 +456,11 @@ def env_class() -> type:
 class DoorOpeningTask(Task):
     """Open the hinged door by its curved handle; 10 trials of door placement."""
 
-    task_id = "door-opening-v0"
-    n_trials = len(TRIAL_PLACEMENTS)
-
-    def __init__(self, config: TaskConfig | None = None) -> None:
+    def __init__(self, config: TaskConfig | None = None, spec=None) -> None:
         self.placement: DoorPlacement | None = None
         self.hinge_xy = np.array(NOMINAL_HINGE_XY)
         self.door_yaw = NOMINAL_YAW
-        super().__init__(config)
+        super().__init__(config, spec)
 
     def _make_env(self):
         return env_class()(**self._env_kwargs())
@@ -516,5 +513,8 @@ class DoorOpeningTask(Task):
     def true_objects(self) -> dict[str, Pose]:
         return {"handle/door": self.handle_pose()}
 
-    def outcome(self) -> Outcome:
-        return classify_door(self.hinge_angle(), SUCCESS_ANGLE)
+
+
+def judge(task: DoorOpeningTask) -> Outcome:
+    """The outcome classifier of door opening (registered as the spec's ``outcome``)."""
+    return classify_door(task.hinge_angle(), SUCCESS_ANGLE)

@@ -1,15 +1,22 @@
 """An explicit, versioned registry of tasks, after Gymnasium's.
 
 Ids carry a version (``shape-insertion-v0``); an id without one resolves to the newest
-registered version. Entry points are strings, imported only when a task is made, so
-listing tasks never loads the simulator.
+registered version. A spec names every part that goes with its task as an entry point
+string (``"module:attribute"``), imported only when used, so listing tasks never loads the
+simulator: the task class, its planner, its default (scripted) expert, its outcome
+classifier, and optionally its open-loop probe and its viewer scene. Adding a task is one
+module and one :func:`register` call; nothing outside the registry asks a task's name.
 
 Usage::
 
-    from patchdata.tasks import make, registered
-    for spec in registered():
-        print(spec.id, spec.n_trials, spec.description)
+    from patchdata.tasks import make, registered, spec
+    for s in registered():
+        print(s.id, s.n_trials, s.description)
     task = make("shape-insertion", obstacle=True)
+    task.spec.id                                 # 'shape-insertion-v0'
+    planner = task.spec.make_planner(seed=(0, 3))
+    expert = task.spec.make_expert(task)
+    task.outcome()                               # task.spec's outcome classifier
 """
 
 from __future__ import annotations
@@ -17,6 +24,7 @@ from __future__ import annotations
 import importlib
 import re
 from dataclasses import dataclass, field, replace
+from typing import Any
 
 _ID = re.compile(r"^(?P<name>[a-z][a-z0-9-]*?)(?:-v(?P<version>\d+))?$")
 
@@ -28,15 +36,37 @@ class UnknownTaskError(KeyError):
         return str(self.args[0])
 
 
+def load_entry_point(entry_point: str) -> Any:
+    """The object an entry point string ``"package.module:attribute"`` names."""
+    module_name, _, attribute = entry_point.partition(":")
+    if not attribute:
+        raise ValueError(f"entry point {entry_point!r} must look like 'package.module:attribute'")
+    return getattr(importlib.import_module(module_name), attribute)
+
+
 @dataclass(frozen=True)
 class TaskSpec:
-    """How to build one registered task."""
+    """How to build one registered task, and the parts that go with it."""
 
     id: str
     entry_point: str
+    """The task class (a :class:`~patchdata.tasks.base.Task` subclass)."""
     description: str
     n_trials: int
     supports_obstacle: bool = False
+    planner: str | None = None
+    """Planner class, constructed as ``Planner(seed=...)``; it has ``plan(obs, goal=None)``."""
+    expert: str | None = None
+    """Default scripted expert class, constructed as ``Expert(task, config=None)``; its
+    ``actions()`` yields ``(intended action, segment)`` (see :mod:`patchdata.control`)."""
+    outcome: str | None = None
+    """Outcome classifier: a function ``judge(task) -> Outcome`` on the true state."""
+    pick_phases: tuple[str, ...] = ()
+    """Plan phases a full-demo episode keeps before the expert takes over (the grasp)."""
+    probe: str | None = None
+    """Optional open-loop probe ``probe(task, poses=...)`` (``patchdata trial``)."""
+    viewer_scene: str | None = None
+    """Optional ``log_scene(rec, ...)`` drawing the task's static scene in Rerun."""
     kwargs: dict = field(default_factory=dict)
 
     @property
@@ -49,20 +79,58 @@ class TaskSpec:
         """The version number."""
         return int(_ID.match(self.id).group("version"))
 
+    def task_class(self) -> type:
+        """The task class."""
+        return load_entry_point(self.entry_point)
+
+    def make_planner(self, seed: Any = 0):
+        """A new planner for this task, or ValueError if the task has none."""
+        if self.planner is None:
+            raise ValueError(f"task {self.id} has no planner")
+        return load_entry_point(self.planner)(seed=seed)
+
+    def make_expert(self, task, config=None):
+        """The task's scripted expert on ``task``, or ValueError if it has none."""
+        if self.expert is None:
+            raise ValueError(f"task {self.id} has no scripted expert")
+        return load_entry_point(self.expert)(task, config)
+
+    def judge(self, task):
+        """The outcome of ``task``'s current true state."""
+        if self.outcome is None:
+            raise ValueError(f"task {self.id} has no outcome classifier")
+        return load_entry_point(self.outcome)(task)
+
 
 _REGISTRY: dict[str, TaskSpec] = {}
 
 
-def register(id: str, entry_point: str, description: str, n_trials: int, supports_obstacle: bool = False, **kwargs) -> TaskSpec:
-    """Register a task under a versioned id such as ``"door-opening-v0"``."""
+def register(id: str, entry_point: str, description: str, n_trials: int, supports_obstacle: bool = False, **parts) -> TaskSpec:
+    """Register a task under a versioned id such as ``"door-opening-v0"``.
+
+    ``parts`` are the other :class:`TaskSpec` fields (``planner``, ``expert``, ``outcome``,
+    ``pick_phases``, ``probe``, ``viewer_scene``) and ``kwargs`` for the task's config.
+    """
     match = _ID.match(id)
     if match is None or match.group("version") is None:
         raise ValueError(f"task id {id!r} must look like 'name-v0'")
     if id in _REGISTRY:
         raise ValueError(f"task {id!r} is already registered")
-    spec = TaskSpec(id, entry_point, description, n_trials, supports_obstacle, kwargs)
+    spec = TaskSpec(id, entry_point, description, n_trials, supports_obstacle, **parts)
     _REGISTRY[id] = spec
     return spec
+
+
+def unregister(id: str) -> None:
+    """Remove a registered task (for throwaway tasks in tests)."""
+    _REGISTRY.pop(id, None)
+
+
+def spec_of_class(cls: type) -> TaskSpec | None:
+    """The registered spec whose entry point is ``cls`` (None if there is none)."""
+    name = f"{cls.__module__}:{cls.__qualname__}"
+    matches = [s for s in _REGISTRY.values() if s.entry_point == name]
+    return max(matches, key=lambda s: s.version) if matches else None
 
 
 def registered() -> list[TaskSpec]:
@@ -84,14 +152,16 @@ def spec(task_id: str) -> TaskSpec:
 
 
 def make(task_id: str, **overrides):
-    """Build a task. Keyword arguments override fields of its :class:`TaskConfig`."""
+    """Build a task, with its spec stamped on it as ``task.spec`` (Gymnasium's ``env.spec``).
+
+    Keyword arguments override fields of its :class:`TaskConfig`.
+    """
     from patchdata.tasks.base import TaskConfig
 
     s = spec(task_id)
     if overrides.get("obstacle") and not s.supports_obstacle:
         raise ValueError(f"task {s.id} has no obstacle option")
-    module_name, class_name = s.entry_point.split(":")
-    cls = getattr(importlib.import_module(module_name), class_name)
+    cls = s.task_class()
     config = overrides.pop("config", None) or TaskConfig()
     config = replace(config, **{**s.kwargs, **overrides})
-    return cls(config)
+    return cls(config, spec=s)

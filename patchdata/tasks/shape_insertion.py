@@ -260,15 +260,12 @@ def env_class() -> type:
 class ShapeInsertionTask(Task):
     """Knob-puzzle shape insertion, 21 trials, optionally with the obstacle."""
 
-    task_id = "shape-insertion-v0"
-    n_trials = len(board.trials())
-
-    def __init__(self, config: TaskConfig | None = None) -> None:
+    def __init__(self, config: TaskConfig | None = None, spec=None) -> None:
         self.trials = board.trials()
         self.trial: board.Trial | None = None
         self.placement: board.ObstaclePlacement | None = None
         self.hit_obstacle = False
-        super().__init__(config)
+        super().__init__(config, spec)
 
     def _make_env(self):
         return env_class()(obstacle=self.config.obstacle, **self._env_kwargs())
@@ -358,6 +355,9 @@ class ShapeInsertionTask(Task):
             objects["obstacle/box"] = obstacle
         return objects
 
-    def outcome(self) -> Outcome:
-        shape = self.trial.shape
-        return classify_insertion(shape, self.piece_pose(shape), self.slot_pose(shape), self.board_pose(), self.hit_obstacle)
+
+
+def judge(task: ShapeInsertionTask) -> Outcome:
+    """The outcome classifier of shape insertion (registered as the spec's ``outcome``)."""
+    shape = task.trial.shape
+    return classify_insertion(shape, task.piece_pose(shape), task.slot_pose(shape), task.board_pose(), task.hit_obstacle)

@@ -247,6 +247,10 @@ class TeeWriter:
         self.writer.write_transition(frame_index, waypoint_index, phase, transition)
         self.live.log_transition(frame_index, waypoint_index, phase, transition)
 
+    def write_decision(self, frame_index: int, kind: str, details: dict) -> None:
+        """Write a controller's decision (to the file)."""
+        self.writer.write_decision(frame_index, kind, details)
+
     def write_summary(self, frame_index: int, summary: dict) -> None:
         """Write the summary and end the live recording."""
         self.writer.write_summary(frame_index, summary)

@@ -14,12 +14,12 @@ from patchdata.tasks.base import down_quat
 
 
 def _errors(config: PerceptionConfig, key: str, n: int = 4000) -> tuple[np.ndarray, np.ndarray]:
-    est = TagPoseEstimator(config, np.random.default_rng(42))
     truth = Pose.of([0.1, -0.2, 0.82], [0, 0, 0, 1])
     offsets, yaws = [], []
-    for _ in range(n):
+    for episode in range(n):
+        est = TagPoseEstimator(config, (42, episode))
         est.new_episode([key])
-        p = est.estimate(key, truth)
+        p = est.estimate(key, truth, reading=episode % 7)
         offsets.append(p.position - truth.position)
         yaws.append(p.yaw - truth.yaw)
     return np.array(offsets), np.array(yaws)
@@ -49,18 +49,34 @@ def test_default_slot_error_is_about_one_centimetre():
 
 def test_error_is_systematic_within_an_episode():
     config = PerceptionConfig(slot=ErrorModel(0.01, 0.0, 0.0), jitter_std_m=0.0)
-    est = TagPoseEstimator(config, np.random.default_rng(0))
+    est = TagPoseEstimator(config, (0, 0))
     est.new_episode(["slot/circle"])
     truth = Pose.of([0.0, 0.0, 0.8])
-    a = est.estimate("slot/circle", truth)
-    b = est.estimate("slot/circle", truth)
+    a = est.estimate("slot/circle", truth, reading=0)
+    b = est.estimate("slot/circle", truth, reading=40)
     assert a.pos == b.pos
-    est.new_episode(["slot/circle"])
-    assert est.estimate("slot/circle", truth).pos != a.pos
+    other = TagPoseEstimator(config, (0, 1))
+    other.new_episode(["slot/circle"])
+    assert other.estimate("slot/circle", truth).pos != a.pos
+
+
+def test_readings_do_not_depend_on_how_often_one_observes():
+    config = PerceptionConfig()
+    truth = Pose.of([0.1, 0.0, 0.8])
+    keys = ["piece/circle", "slot/circle"]
+    often, rarely = TagPoseEstimator(config, (5, 3)), TagPoseEstimator(config, (5, 3))
+    often.new_episode(keys)
+    rarely.new_episode(keys)
+    for step in range(1200):  # crosses jitter blocks
+        for key in keys:
+            often.estimate(key, truth, reading=step)
+    for step in (0, 511, 512, 1199):
+        assert often.estimate("slot/circle", truth, step).pos == rarely.estimate("slot/circle", truth, step).pos
+    assert often.estimate("slot/circle", truth, 1).pos != often.estimate("slot/circle", truth, 2).pos
 
 
 def test_exact_perception_has_no_error():
-    est = TagPoseEstimator(PerceptionConfig.exact(), np.random.default_rng(0))
+    est = TagPoseEstimator(PerceptionConfig.exact(), (0, 0))
     truth = Pose.of([0.3, 0.1, 0.9], [0, 0, 0.3826834, 0.9238795])
     est.new_episode(["piece/circle"])
     p = est.estimate("piece/circle", truth)

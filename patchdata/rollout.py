@@ -1,0 +1,401 @@
+"""The one rollout loop every controller runs on, and the episode skeleton built on it.
+
+:class:`Rollout` holds a task, the anomaly detector and (optionally) an episode writer. Its
+:meth:`Rollout.run` asks a :class:`~patchdata.control.Controller` for actions, steps the task
+with them (DART noise on the executed action for demonstrating controllers), observes, logs
+each frame (the observation *before* the action, the intended and the executed action),
+labels each plan transition at the controller's :class:`~patchdata.control.Checkpoint`, logs
+decisions and phase changes, and stops when the controller is done, a step budget runs out,
+or the ``handover`` hook says so after a labelled transition.
+
+:func:`run_episode` is the episode skeleton of every caller -- the recorder's Algorithm 1,
+the pure-planner baseline, the DMP baseline and the hybrid controller of Algorithm 2 are
+this one function with different hooks:
+
+1. reset the task to ``(trial, seed)`` and plan on the approximate model (``planner``; a
+   planner that raises :class:`~patchdata.planning.plan.NoPlanError` leaves no plan);
+2. ``guard(plan, obs, rollout)`` sees the plan (its expected states) before execution and
+   returns the plan to execute -- the same one, a truncated one, or a new plan to another
+   goal (Algorithm 2's replan to the skill's initiation set) -- or None to execute nothing;
+3. the plan executes; after every labelled transition ``handover(transition)`` may stop it
+   (Algorithm 1 at the first unexpected transition, Algorithm 2's recovery);
+4. ``finisher(reason)`` may return a controller to finish the task: reason ``"handover"``
+   (the plan was stopped), ``"no_plan"``, ``"plan_done"`` (the executed plan ran to its end)
+   or ``"no_planner"``;
+5. the outcome is judged on the true state.
+
+Usage::
+
+    rollout = Rollout(task, AnomalyDetector(), writer=None)
+    result = run_episode(rollout, trial=3, seed=5, make_planner=task.spec.make_planner,
+                         handover=lambda t: t.unexpected,
+                         finisher=lambda reason: expert if reason == "handover" else None)
+    result.outcome.outcome, result.n_unexpected, result.frames
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any, Protocol
+
+import numpy as np
+
+from patchdata.anomaly import AnomalyDetector, RobotState, Transition
+from patchdata.control import Checkpoint, Command, Controller, Decision
+from patchdata.experts.dart import DartNoise
+
+if TYPE_CHECKING:
+    from patchdata.planning.plan import Plan
+    from patchdata.tasks.base import Observation, Task
+    from patchdata.tasks.outcome import Outcome
+
+HandoverHook = Callable[[Transition], bool]
+GuardHook = Callable[["Plan | None", "Observation", "Rollout"], "Plan | None"]
+FinisherHook = Callable[[str], "Controller | None"]
+DART_STREAM = 7
+"""Random stream of an episode's DART noise: ``default_rng([seed, DART_STREAM])``."""
+
+
+class Planner(Protocol):
+    """What :func:`run_episode` needs of a planner."""
+
+    def plan(self, obs: "Observation") -> "Plan":
+        """A plan from the observed state, or raise NoPlanError."""
+
+
+class EpisodeSink(Protocol):
+    """Where an episode is logged (:class:`patchdata.dataset.mcap_episode.EpisodeWriter`)."""
+
+    def write_frame(self, frame) -> None: ...
+    def write_phase(self, frame_index: int, phase: str, note: str = "") -> None: ...
+    def write_plan(self, frame_index: int, plan: dict) -> None: ...
+    def write_transition(self, frame_index: int, waypoint_index: int, phase: str, transition: dict) -> None: ...
+    def write_decision(self, frame_index: int, kind: str, details: dict) -> None: ...
+    def write_summary(self, frame_index: int, summary: dict) -> None: ...
+
+
+@dataclass
+class SegmentResult:
+    """What one :meth:`Rollout.run` did."""
+
+    steps: int = 0
+    transitions: list[Transition] = field(default_factory=list)
+    handover: Transition | None = None
+    """The labelled transition after which the ``handover`` hook stopped the controller."""
+    finished: bool = False
+    """The controller said it was done (rather than being stopped or running out of steps)."""
+
+
+class _Snapshot:
+    """The observation before a step, with lazily rendered images and logged poses."""
+
+    def __init__(self, task: "Task", obs: "Observation") -> None:
+        self.task = task
+        self.obs = obs
+        self.anomaly = False
+        self._images: dict[str, np.ndarray] = {}
+        self.sim: np.ndarray | None = None
+        self.poses: dict | None = None
+
+    def images(self, cameras) -> dict[str, np.ndarray]:
+        for camera in cameras:
+            if camera not in self._images:
+                self._images[camera] = self.task.render(camera)
+        return {camera: self._images[camera] for camera in cameras}
+
+    def capture(self) -> None:
+        """Record the simulator state and the poses (for logging)."""
+        task, obs = self.task, self.obs
+        poses = {"eef": (obs.eef_pos, obs.eef_quat)}
+        for key, pose in task.true_objects().items():
+            poses[f"true/{key}"] = (pose.position, np.array(pose.quat))
+        for key, pose in obs.objects.items():
+            poses[f"perceived/{key}"] = (pose.position, np.array(pose.quat))
+        self.poses = poses
+        self.sim = task.simulator_state()
+
+
+class Rollout:
+    """Runs controllers on one task and logs what happens (see the module docstring).
+
+    ``cameras`` are the cameras logged with every frame (all of the task's by default when
+    there is a writer); a controller's own :attr:`~patchdata.control.Controller.cameras` are
+    rendered for it in any case. ``noise`` is the DART beta applied to the executed actions
+    of controllers marked ``noisy``.
+    """
+
+    def __init__(self, task: "Task", detector: AnomalyDetector | None = None, writer: EpisodeSink | None = None, cameras: tuple[str, ...] | None = None, noise: float = 0.0) -> None:
+        self.task = task
+        self.detector = detector or AnomalyDetector()
+        self.writer = writer
+        self.cameras = tuple(task.cameras.cameras) if cameras is None and writer is not None else tuple(cameras or ())
+        self.noise_beta = float(noise)
+        self.frames = 0
+        self.phase: str | None = None
+        self.transitions: list[Transition] = []
+        self.forces: list[float] = []
+        """Norm of the external wrist force at every logged step (newtons)."""
+        self.planner: Planner | None = None
+        """The episode's planner (set by :func:`run_episode`; guards and finishers may replan)."""
+        self._snapshot: _Snapshot | None = None
+        self._noise: DartNoise | None = None
+        self._state: RobotState | None = None
+
+    # -- episode --------------------------------------------------------------------------
+    def reset(self, trial: int, seed: int) -> "Observation":
+        """Reset the task to ``(trial, seed)``; the same pair gives the same episode."""
+        obs = self.task.reset(trial=trial, seed=seed)
+        self.frames = 0
+        self.phase = None
+        self.transitions = []
+        self.forces = []
+        self._noise = DartNoise(self.noise_beta, np.random.default_rng([seed, DART_STREAM]))
+        self._snapshot = _Snapshot(self.task, obs)
+        self._state = RobotState.of(obs)
+        return obs
+
+    def resume(self, seed: int = 0) -> "Observation":
+        """Start from the task's current state without a reset (the task was reset elsewhere)."""
+        obs = self.task.observe()
+        self._noise = DartNoise(self.noise_beta, np.random.default_rng([seed, DART_STREAM]))
+        self._snapshot = _Snapshot(self.task, obs)
+        self._state = RobotState.of(obs)
+        return obs
+
+    @property
+    def obs(self) -> "Observation":
+        """The current observation (the one the next action will be chosen from)."""
+        return self._require().obs
+
+    def _require(self) -> _Snapshot:
+        if self._snapshot is None:
+            raise RuntimeError("reset() must be called before running controllers")
+        return self._snapshot
+
+    def set_writer(self, writer: EpisodeSink | None, cameras: tuple[str, ...] | None = None) -> None:
+        """Attach (or detach) the episode writer; by default it logs every camera."""
+        self.writer = writer
+        self.cameras = tuple(self.task.cameras.cameras) if cameras is None and writer is not None else tuple(cameras or ())
+
+    # -- logging --------------------------------------------------------------------------
+    def log_plan(self, plan: "Plan") -> None:
+        """Log a plan about to be executed."""
+        if self.writer is not None:
+            self.writer.write_plan(self.frames, plan.to_dict())
+
+    def log_decision(self, decision: Decision) -> None:
+        """Log a decision at the current frame."""
+        if self.writer is not None:
+            self.writer.write_decision(self.frames, decision.kind, _jsonable(decision.details))
+
+    def _enter_phase(self, phase: str) -> None:
+        if phase != self.phase:
+            self.phase = phase
+            if self.writer is not None:
+                self.writer.write_phase(self.frames, phase)
+
+    def _write_frame(self, snap: _Snapshot, command: Command, executed: np.ndarray) -> None:
+        from patchdata.dataset.mcap_episode import Frame
+
+        snap.capture()
+        obs = snap.obs
+        self.writer.write_frame(Frame(
+            index=self.frames,
+            images=snap.images(self.cameras),
+            state=obs.state_vector(),
+            eef_pos=obs.eef_pos,
+            eef_quat=obs.eef_quat,
+            gripper_width=obs.gripper_width,
+            contact=obs.contact,
+            force=obs.force,
+            joint_pos=obs.joint_pos,
+            intended=np.asarray(command.action, dtype=np.float32),
+            executed=np.asarray(executed, dtype=np.float32),
+            phase=command.phase,
+            waypoint_index=command.waypoint,
+            anomaly=snap.anomaly,
+            sim_state=snap.sim,
+            poses=snap.poses,
+        ))
+
+    # -- the loop -------------------------------------------------------------------------
+    def run(self, controller: Controller, max_steps: int | None = None, handover: HandoverHook | None = None) -> SegmentResult:
+        """Run ``controller`` from the current state (see the module docstring)."""
+        snap = self._require()
+        task = self.task
+        result = SegmentResult()
+        controller.start(task, snap.obs)
+        self._state = RobotState.of(snap.obs)
+        while max_steps is None or result.steps < max_steps:
+            out = controller.act(snap.obs, snap.images(controller.cameras))
+            for decision in controller.decisions():
+                self.log_decision(decision)
+            if out is None:
+                result.finished = True
+                break
+            if isinstance(out, Checkpoint):
+                transition = self._label(out, snap)
+                result.transitions.append(transition)
+                if handover is not None and handover(transition):
+                    result.handover = transition
+                    break
+                continue
+            executed = self._noise.apply(out.action) if controller.noisy and self._noise is not None else np.asarray(out.action, dtype=float)
+            self._enter_phase(out.phase)
+            obs = task.step(executed)
+            self.forces.append(float(np.linalg.norm(snap.obs.force)))
+            if self.writer is not None:
+                self._write_frame(snap, out, executed)
+            self.frames += 1
+            result.steps += 1
+            snap = self._snapshot = _Snapshot(task, obs)
+        for decision in controller.decisions():
+            self.log_decision(decision)
+        return result
+
+    def _label(self, checkpoint: Checkpoint, snap: _Snapshot) -> Transition:
+        wp = checkpoint.waypoint
+        observed = RobotState.of(snap.obs)
+        expected = RobotState(wp.expected.position, np.array(wp.expected.quat), wp.contact)
+        transition = self.detector.label(self._state, expected, observed, action=wp.action, index=wp.index, phase=wp.phase)
+        self.transitions.append(transition)
+        if transition.unexpected:
+            snap.anomaly = True
+        if self.writer is not None:
+            self.writer.write_transition(self.frames, wp.index, wp.phase, transition.to_dict())
+        self._state = observed
+        return transition
+
+
+def _jsonable(value: Any) -> Any:
+    if isinstance(value, dict):
+        return {str(k): _jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_jsonable(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return [_jsonable(v) for v in value.tolist()]
+    if isinstance(value, (np.floating, float)):
+        return round(float(value), 6)
+    if isinstance(value, (np.integer,)):
+        return int(value)
+    if isinstance(value, (np.bool_,)):
+        return bool(value)
+    return value
+
+
+# -- the episode skeleton -------------------------------------------------------------------
+@dataclass
+class EpisodeResult:
+    """How one episode went (see :func:`run_episode`)."""
+
+    trial: int
+    seed: int
+    description: str
+    outcome: "Outcome"
+    plan: "Plan | None" = None
+    """The plan the planner made for the task's own goal (None without one)."""
+    executed_plan: "Plan | None" = None
+    """The plan that was executed (the guard may have changed it)."""
+    no_plan: dict | None = None
+    """``{"reason", "message"}`` when the planner found no plan."""
+    transitions: list[Transition] = field(default_factory=list)
+    handover: Transition | None = None
+    finisher: str | None = None
+    """Why a finishing controller ran (``handover``, ``no_plan``, ``plan_done``, ``no_planner``), or None."""
+    finisher_steps: int = 0
+    frames: int = 0
+    planning_time_s: float = 0.0
+    execution_time_s: float = 0.0
+    forces: list[float] = field(default_factory=list)
+    controller_summary: dict = field(default_factory=dict)
+    error: str | None = None
+
+    @property
+    def n_unexpected(self) -> int:
+        """Number of unexpected transitions."""
+        return sum(t.unexpected for t in self.transitions)
+
+    @property
+    def first_unexpected(self) -> Transition | None:
+        """The first unexpected transition, if any."""
+        return next((t for t in self.transitions if t.unexpected), None)
+
+    def force_stats(self) -> dict:
+        """Median, 95th percentile and maximum of the external wrist force (N) over the steps."""
+        if not self.forces:
+            return {"median_n": None, "p95_n": None, "max_n": None}
+        f = np.asarray(self.forces)
+        return {"median_n": round(float(np.median(f)), 3), "p95_n": round(float(np.percentile(f, 95)), 3), "max_n": round(float(f.max()), 3)}
+
+
+PLANNER_STREAM = 11
+"""Random stream of an episode's planner: ``make_planner(seed=(seed, trial, PLANNER_STREAM))``."""
+
+
+def planner_seed(seed: int, trial: int) -> tuple[int, int, int]:
+    """The planner seed of an episode: every caller plans ``(trial, seed)`` identically."""
+    return (int(seed), int(trial), PLANNER_STREAM)
+
+
+def run_episode(
+    rollout: Rollout,
+    trial: int,
+    seed: int,
+    make_planner: Callable[[Any], Planner] | None,
+    executor_config=None,
+    guard: GuardHook | None = None,
+    handover: HandoverHook | None = None,
+    finisher: FinisherHook | None = None,
+    plan_phase: str = "plan",
+    finisher_max_steps: int | None = None,
+) -> EpisodeResult:
+    """Reset, plan, guard, execute with hand-over, finish and judge (module docstring).
+
+    ``make_planner(seed)`` builds the planner (e.g. ``task.spec.make_planner``); it gets
+    :func:`planner_seed` of the episode, so the same ``(trial, seed)`` gives the same plan
+    in every caller. None means no planner: the finisher acts from the start.
+    """
+    from patchdata.planning.executor import PlanExecutor
+    from patchdata.planning.plan import NoPlanError
+
+    task = rollout.task
+    obs = rollout.reset(trial, seed)
+    result = EpisodeResult(trial, seed, task.describe_trial(trial), task.outcome())
+    t0 = time.perf_counter()
+    plan = None
+    planner = make_planner(planner_seed(seed, trial)) if make_planner is not None else None
+    rollout.planner = planner
+    if planner is not None:
+        try:
+            plan = planner.plan(obs)
+        except NoPlanError as exc:
+            result.no_plan = {"reason": exc.reason, "message": str(exc)}
+            rollout.log_decision(Decision("no_plan", {"reason": exc.reason, "message": str(exc)}))
+    result.plan = plan
+    executed = guard(plan, obs, rollout) if guard is not None else plan
+    result.executed_plan = executed
+    result.planning_time_s = time.perf_counter() - t0
+    t1 = time.perf_counter()
+    reason = "no_planner" if planner is None else ("no_plan" if plan is None else None)
+    if executed is not None:
+        rollout.log_plan(executed)
+        segment = rollout.run(PlanExecutor(executed, executor_config, phase=plan_phase), handover=handover)
+        result.transitions = segment.transitions
+        result.handover = segment.handover
+        reason = "handover" if segment.handover is not None else "plan_done"
+    elif plan is not None:
+        reason = "plan_done"
+    controller = finisher(reason) if finisher is not None and reason is not None else None
+    if controller is not None:
+        result.finisher = reason
+        segment = rollout.run(controller, max_steps=finisher_max_steps)
+        result.finisher_steps = segment.steps
+        result.controller_summary = controller.summary()
+    result.execution_time_s = time.perf_counter() - t1
+    result.transitions = list(rollout.transitions)
+    result.frames = rollout.frames
+    result.forces = list(rollout.forces)
+    result.outcome = task.outcome()
+    return result
