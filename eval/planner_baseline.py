@@ -23,12 +23,13 @@ from dataclasses import asdict, dataclass, field
 from patchdata.anomaly import AnomalyDetector, TransitionModel
 from patchdata.planning.executor import ExecutorConfig
 from patchdata.rollout import EpisodeResult, Rollout, run_episode
+from patchdata.config import DictConfig
 
 OUTCOMES = ("success", "partial", "failure")
 
 
 @dataclass(frozen=True)
-class BaselineConfig:
+class BaselineConfig(DictConfig):
     """One baseline run: task, obstacle, seed, trials and the detector's model."""
 
     task: str = "shape-insertion"

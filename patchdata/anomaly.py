@@ -37,13 +37,14 @@ import numpy as np
 from scipy.stats import norm
 
 from patchdata.geometry import quat_distance
+from patchdata.config import DictConfig
 
 EXPECTED = "expected"
 UNEXPECTED = "unexpected"
 
 
 @dataclass(frozen=True)
-class TransitionModel:
+class TransitionModel(DictConfig):
     """The planner's transition model and the detector's thresholds."""
 
     k0_pos: float = 0.35
@@ -103,6 +104,11 @@ class RobotState:
         """JSON-ready form."""
         return {"pos": [round(float(v), 6) for v in self.pos], "quat": [round(float(v), 6) for v in self.quat], "contact": bool(self.contact)}
 
+    @classmethod
+    def from_dict(cls, data: dict) -> "RobotState":
+        """Inverse of :meth:`to_dict`."""
+        return cls(np.array(data["pos"], dtype=float), np.array(data["quat"], dtype=float), bool(data.get("contact", False)))
+
 
 @dataclass(frozen=True)
 class Transition:
@@ -158,6 +164,16 @@ class Transition:
             "reason": self.reason,
             **({"extra": self.extra} if self.extra else {}),
         }
+
+    @classmethod
+    def from_dict(cls, data: dict) -> "Transition":
+        """Inverse of :meth:`to_dict` (as stored in MCAP ``/transition`` messages)."""
+        return cls(
+            int(data["index"]), str(data["phase"]), RobotState.from_dict(data["start"]), np.array(data["action"], dtype=float),
+            RobotState.from_dict(data["expected"]), RobotState.from_dict(data["observed"]),
+            float(data["error_pos_m"]), float(data["error_rot"]), float(data["sigma_pos_m"]), float(data["sigma_rot"]),
+            float(data["bound_z"]), str(data["label"]), str(data["reason"]), dict(data.get("extra", {})),
+        )
 
 
 class AnomalyDetector:

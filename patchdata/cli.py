@@ -26,6 +26,7 @@ COMMANDS: dict[str, str] = {
     "info": "Summarise and validate a recorded session.",
     "recover": "Rebuild a session's LeRobot dataset, table and manifest from its MCAP files.",
     "view": "Show recorded episodes in Rerun (cameras, 3D scene, actions, transitions).",
+    "fit-k0": "Fit the transition model's k_0 to a recorded session's transitions.",
 }
 """Subcommand name -> one-line help; the module is patchdata.commands.<name>."""
 

@@ -61,7 +61,3 @@ def set_gripper(task: Task, gripper: float, steps: int = 12, on_step: StepHook |
         if on_step is not None:
             on_step(action, obs)
 
-
-def hold(task: Task, steps: int, gripper: float, on_step: StepHook | None = None) -> None:
-    """Keep still for ``steps`` control periods."""
-    set_gripper(task, gripper, steps, on_step)

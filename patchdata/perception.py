@@ -27,16 +27,17 @@ from __future__ import annotations
 
 import math
 import zlib
-from dataclasses import asdict, dataclass, fields
+from dataclasses import dataclass
 
 import numpy as np
 from scipy.spatial.transform import Rotation
 
 from patchdata.geometry import Pose
+from patchdata.config import DictConfig
 
 
 @dataclass(frozen=True)
-class ErrorModel:
+class ErrorModel(DictConfig):
     """Error of one class of tag: Gaussian per axis, standard deviations."""
 
     xy_std_m: float
@@ -50,7 +51,7 @@ class ErrorModel:
 
 
 @dataclass(frozen=True)
-class PerceptionConfig:
+class PerceptionConfig(DictConfig):
     """Error statistics of the simulated perception (all standard deviations).
 
     ``slot`` defaults to 7 mm per horizontal axis: 1.0 cm RMS horizontal error, the
@@ -73,9 +74,6 @@ class PerceptionConfig:
             raise KeyError(f"no perception error model for object kind {kind!r}")
         return getattr(self, kind)
 
-    def to_dict(self) -> dict:
-        """JSON-ready form."""
-        return asdict(self)
 
     @classmethod
     def exact(cls) -> "PerceptionConfig":

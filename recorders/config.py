@@ -2,14 +2,15 @@
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, fields
+from dataclasses import dataclass
+from patchdata.config import DictConfig
 
 MODES = ("patch", "full-demo")
 EXPERTS = ("scripted", "keyboard", "spacemouse")
 
 
 @dataclass(frozen=True)
-class RecorderConfig:
+class RecorderConfig(DictConfig):
     """What a recording session does (``patchdata record --help`` explains each field)."""
 
     task: str = "shape-insertion-v0"
@@ -36,15 +37,7 @@ class RecorderConfig:
         if not 16 <= self.camera_size <= 1024:
             raise ValueError(f"camera size must be in 16..1024 pixels, got {self.camera_size}")
 
-    def to_dict(self) -> dict:
-        """JSON-ready form."""
-        return asdict(self)
 
-    @classmethod
-    def from_dict(cls, data: dict) -> "RecorderConfig":
-        """Inverse of :meth:`to_dict` (unknown keys are ignored)."""
-        names = {f.name for f in fields(cls)}
-        return cls(**{k: v for k, v in data.items() if k in names})
 
 
 def episode_trial(episode: int, n_trials: int) -> int:

@@ -31,8 +31,10 @@ def parse_trials(text: str, n_trials: int, task_id: str) -> list[int]:
     try:
         for part in text.split(","):
             if "-" in part:
-                lo, hi = part.split("-", 1)
-                out.update(range(int(lo), int(hi) + 1))
+                lo, hi = (int(v) for v in part.split("-", 1))
+                if lo > hi:
+                    raise CliError(f"invalid trial range {part!r}: it runs backwards; write the smaller index first, e.g. {hi}-{lo}")
+                out.update(range(lo, hi + 1))
             else:
                 out.add(int(part))
     except ValueError:

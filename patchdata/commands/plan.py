@@ -7,7 +7,9 @@ table gives per trial the outcome, its reason, the number of unexpected transiti
 planning time, then the totals. A trial without a plan counts as a failure (reason
 ``no_plan``) and the run goes on; the command fails only when no selected trial has a plan.
 
-The detector's bound follows from --p (the paper's 0.98: 2.33 sigma) unless --z is given
+The wrist column is the external force at the wrist (hand load removed) over the executed
+control steps: median, 95th percentile and maximum, in newtons; the JSON has it per trial
+under ``force``. The detector's bound follows from --p (the paper's 0.98: 2.33 sigma) unless --z is given
 (the authors' code: 1.96).
 
 Example:
@@ -25,9 +27,6 @@ from pathlib import Path
 
 from patchdata.cli import CliError
 from patchdata.commands.common import add_task_argument, check_obstacle, parse_trials, resolve_task
-
-PLANNED_TASKS = ("shape-insertion", "door-opening")
-
 
 def _positive(text: str) -> float:
     try:
@@ -62,8 +61,10 @@ def configure(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     """Run the baseline over the selected trials with a progress bar, then print the table."""
     spec = resolve_task(args.task)
-    if spec.name not in PLANNED_TASKS:
-        raise CliError(f"no planner for {spec.id}; planners exist for {', '.join(PLANNED_TASKS)}")
+    if spec.planner is None:
+        from patchdata.tasks import registered
+
+        raise CliError(f"{spec.id} has no planner; tasks with one: {', '.join(s.id for s in registered() if s.planner)}")
     check_obstacle(spec, args.obstacle)
     trials = parse_trials(args.trials, spec.n_trials, spec.id)
     if args.out is not None and args.out.exists() and args.out.is_dir():
@@ -90,11 +91,17 @@ def run(args: argparse.Namespace) -> int:
         bar.close()
         task.close()
     wall = time.perf_counter() - start
-    print(f"{'trial':>5}  {'outcome':<8} {'reason':<30} {'unexp':>5} {'first unexpected':<34} {'plan s':>7} {'exec s':>6}  description")
+    print(f"{'trial':>5}  {'outcome':<8} {'reason':<30} {'unexp':>5} {'first unexpected':<34} {'wrist N med/p95/max':>19} {'plan s':>7} {'exec s':>6}  description")
+
+    def newtons(force: dict) -> str:
+        if not force or force.get("median_n") is None:
+            return "-"
+        return f"{force['median_n']:.1f}/{force['p95_n']:.1f}/{force['max_n']:.1f}"
+
     for r in results:
         reason = r.reason if r.planned else f"no_plan ({r.planner_reason})"
         first = "" if r.first_unexpected is None else f"#{r.first_unexpected['index']} {r.first_unexpected['phase']}: {r.first_unexpected['reason']}"
-        print(f"{r.trial:>5}  {r.outcome:<8} {reason:<30} {r.unexpected_transitions:>5} {first[:34]:<34} {r.planning_time_s:>7.2f} {r.execution_time_s:>6.1f}  {r.description}")
+        print(f"{r.trial:>5}  {r.outcome:<8} {reason:<30} {r.unexpected_transitions:>5} {first[:34]:<34} {newtons(r.force):>19} {r.planning_time_s:>7.2f} {r.execution_time_s:>6.1f}  {r.description}")
     t = totals(results)
     print(
         f"totals over {t['trials']} trials ({spec.id}{', obstacle' if args.obstacle else ''}, seed {args.seed}): "

@@ -78,8 +78,8 @@ def run(args: argparse.Namespace) -> int:
     check_obstacle(spec, args.obstacle)
     if args.workers < 1:
         raise CliError(f"--workers {args.workers} is invalid; use 1 or more")
-    if args.expert == "scripted" and spec.name != "shape-insertion":
-        raise CliError(f"the scripted expert is written for shape-insertion; {spec.id} records planner episodes only with --expert keyboard or spacemouse")
+    if args.expert == "scripted" and spec.expert is None:
+        raise CliError(f"{spec.id} has no scripted expert; record it with --expert keyboard or spacemouse")
     from recorders.config import RecorderConfig
 
     try:

@@ -3,8 +3,8 @@
 The probe grasps the knob where the piece is believed to be, carries it above the slot,
 lowers and releases it, with no feedback. With --poses perceived (the default) it uses
 the perceived poses, the planner's view; with --poses true, the true ones. This is the
-failure that patchdata exists to patch (see docs/tasks.md). It is the main job until the
-recorder lands.
+failure that patchdata exists to patch (see docs/tasks.md). Tasks name their probe in the
+registry; shape-insertion has one.
 
 Example:
     patchdata trial --trials 0 --out runs/trial
@@ -35,15 +35,17 @@ def configure(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     """Run the probe over the selected trials with a progress bar, then print the table."""
     spec = resolve_task(args.task)
-    if spec.name != "shape-insertion":
-        raise CliError(f"the open-loop insertion probe is defined for shape-insertion only, not {spec.id}")
+    if spec.probe is None:
+        from patchdata.tasks import registered
+
+        with_probe = ", ".join(s.id for s in registered() if s.probe is not None)
+        raise CliError(f"{spec.id} has no open-loop probe; tasks with one: {with_probe}")
     check_obstacle(spec, args.obstacle)
     trials = parse_trials(args.trials, spec.n_trials, spec.id)
     from PIL import Image
     from tqdm import tqdm
 
-    from patchdata.probes import open_loop_insertion
-    from patchdata.tasks import make
+    from patchdata.tasks import load_entry_point, make
 
     task = make(spec.id, obstacle=args.obstacle)
     rows = []
@@ -57,7 +59,7 @@ def run(args: argparse.Namespace) -> int:
             task.reset(trial=index, seed=args.seed)
             if args.out is not None:
                 Image.fromarray(task.render("angled")).save(args.out / f"trial{index:02d}_start.png")
-            result = open_loop_insertion(task, poses=args.poses)
+            result = load_entry_point(spec.probe)(task, poses=args.poses)
             frames += result.steps
             bar.set_postfix(steps_per_s=f"{frames / (time.perf_counter() - start):.0f}", last=result.outcome.outcome)
             if args.out is not None:

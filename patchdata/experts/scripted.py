@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterator
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -29,12 +29,10 @@ from patchdata.geometry import Pose
 from patchdata.tasks import board
 from patchdata.tasks.base import down_quat, grip_yaw
 from patchdata.tasks.shape_insertion import ShapeInsertionTask
-
-SEGMENTS = ("reset", "skill")
-
+from patchdata.config import DictConfig
 
 @dataclass(frozen=True)
-class ExpertConfig:
+class ExpertConfig(DictConfig):
     """Settings of the scripted expert."""
 
     step_m: float = 0.01
@@ -50,9 +48,6 @@ class ExpertConfig:
     grasp_depth_m: float = 0.014
     max_steps: int = 600
 
-    def to_dict(self) -> dict:
-        """JSON-ready form."""
-        return asdict(self)
 
 
 class ScriptedInsertionExpert:

@@ -29,10 +29,11 @@ from patchdata.geometry import quat_angle
 from patchdata.planning.plan import Plan, Waypoint
 from patchdata.tasks.base import Observation, Task
 from patchdata.tasks.outcome import Outcome
+from patchdata.config import DictConfig
 
 
 @dataclass(frozen=True)
-class ExecutorConfig:
+class ExecutorConfig(DictConfig):
     """How waypoints are driven to."""
 
     tol_m: float = 0.002

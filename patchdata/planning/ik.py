@@ -22,10 +22,11 @@ import numpy as np
 
 from patchdata.geometry import Pose
 from patchdata.planning.world_model import WorldModel
+from patchdata.config import DictConfig
 
 
 @dataclass(frozen=True)
-class IKConfig:
+class IKConfig(DictConfig):
     """Settings of the damped-least-squares solver."""
 
     max_iterations: int = 200

@@ -57,10 +57,6 @@ class Waypoint:
     """Largest end-effector translation per control step the executor should use."""
     q_target: np.ndarray | None = None
 
-    def expected_state(self) -> np.ndarray:
-        """Expected [x, y, z, qx, qy, qz, qw, contact]."""
-        return np.concatenate([self.expected.position, self.expected.quat, [float(self.contact)]])
-
     def to_dict(self) -> dict:
         """JSON-ready form."""
         return {
@@ -88,12 +84,6 @@ class Plan:
     planning_time_s: float
     grasp: dict = field(default_factory=dict)
     stats: dict = field(default_factory=dict)
-
-    @property
-    def q_goal(self) -> np.ndarray:
-        """q_{n+1}: the configuration at the goal (the last waypoint before release)."""
-        goal = [wp for wp in self.waypoints if wp.phase in ("press", "turn")]
-        return (goal[-1] if goal else self.waypoints[-1]).q
 
     def phases(self) -> list[str]:
         """The phase names in order, without repeats."""

@@ -20,12 +20,13 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
+from patchdata.config import DictConfig
 
 CollisionFn = Callable[[np.ndarray], bool]
 
 
 @dataclass(frozen=True)
-class RRTConfig:
+class RRTConfig(DictConfig):
     """Settings of the motion planner (paper defaults for the three counts)."""
 
     restarts: int = 5

@@ -18,6 +18,16 @@ free motions keep out of) -- and plans:
    expects the hand to stop where the piece meets the floor,
 8. ``release`` and ``retreat`` -- open the gripper and move straight up.
 
+Planning to another goal (Algorithm 2: "replan to a sample of the skill's initiation set"):
+``plan(obs, goal=pose)`` plans to a grip-site pose with the piece in hand instead of the
+slot -- the same approach, grasp and lift, then ``transport`` to above the goal and
+``place``, a straight descent to it; the plan ends there (the skill takes over). The goal's
+position is kept; its yaw is replaced by the grasp's aligned hand yaw nearest to it (the
+piece's symmetry makes a sampled yaw ambiguous, and the skill starts with the piece aligned
+with the slot, as every demonstration does). When the hand already holds the piece (a
+recovery after an unexpected transition mid-plan) the plan starts with ``escape``, a straight
+lift out of contact to the carry height, then transports and places.
+
 Grasps: the knob is a cylinder, so grasps are the hand yaws around it (``grasp_yaws`` of them
 over a full turn); at the slot the hand turns so that the piece matches the slot up to the
 piece's symmetry. Among the grasps whose plan is collision-free the one that minimises
@@ -35,7 +45,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -46,15 +56,15 @@ from patchdata.planning.rrt import RRTConfig, birrt
 from patchdata.planning.segments import PathPoint, cartesian_line, path_waypoints
 from patchdata.planning.world_model import ObjectModel, Scene, Shape, WorldModel, compose
 from patchdata.tasks import board
-from patchdata.tasks.base import Observation, TABLE_HALF_SIZE, TABLE_TOP_Z, down_quat
+from patchdata.tasks.base import Observation, TABLE_HALF_SIZE, TABLE_TOP_Z, down_quat, grip_yaw
+from patchdata.config import DictConfig
 
-"""The table the board is mounted on (known, fixed; as in the task's arena)."""
 SYMMETRY = {"rectangle": math.pi, "square": math.pi / 2, "circle": 0.0}
 """Rotation that maps each piece onto itself (0 for the disc: any rotation)."""
 
 
 @dataclass(frozen=True)
-class InsertionPlannerConfig:
+class InsertionPlannerConfig(DictConfig):
     """Settings of the shape-insertion planner."""
 
     rrt: RRTConfig = field(default_factory=RRTConfig)
@@ -93,9 +103,6 @@ class InsertionPlannerConfig:
     slow_step_m: float = 0.005
     """Largest translation per control step in free space and near the board."""
 
-    def to_dict(self) -> dict:
-        """JSON-ready form."""
-        return asdict(self)
 
 
 def _yaw(pose: Pose) -> float:
@@ -153,6 +160,7 @@ def insertion_scene(
     obstacle_clearance_m: float = 0.01,
     obstacle_clearance_z_m: float = 0.004,
     obstacle_near_clearance_m: float = 0.002,
+    piece_in_hand: bool = False,
 ) -> tuple[Scene, dict]:
     """The approximate scene from perceived ``objects``; also returns the derived frames.
 
@@ -167,8 +175,10 @@ def insertion_scene(
     board_pose = board_frame_from_slot(slot, shape)
     surface_z = board_pose.position[2] + board.BOARD_HEIGHT
     piece_seen = objects[f"piece/{shape}"]
-    # The piece rests flat on the board: perceived x, y and yaw, height from the board model.
-    piece = Pose.of([piece_seen.pos[0], piece_seen.pos[1], surface_z], yaw_quat(piece_seen.yaw))
+    # The piece rests flat on the board: perceived x, y and yaw, height from the board model;
+    # a piece in the hand is where perception sees it.
+    piece_z = piece_seen.pos[2] if piece_in_hand else surface_z
+    piece = Pose.of([piece_seen.pos[0], piece_seen.pos[1], piece_z], yaw_quat(piece_seen.yaw))
     static = [Shape.box("table", TABLE_HALF_SIZE, Pose.of([0.0, 0.0, TABLE_TOP_Z - TABLE_HALF_SIZE[2]]))]
     static += board_shapes(board_pose, shape)
     if "obstacle/box" in objects:
@@ -211,26 +221,29 @@ class InsertionPlanner:
         self.seed = seed
 
     # -- public --------------------------------------------------------------------------
-    def plan(self, obs: Observation, shape: str | None = None) -> Plan:
-        """A plan from the observed state, or :class:`NoPlanError`."""
+    def plan(self, obs: Observation, shape: str | None = None, goal: Pose | None = None) -> Plan:
+        """A plan from the observed state to the slot (or to ``goal``), or :class:`NoPlanError`."""
         t0 = time.perf_counter()
         shape = shape or _shape_from(obs)
         cfg = self.config
         rng = np.random.default_rng(self.seed)
-        scene, frames = insertion_scene(obs.objects, shape, cfg.obstacle_clearance_m, cfg.obstacle_clearance_z_m, cfg.obstacle_near_clearance_m)
+        holding = goal is not None and self.holding(obs, shape)
+        scene, frames = insertion_scene(obs.objects, shape, cfg.obstacle_clearance_m, cfg.obstacle_clearance_z_m, cfg.obstacle_near_clearance_m, piece_in_hand=holding)
         world = WorldModel(scene)
         q0 = np.asarray(obs.joint_pos, dtype=float)
+        start = world.grip_pose(q0)
+        if holding:
+            return self._plan_held(world, q0, start, obs, shape, frames, goal, rng, t0)
         if world.in_collision(q0):
             raise NoPlanError("start_in_collision", "the start configuration collides in the model")
-        start = world.grip_pose(q0)
-        candidates, rejected = self._candidates(world, q0, shape, frames, rng)
+        candidates, rejected = self._candidates(world, q0, shape, frames, rng, goal)
         if not candidates:
             raise NoPlanError("no_feasible_grasp", f"no grasp of the {shape} piece has collision-free, reachable key poses", {"rejected": rejected})
         failures: dict[str, int] = {}
         messages: dict[str, str] = {}
         for rank, cand in enumerate(candidates):
             try:
-                builder = self._build(world, q0, start, cand, frames, rng)
+                builder = self._build(world, q0, start, cand, frames, rng, goal is not None)
             except NoPlanError as exc:
                 failures[exc.reason] = failures.get(exc.reason, 0) + 1
                 messages.setdefault(exc.reason, str(exc))
@@ -249,6 +262,7 @@ class InsertionPlanner:
                 "place_yaw_rad": round(cand.place_yaw, 4),
                 "relative_yaw_rad": round(cand.relative_yaw, 4),
                 "cost_rad": round(cand.cost, 4),
+                **({"goal": cand.poses["seat"].as_dict()} if goal is not None else {}),
             }
             return Plan(self.task_id, q0, start, tuple(builder.waypoints), time.perf_counter() - t0, grasp, stats)
         reason = max(failures, key=failures.get)
@@ -280,7 +294,7 @@ class InsertionPlanner:
             "press": Pose.of([slot.pos[0], slot.pos[1], seat - cfg.press_m], pq),
         }
 
-    def _candidates(self, world: WorldModel, q0: np.ndarray, shape: str, frames: dict, rng) -> tuple[list[GraspCandidate], dict]:
+    def _candidates(self, world: WorldModel, q0: np.ndarray, shape: str, frames: dict, rng, goal: Pose | None = None) -> tuple[list[GraspCandidate], dict]:
         cfg = self.config
         piece_yaw = frames["piece"].yaw
         slot_yaw = frames["slot"].yaw
@@ -297,6 +311,9 @@ class InsertionPlanner:
                 turn = 0.0
             place_yaw = grasp_yaw + turn
             poses = self._key_poses(shape, frames, grasp_yaw, place_yaw)
+            if goal is not None:
+                poses = self._goal_poses(poses, goal, shape)
+                place_yaw = grip_yaw_of(poses["seat"])
             qs, why = self._key_configs(world, q0, poses, frames, rng)
             world.reset_objects()
             if qs is None:
@@ -336,7 +353,7 @@ class InsertionPlanner:
         return qs, ""
 
     # -- the plan ------------------------------------------------------------------------
-    def _build(self, world: WorldModel, q0: np.ndarray, start: Pose, cand: GraspCandidate, frames: dict, rng) -> PlanBuilder:
+    def _build(self, world: WorldModel, q0: np.ndarray, start: Pose, cand: GraspCandidate, frames: dict, rng, to_goal: bool = False) -> PlanBuilder:
         cfg = self.config
         poses, qs = cand.poses, cand.qs
         fast, slow = cfg.fast_step_m, cfg.slow_step_m
@@ -366,6 +383,11 @@ class InsertionPlanner:
         for p in path_waypoints(world, path, cfg.waypoint_spacing_m, cfg.waypoint_rotation_rad):
             b.add("transport", p.q, p.pose, 1.0, step_m=fast)
         self._halo(world, False)
+        if to_goal:
+            for p in cartesian_line(world, path[-1], poses["above"], poses["seat"], cfg.line_step_m, rng, q_ref=q0, name="place"):
+                b.add("place", p.q, p.pose, 1.0, step_m=slow)
+            self._halo(world, True)
+            return b
         for p in self._descent(world, path[-1], poses["above"], poses["seat"], frames, q0, rng):
             b.add("insert", p.q, p.pose, 1.0, step_m=slow)
         near = IKConfig(restarts=2, restart_noise_rad=0.05)
@@ -390,6 +412,75 @@ class InsertionPlanner:
         self._halo(world, True)
         return b
 
+    # -- planning to a goal ----------------------------------------------------------------
+    def holding(self, obs: Observation, shape: str) -> bool:
+        """Whether the observation shows the piece held in the closed gripper."""
+        piece = obs.objects.get(f"piece/{shape}")
+        if piece is None or obs.gripper_width > 2 * board.KNOB_RADIUS + 0.008:
+            return False
+        grip_above_bottom = board.PIECE_THICKNESS + board.KNOB_HEIGHT - self.config.grasp_depth_m
+        below = np.asarray(obs.eef_pos) - np.array([0.0, 0.0, grip_above_bottom])
+        return bool(np.linalg.norm(piece.position - below) < 0.02)
+
+    def _goal_poses(self, poses: dict, goal: Pose, shape: str) -> dict:
+        """The key poses with ``above`` and ``seat`` moved to the goal (module docstring)."""
+        cfg = self.config
+        place = grip_yaw_of(poses["seat"])
+        sym = SYMMETRY[shape]
+        wanted = grip_yaw_of(goal)
+        yaw = place + sym * round((wanted - place) / sym) if sym > 0 else place
+        quat = down_quat(yaw)
+        carry = max(poses["above"].pos[2], goal.pos[2] + cfg.pregrasp_height_m / 2)
+        out = dict(poses)
+        out["above"] = Pose.of([goal.pos[0], goal.pos[1], carry], quat)
+        out["seat"] = Pose.of(goal.position, quat)
+        out.pop("press", None)
+        return out
+
+    def _plan_held(self, world: WorldModel, q0: np.ndarray, start: Pose, obs: Observation, shape: str, frames: dict, goal: Pose, rng, t0: float) -> Plan:
+        """From the piece in hand: escape straight up, transport to above the goal, place."""
+        cfg = self.config
+        world.attach("piece", start, fingers=board.KNOB_RADIUS + 0.0005)
+        piece_yaw = frames["piece"].yaw
+        held_rel = piece_yaw - grip_yaw_of(start)
+        slot_yaw = frames["slot"].yaw
+        sym = SYMMETRY[shape]
+        place = slot_yaw - held_rel
+        wanted = grip_yaw_of(goal)
+        yaw = place + sym * round((wanted - place) / sym) if sym > 0 else grip_yaw_of(start)
+        quat = down_quat(yaw)
+        grip_above_bottom = board.PIECE_THICKNESS + board.KNOB_HEIGHT - cfg.grasp_depth_m
+        lift = cfg.lift_height_m
+        if "obstacle_top_z" in frames:
+            lift = max(lift, frames["obstacle_top_z"] + cfg.carry_over_obstacle_m - frames["surface_z"])
+        carry = max(frames["surface_z"] + lift + grip_above_bottom, start.pos[2])
+        up = Pose.of([start.pos[0], start.pos[1], carry], start.quat)
+        above = Pose.of([goal.pos[0], goal.pos[1], max(carry, goal.pos[2] + cfg.pregrasp_height_m / 2)], quat)
+        target = Pose.of(goal.position, quat)
+        b = PlanBuilder(start)
+        self._halo(world, False)
+        # out of contact: the piece may touch the board where the model has it penetrate
+        line = cartesian_line(world, q0, start, up, cfg.line_step_m, rng, q_ref=q0, in_collision=lambda q: False, name="escape")
+        for p in line:
+            b.add("escape", p.q, p.pose, 1.0, step_m=cfg.slow_step_m)
+        q_up = line[-1].q
+        near = IKConfig(restarts=3, restart_noise_rad=0.1)
+        self._halo(world, True)
+        q_above = solve_ik(world, above, q_up, rng, self.config.ik, q_ref=q0, valid=lambda q: not world.in_collision(q))
+        if q_above is None:
+            raise NoPlanError("goal_unreachable", "no collision-free configuration above the goal")
+        path = birrt(q_up, q_above, world.in_collision, world.limits, cfg.rrt, rng)
+        if path is None:
+            raise NoPlanError("no_motion_plan", "no collision-free path from the lift to above the goal")
+        for p in path_waypoints(world, path, cfg.waypoint_spacing_m, cfg.waypoint_rotation_rad):
+            b.add("transport", p.q, p.pose, 1.0, step_m=cfg.fast_step_m)
+        self._halo(world, False)
+        for p in cartesian_line(world, path[-1], above, target, cfg.line_step_m, rng, ik=near, q_ref=q0, name="place"):
+            b.add("place", p.q, p.pose, 1.0, step_m=cfg.slow_step_m)
+        self._halo(world, True)
+        grasp = {"held": True, "place_yaw_rad": round(yaw, 4), "goal": target.as_dict()}
+        return Plan(self.task_id, q0, start, tuple(b.waypoints), time.perf_counter() - t0, grasp, {"collision_checks": world.n_checks})
+
     def _descent(self, world: WorldModel, q_above: np.ndarray, above: Pose, seat: Pose, frames: dict, q0: np.ndarray, rng) -> list[PathPoint]:
         """Top-down into the slot: coarse steps to the fine zone, then ``insert_step_m`` steps.
 
@@ -403,6 +494,11 @@ class InsertionPlanner:
         pts = cartesian_line(world, q_above, above, fine_top, cfg.line_step_m, rng, q_ref=q0, name="insert")
         pts += cartesian_line(world, pts[-1].q, fine_top, last, cfg.insert_step_m, rng, q_ref=q0, name="insert")
         return pts
+
+
+def grip_yaw_of(pose: Pose) -> float:
+    """The yaw of a downward grip-site pose."""
+    return grip_yaw(np.array(pose.quat))
 
 
 def _shape_from(obs: Observation) -> str:

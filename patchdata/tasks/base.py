@@ -29,7 +29,7 @@ Usage::
 from __future__ import annotations
 
 import abc
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -39,6 +39,7 @@ from patchdata.geometry import Pose, quat_xyzw
 from patchdata.perception import ContactSensor, PerceptionConfig, TagPoseEstimator
 from patchdata.rendering import CameraRig
 from patchdata.tasks.outcome import Outcome
+from patchdata.config import DictConfig
 
 TABLE_TOP_Z = 0.8
 """Height of the table surface, world frame; every task builds the same table."""
@@ -70,7 +71,7 @@ def grip_yaw(quat: np.ndarray) -> float:
 
 
 @dataclass(frozen=True)
-class TaskConfig:
+class TaskConfig(DictConfig):
     """Simulation settings shared by all tasks."""
 
     obstacle: bool = False
@@ -85,9 +86,6 @@ class TaskConfig:
     """Control steps run after a reset so that objects come to rest."""
     perception: PerceptionConfig = field(default_factory=PerceptionConfig)
 
-    def to_dict(self) -> dict:
-        """JSON-ready form."""
-        return asdict(self)
 
 
 @dataclass(frozen=True)
