@@ -1,8 +1,12 @@
 """DART-style noise injection (Laskey et al. 2017; the paper's section IV-D).
 
-Each executed expert action gets independent uniform noise in [-beta, +beta] on its
-translation; the expert's intended action is kept as the training label, and the expert,
-being closed-loop, corrects the disturbance on the next step.
+Each action the expert gives -- a commanded translation -- is executed with independent
+uniform noise in [-beta, +beta] on that translation; the expert's intended action is kept as
+the training label, and the expert, being closed-loop, corrects the disturbance on the next
+step. A hold (zero commanded translation: the operator is not moving the hand, e.g. while
+the gripper closes) is executed as given: the paper adds the noise to the operator's
+actions, and noise on idle steps would accumulate in the setpoint and drift the hand (or
+shove a piece being grasped into a neighbouring obstacle).
 
 Usage::
 
@@ -13,6 +17,9 @@ Usage::
 from __future__ import annotations
 
 import numpy as np
+
+HOLD_EPS_M = 1e-9
+"""A commanded translation at most this long (every axis) is a hold."""
 
 
 class DartNoise:
@@ -25,8 +32,8 @@ class DartNoise:
         self.rng = rng
 
     def apply(self, action: np.ndarray) -> np.ndarray:
-        """The executed action: ``action`` with noise on its first three entries."""
+        """The executed action: ``action`` with noise on its translation (none on a hold)."""
         executed = np.array(action, dtype=float, copy=True)
-        if self.beta > 0:
+        if self.beta > 0 and np.any(np.abs(executed[:3]) > HOLD_EPS_M):
             executed[:3] += self.rng.uniform(-self.beta, self.beta, 3)
         return executed

@@ -146,9 +146,33 @@ class ScriptedInsertionExpert:
             q = self.task.eef_pose().quat if quat is None else quat
             yield self._toward(self.task.commanded_position(), np.array(q), gripper, self.config.step_m)
 
+    FINGER_REACH_M = 0.05
+    """Half span of the open fingers along their closing axis, pads included."""
+
+    def regrasp_yaw(self) -> float:
+        """Hand yaw for grasping the knob: the piece's own yaw unless the open fingers would
+        come down on the obstacle; then the nearest yaw (15 degree steps) that clears it."""
+        knob = self.task.knob_pose(self.shape)
+        placement = self.task.placement if self.task.obstacle_pose() is not None else None
+        if placement is None:
+            return knob.yaw
+        centre = knob.position[:2] - self.task.board_pose().position[:2]
+        reach = np.linspace(-self.FINGER_REACH_M, self.FINGER_REACH_M, 11)
+        best, best_gap = knob.yaw, -1.0
+        for k in sorted(range(-6, 6), key=abs):
+            yaw = knob.yaw + k * math.pi / 12
+            axis = np.array([-math.sin(yaw), math.cos(yaw)])  # site x (the fingers) is world y at yaw 0
+            points = centre + reach[:, None] * axis
+            if not placement.footprint_contains(points, tol=0.015).any():
+                return yaw
+            gap = float(np.min(np.abs(reach[placement.footprint_contains(points, tol=0.015)])))
+            if gap > best_gap:
+                best, best_gap = yaw, gap
+        return best
+
     def _regrasp(self):
         knob = self.task.knob_pose(self.shape)
-        quat = down_quat(knob.yaw)
+        quat = down_quat(self.regrasp_yaw())
         grasp = knob.position - np.array([0.0, 0.0, self.config.grasp_depth_m])
         lift_z = self._safe_z_offset() + board.KNOB_HEIGHT
         here = self.task.eef_pose().position

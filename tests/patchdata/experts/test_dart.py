@@ -24,3 +24,12 @@ def test_zero_beta_is_exact_and_negative_is_rejected():
     np.testing.assert_array_equal(DartNoise(0.0, np.random.default_rng(0)).apply(a), a)
     with pytest.raises(ValueError):
         DartNoise(-0.001, np.random.default_rng(0))
+
+
+def test_a_hold_is_executed_without_noise():
+    noise = DartNoise(0.005, np.random.default_rng(0))
+    hold = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 1.0])
+    for _ in range(100):
+        np.testing.assert_array_equal(noise.apply(hold), hold)
+    moving = np.array([0.0, 0.0, -0.002, 0.0, 0.0, 0.0, 1.0, 1.0])
+    assert not np.array_equal(noise.apply(moving), moving)
