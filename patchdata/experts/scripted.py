@@ -46,6 +46,10 @@ class ExpertConfig(DictConfig):
     safe_clearance_m: float = 0.05
     """Height of the piece's bottom above the board or obstacle while transferring."""
     grasp_depth_m: float = 0.014
+    obstacle_margin_m: float = 0.015
+    """Before lifting or turning a piece that stands lower than the obstacle's top, the
+    expert slides it this far clear of the obstacle: DART noise of 5 mm on a lift could
+    otherwise swing it into a box a few millimetres away."""
     max_steps: int = 600
 
 
@@ -182,9 +186,47 @@ class ScriptedInsertionExpert:
         yield from self._reach(grasp, quat, -1.0, step=0.006, tol=0.003)
         yield from self._hold(1.0, 12, quat)
 
+    def obstacle_gap(self) -> tuple[float, np.ndarray]:
+        """Horizontal gap (m) between the piece's footprint and the obstacle's, and the unit
+        world direction that leads away from the obstacle (its nearest face's normal)."""
+        placement = self.task.placement if self.task.obstacle_pose() is not None else None
+        if placement is None:
+            return float("inf"), np.zeros(2)
+        piece = self.task.piece_pose(self.shape)
+        c, s = math.cos(piece.yaw), math.sin(piece.yaw)
+        local = board.PIECES[self.shape].sample_points(7)[:, :2] @ np.array([[c, s], [-s, c]])
+        pts = local + piece.position[:2] - self.task.board_pose().position[:2]
+        d = pts - np.array(placement.center_xy)
+        co, so = math.cos(placement.yaw), math.sin(placement.yaw)
+        lx, ly = d[:, 0] * co + d[:, 1] * so, -d[:, 0] * so + d[:, 1] * co
+        ox, oy = np.abs(lx) - placement.size[0] / 2, np.abs(ly) - placement.size[1] / 2
+        gap = float(np.min(np.hypot(np.maximum(ox, 0.0), np.maximum(oy, 0.0))))
+        centre = piece.position[:2] - self.task.board_pose().position[:2] - np.array(placement.center_xy)
+        cx, cy = centre[0] * co + centre[1] * so, -centre[0] * so + centre[1] * co
+        if abs(cx) - placement.size[0] / 2 > abs(cy) - placement.size[1] / 2:
+            away = np.sign(cx) * np.array([co, so])
+        else:
+            away = np.sign(cy) * np.array([-so, co])
+        return gap, away
+
+    def _clear_obstacle(self):
+        """Slide the held piece along the board until it is ``obstacle_margin_m`` clear of the obstacle."""
+        obstacle = self.task.obstacle_pose()
+        if obstacle is None or self.task.piece_pose(self.shape).position[2] > obstacle.position[2] + board.OBSTACLE_SIZE[2] / 2:
+            return
+        quat = np.array(self.task.eef_pose().quat)
+        for _ in range(40):
+            gap, away = self.obstacle_gap()
+            if gap >= self.config.obstacle_margin_m:
+                return
+            step = min(self.config.step_m, self.config.obstacle_margin_m - gap + 0.002)
+            target = self.task.commanded_position() + np.concatenate([away * max(step, 0.006), [0.0]])
+            yield self._toward(target, quat, 1.0, self.config.step_m)
+
     def _segment_reset(self):
         if not self._holding():
             yield from self._regrasp()
+        yield from self._clear_obstacle()
         offset, _ = self._piece_in_hand()
         quat = down_quat(self._target_yaw())
         here = self.task.eef_pose().position
