@@ -30,6 +30,7 @@ import cv2
 import numpy as np
 
 from patchdata.dataset import schema
+from patchdata.tasks.base import ACTION_NAMES, STATE_NAMES
 
 PARTIAL_SUFFIX = ".partial"
 
@@ -313,9 +314,9 @@ def read_episode(path: Path, with_images: bool = True) -> EpisodeData:
         metadata=metadata,
         attachments=attachments,
         summary=summary,
-        state=np.array(rows["state"], dtype=np.float32).reshape(n, -1),
-        intended=np.array(rows["intended"], dtype=np.float32).reshape(n, -1),
-        executed=np.array(rows["executed"], dtype=np.float32).reshape(n, -1),
+        state=_columns(rows["state"], np.float32, len(STATE_NAMES)),
+        intended=_columns(rows["intended"], np.float32, len(ACTION_NAMES)),
+        executed=_columns(rows["executed"], np.float32, len(ACTION_NAMES)),
         phase=list(rows["phase"]),
         waypoint_index=np.array(rows["waypoint"], dtype=np.int64),
         contact=np.array(rows["contact"], dtype=bool),
@@ -325,8 +326,15 @@ def read_episode(path: Path, with_images: bool = True) -> EpisodeData:
         plans=plans,
         phase_events=phases,
         transforms=transforms,
-        sim_states=np.array(rows["sim"], dtype=np.float64).reshape(n, -1) if n else np.zeros((0, 0)),
+        sim_states=_columns(rows["sim"], np.float64, 0),
         decisions=decisions,
-        joint_pos=np.array(rows["joint_pos"], dtype=np.float64).reshape(n, -1) if n else np.zeros((0, 7)),
-        force=np.array(rows["force"], dtype=np.float64).reshape(n, -1) if n else np.zeros((0, 3)),
+        joint_pos=_columns(rows["joint_pos"], np.float64, 7),
+        force=_columns(rows["force"], np.float64, 3),
     )
+
+
+def _columns(rows: list, dtype, width: int) -> np.ndarray:
+    """Per-frame rows as an (n, k) array; (0, ``width``) for an episode without frames."""
+    if not rows:
+        return np.zeros((0, width), dtype=dtype)
+    return np.array(rows, dtype=dtype).reshape(len(rows), -1)
