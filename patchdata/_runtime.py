@@ -56,3 +56,21 @@ def import_robosuite():
             warnings.simplefilter("ignore")
             import robosuite  # noqa: F401
     return sys.modules["robosuite"]
+
+
+def limit_threads(n: int) -> None:
+    """Size torch's and the BLAS/OpenMP thread pools to the ``n`` cores this process owns.
+
+    Under contention torch with its default threads ran 14-25x slower on 2 cores; a
+    simulator worker owns one core. Environment variables are set for libraries that are
+    not loaded yet (torch sizes its pool from ``OMP_NUM_THREADS`` when it is imported later);
+    torch, if already imported, is told directly.
+    """
+    import sys
+
+    n = max(1, int(n))
+    for name in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
+        os.environ[name] = str(n)
+    torch = sys.modules.get("torch")
+    if torch is not None:
+        torch.set_num_threads(n)

@@ -27,6 +27,8 @@ COMMANDS: dict[str, str] = {
     "recover": "Rebuild a session's LeRobot dataset, table and manifest from its MCAP files.",
     "view": "Show recorded episodes in Rerun (cameras, 3D scene, actions, transitions).",
     "fit-k0": "Fit the transition model's k_0 to a recorded session's transitions.",
+    "eval": "Evaluate the hybrid controller against the planner, DMP and imitation baselines.",
+    "demo": "The end-to-end main job: record, train, evaluate, print one results table.",
 }
 """Subcommand name -> one-line help; the module is patchdata.commands.<name>."""
 

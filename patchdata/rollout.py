@@ -15,13 +15,14 @@ this one function with different hooks:
 1. reset the task to ``(trial, seed)`` and plan on the approximate model (``planner``; a
    planner that raises :class:`~patchdata.planning.plan.NoPlanError` leaves no plan);
 2. ``guard(plan, obs, rollout)`` sees the plan (its expected states) before execution and
-   returns the plan to execute -- the same one, a truncated one, or a new plan to another
-   goal (Algorithm 2's replan to the skill's initiation set) -- or None to execute nothing;
+   returns the plan to execute -- the same one or a truncated one -- or a :class:`Redirect`
+   holding a new plan to another goal (Algorithm 2's replan to the skill's initiation set,
+   whose frames get the phase ``redirect_phase``), or None to execute nothing;
 3. the plan executes; after every labelled transition ``handover(transition)`` may stop it
    (Algorithm 1 at the first unexpected transition, Algorithm 2's recovery);
 4. ``finisher(reason)`` may return a controller to finish the task: reason ``"handover"``
-   (the plan was stopped), ``"no_plan"``, ``"plan_done"`` (the executed plan ran to its end)
-   or ``"no_planner"``;
+   (the plan was stopped), ``"no_plan"``, ``"plan_done"`` (the planner's plan ran to its
+   end), ``"redirected"`` (the guard's other plan ran to its end) or ``"no_planner"``;
 5. the outcome is judged on the true state.
 
 Usage::
@@ -52,7 +53,7 @@ if TYPE_CHECKING:
     from patchdata.tasks.outcome import Outcome
 
 HandoverHook = Callable[[Transition], bool]
-GuardHook = Callable[["Plan | None", "Observation", "Rollout"], "Plan | None"]
+GuardHook = Callable[["Plan | None", "Observation", "Rollout"], "Plan | Redirect | None"]
 FinisherHook = Callable[[str], "Controller | None"]
 DART_STREAM = 7
 """Random stream of an episode's DART noise: ``default_rng([seed, DART_STREAM])``."""
@@ -74,6 +75,14 @@ class EpisodeSink(Protocol):
     def write_transition(self, frame_index: int, waypoint_index: int, phase: str, transition: dict) -> None: ...
     def write_decision(self, frame_index: int, kind: str, details: dict) -> None: ...
     def write_summary(self, frame_index: int, summary: dict) -> None: ...
+
+
+@dataclass(frozen=True)
+class Redirect:
+    """A guard's answer that replaces the plan by one to another goal."""
+
+    plan: "Plan"
+    reason: str = ""
 
 
 @dataclass
@@ -349,6 +358,7 @@ def run_episode(
     handover: HandoverHook | None = None,
     finisher: FinisherHook | None = None,
     plan_phase: str = "plan",
+    redirect_phase: str = "replan",
     finisher_max_steps: int | None = None,
 ) -> EpisodeResult:
     """Reset, plan, guard, execute with hand-over, finish and judge (module docstring).
@@ -374,17 +384,18 @@ def run_episode(
             result.no_plan = {"reason": exc.reason, "message": str(exc)}
             rollout.log_decision(Decision("no_plan", {"reason": exc.reason, "message": str(exc)}))
     result.plan = plan
-    executed = guard(plan, obs, rollout) if guard is not None else plan
+    guarded = guard(plan, obs, rollout) if guard is not None else plan
+    redirected = isinstance(guarded, Redirect)
+    executed = guarded.plan if redirected else guarded
     result.executed_plan = executed
     result.planning_time_s = time.perf_counter() - t0
     t1 = time.perf_counter()
     reason = "no_planner" if planner is None else ("no_plan" if plan is None else None)
     if executed is not None:
         rollout.log_plan(executed)
-        segment = rollout.run(PlanExecutor(executed, executor_config, phase=plan_phase), handover=handover)
-        result.transitions = segment.transitions
+        segment = rollout.run(PlanExecutor(executed, executor_config, phase=redirect_phase if redirected else plan_phase), handover=handover)
         result.handover = segment.handover
-        reason = "handover" if segment.handover is not None else "plan_done"
+        reason = "handover" if segment.handover is not None else ("redirected" if redirected else "plan_done")
     elif plan is not None:
         reason = "plan_done"
     controller = finisher(reason) if finisher is not None and reason is not None else None

@@ -172,6 +172,11 @@ class Task(abc.ABC):
     def describe_trial(self, trial: int) -> str:
         """One line naming what ``trial`` is."""
 
+    @abc.abstractmethod
+    def target_key(self) -> str:
+        """The perceived object the current trial's goal is defined on (e.g. ``"slot/circle"``):
+        the frame learned models express poses in."""
+
     def _after_step(self) -> None:
         """Hook for per-step bookkeeping (contact with an obstacle, for instance)."""
 

@@ -474,6 +474,9 @@ class DoorOpeningTask(Task):
         )
 
     # -- scene --------------------------------------------------------------------------
+    def target_key(self) -> str:
+        return "handle/door"
+
     def _configure_trial(self, trial: int, rng: np.random.Generator) -> None:
         env = self.env
         model = self.sim.model._model

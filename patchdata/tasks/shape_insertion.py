@@ -274,6 +274,9 @@ class ShapeInsertionTask(Task):
         t = self.trials[trial]
         return f"trial {t.index}: {t.shape} piece from the {t.start_cell} cell into the {t.goal_cell} slot"
 
+    def target_key(self) -> str:
+        return f"slot/{self.trial.shape}"
+
     # -- scene --------------------------------------------------------------------------
     def _configure_trial(self, trial: int, rng: np.random.Generator) -> None:
         env = self.env

@@ -8,7 +8,7 @@ import pytest
 from patchdata.anomaly import AnomalyDetector
 from patchdata.control import Command, Controller, Decision
 from patchdata.geometry import Pose
-from patchdata.rollout import Rollout, planner_seed, run_episode
+from patchdata.rollout import Redirect, Rollout, planner_seed, run_episode
 from patchdata.tasks import board
 from patchdata.tasks.base import down_quat
 
@@ -123,12 +123,12 @@ def test_a_plan_to_a_goal_pose_ends_within_the_transition_models_bound(insertion
     goal = Pose.of(slot.position + np.array([rng.uniform(-0.01, 0.01), 0.07, grip_above_bottom + 0.005]), down_quat(0.2))
 
     def to_goal(plan, obs, rollout):
-        return rollout.planner.plan(obs, goal=goal)
+        return Redirect(rollout.planner.plan(obs, goal=goal), "test")
 
     detector = AnomalyDetector()
     result = run_episode(Rollout(insertion_task, detector), 3, 5, insertion_task.spec.make_planner, guard=to_goal)
     plan = result.executed_plan
-    assert plan.phases()[-2:] == ["transport", "place"]
+    assert plan.phases()[-2:] == ["transport", "place"] and result.finisher is None
     end = insertion_task.observe()
     last = result.transitions[-1]
     bound = detector.model.bound_z * detector.model.sigmas(last.start, last.expected)[0]

@@ -1,0 +1,206 @@
+"""The hybrid controller of the paper's Algorithm 2, as hooks on the one rollout loop.
+
+1. Plan on the approximate model. Before executing, the failure map is evaluated over the
+   plan's states s_0 .. s_n (the state each transition starts from: the start, then every
+   waypoint's expected state, each with its predicted contact and the transition's action),
+   with the perceived target as reference. If any has a predicted failure probability
+   (the GP mean) of at least tau, the planner replans to a sample of the skill's initiation
+   set (:class:`~patchdata.rollout.Redirect`), that plan is executed, and the skill acts.
+2. If the failure map predicted nothing, the plan executes; an unexpected transition during
+   execution (a failure the map did not predict) hands over the same way: replan from there
+   to a sample of the initiation set, execute, then the skill (the paper's recovery).
+3. Without any plan, the hybrid plans straight to a sample of the initiation set.
+
+Every decision is logged on the episode's ``/decision`` topic: ``predicted_failure``
+(first waypoint over tau, its probability and standard deviation, the largest
+probability), ``initiation_sample`` (the sampled grip-site pose), ``replan`` or
+``replan_failed``, and ``handover`` (to the skill, and why).
+
+The learned parts come from a :class:`HybridModels` (``eval.learned`` loads one from a
+``patchdata train all`` bundle).
+
+Usage::
+
+    hooks = HybridHooks(task, models, seed=5, trial=3)
+    result = run_episode(rollout, 3, 5, task.spec.make_planner, guard=hooks.guard,
+                         handover=hooks.handover, finisher=hooks.finisher)
+"""
+
+from __future__ import annotations
+
+from typing import Protocol
+
+import numpy as np
+
+from patchdata.anomaly import Transition
+from patchdata.control import Checkpoint, Command, Controller, Decision
+from patchdata.geometry import Pose
+from patchdata.planning.executor import ExecutorConfig, PlanExecutor
+from patchdata.planning.plan import NoPlanError, Plan
+from patchdata.rollout import Redirect, Rollout
+from patchdata.tasks.base import Observation, Task
+
+HYBRID_STREAM = 13
+"""Random stream of the initiation-set samples: ``default_rng([seed, trial, HYBRID_STREAM])``."""
+
+
+class HybridModels(Protocol):
+    """What the hybrid controller needs of its learned models."""
+
+    threshold: float
+
+    def plan_failure(self, plan: Plan, obs: Observation, target_key: str) -> tuple[np.ndarray, np.ndarray]:
+        """Predicted failure probability (GP mean) and its standard deviation for each of the
+        plan's states s_0 .. s_n."""
+
+    def sample_goal(self, obs: Observation, target_key: str, rng: np.random.Generator) -> Pose:
+        """A grip-site pose (world frame) sampled from the skill's initiation set."""
+
+    def skill(self) -> Controller:
+        """A new skill controller (the learned model-free policy)."""
+
+
+def plan_states(plan: Plan) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(pos, quat, contact, action) of the states s_0 .. s_n each plan transition starts from."""
+    poses = [plan.start] + [wp.expected for wp in plan.waypoints[:-1]]
+    contact = [False] + [wp.contact for wp in plan.waypoints[:-1]]
+    pos = np.array([p.position for p in poses])
+    quat = np.array([p.quat for p in poses])
+    action = np.array([wp.action for wp in plan.waypoints])
+    return pos, quat, np.array(contact, dtype=float), action
+
+
+class StagedController(Controller):
+    """Runs controllers one after the other; a stage is built when the previous one ends."""
+
+    def __init__(self, stages: list) -> None:
+        self._factories = list(stages)
+        self._current: Controller | None = None
+        self._task: Task | None = None
+        self._pending: list[Decision] = []
+
+    @property
+    def cameras(self) -> tuple[str, ...]:  # type: ignore[override]
+        return self._current.cameras if self._current is not None else ()
+
+    @property
+    def phase(self) -> str:  # type: ignore[override]
+        return self._current.phase if self._current is not None else "plan"
+
+    def _next(self, obs: Observation) -> bool:
+        while self._factories:
+            stage = self._factories.pop(0)(obs)
+            if stage is None:
+                continue
+            self._current = stage
+            stage.start(self._task, obs)
+            return True
+        self._current = None
+        return False
+
+    def start(self, task: Task, obs: Observation) -> None:
+        """Build and start the first stage."""
+        self._task = task
+        self._next(obs)
+
+    def act(self, obs: Observation, images: dict[str, np.ndarray]) -> Command | Checkpoint | None:
+        """The current stage's next command; moves on to the next stage when one ends."""
+        while self._current is not None:
+            out = self._current.act(obs, images)
+            self._pending.extend(self._current.decisions())
+            if out is not None:
+                return out
+            self._next(obs)
+            if self._current is not None and set(self._current.cameras) - set(images):
+                # the new stage reads cameras the loop did not render for this step: hold once
+                return Command(np.concatenate([np.zeros(3), obs.eef_quat, [1.0 if obs.gripper_width < 0.03 else -1.0]]), self._current.phase)
+        return None
+
+    def decisions(self) -> list[Decision]:
+        """Decisions of the stages since the last call."""
+        out, self._pending = self._pending, []
+        return out
+
+    def add_decision(self, decision: Decision) -> None:
+        """Queue a decision to be logged with the next step."""
+        self._pending.append(decision)
+
+
+class HybridHooks:
+    """Algorithm 2 as ``guard`` / ``handover`` / ``finisher`` hooks (see the module docstring)."""
+
+    def __init__(self, task: Task, models: HybridModels, seed: int, trial: int, attempts: int = 5, executor: ExecutorConfig | None = None, skill_steps: int = 400) -> None:
+        self.task = task
+        self.models = models
+        self.rng = np.random.default_rng([int(seed), int(trial), HYBRID_STREAM])
+        self.attempts = attempts
+        self.executor = executor or ExecutorConfig()
+        self.skill_steps = skill_steps
+        self.rollout: Rollout | None = None
+        self.record: dict = {"predicted_failure": None, "handover": None, "replans": 0, "replan_failed": 0}
+
+    # -- planning to the initiation set --------------------------------------------------
+    def _replan(self, obs: Observation, log) -> Plan | None:
+        planner = self.rollout.planner if self.rollout is not None else None
+        if planner is None:
+            return None
+        for attempt in range(self.attempts):
+            goal = self.models.sample_goal(obs, self.task.target_key(), self.rng)
+            log(Decision("initiation_sample", {"attempt": attempt, "pose": goal.as_dict()}))
+            try:
+                plan = planner.plan(obs, goal=goal)
+            except NoPlanError as exc:
+                log(Decision("replan_failed", {"attempt": attempt, "reason": exc.reason}))
+                self.record["replan_failed"] += 1
+                continue
+            self.record["replans"] += 1
+            log(Decision("replan", {"attempt": attempt, "waypoints": len(plan.waypoints), "phases": plan.phases()}))
+            return plan
+        return None
+
+    # -- the hooks -----------------------------------------------------------------------
+    def guard(self, plan: Plan | None, obs: Observation, rollout: Rollout) -> Plan | Redirect | None:
+        """Check the plan's states against the failure map; redirect if any is predicted to fail."""
+        self.rollout = rollout
+        if plan is None:
+            return None
+        mean, std = self.models.plan_failure(plan, obs, self.task.target_key())
+        over = np.flatnonzero(mean >= self.models.threshold)
+        if over.size == 0:
+            rollout.log_decision(Decision("failure_map", {"max_probability": float(mean.max()), "states": int(mean.size)}))
+            return plan
+        first = int(over[0])
+        waypoint = plan.waypoints[min(first, len(plan.waypoints) - 1)]
+        details = {"state": first, "waypoint": waypoint.index, "phase": waypoint.phase, "probability": float(mean[first]), "std": float(std[first]), "max_probability": float(mean.max())}
+        self.record["predicted_failure"] = details
+        rollout.log_decision(Decision("predicted_failure", details))
+        replan = self._replan(obs, rollout.log_decision)
+        if replan is None:
+            return plan
+        return Redirect(replan, "predicted_failure")
+
+    def handover(self, transition: Transition) -> bool:
+        """An unexpected transition the map did not predict hands over (the paper's recovery)."""
+        return transition.unexpected
+
+    def finisher(self, reason: str) -> Controller | None:
+        """The skill after a redirect; replan-then-skill after a hand-over or without a plan."""
+        if reason == "plan_done":
+            return None
+        self.record["handover"] = reason
+        if reason == "redirected":
+            staged = StagedController([lambda obs: self.models.skill()])
+            staged.add_decision(Decision("handover", {"to": "skill", "reason": "initiation set reached"}))
+            return staged
+
+        def replan_stage(obs: Observation) -> Controller | None:
+            plan = self._replan(obs, staged.add_decision)
+            return PlanExecutor(plan, self.executor, phase="replan") if plan is not None else None
+
+        staged = StagedController([replan_stage, lambda obs: self.models.skill()])
+        staged.add_decision(Decision("handover", {"to": "skill", "reason": reason}))
+        return staged
+
+    def summary(self) -> dict:
+        """What the hybrid decided, for the episode summary."""
+        return dict(self.record)

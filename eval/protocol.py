@@ -1,0 +1,335 @@
+"""The evaluation protocol: conditions x (task, obstacle) x seeds x trials, paired and resumable.
+
+A *cell* is one condition on one task with or without the obstacle; every cell runs the same
+``(trial, seed)`` pairs, so every condition sees the same start state, the same perception
+error and (for the planner's part) the same plan: the comparison is paired. Evaluation seeds
+are offset by :data:`EVAL_SEED_BASE`, so they never coincide with a recorded training
+episode's seed (``seed * 100003 + episode``).
+
+Each cell is a session directory of its own, in the recorder's format (one MCAP file per
+episode, transition table, LeRobot dataset without images, manifest), so ``patchdata view``
+and ``patchdata info`` work on it::
+
+    OUT/
+      eval.json                        the EvalConfig of every cell
+      results.md, results.csv, results.json, plots/*.png
+      shape-insertion/planner/         a session: episodes/episode_NNNNNN.mcap ...
+      shape-insertion-obstacle/hybrid/
+      door-opening/planner/
+
+Episode ``seed_index * n_trials + trial`` of a cell is that trial with the seed_index-th seed.
+An episode file exists only once its episode finished, so an interrupted evaluation resumes
+with exactly the missing episodes. ``--workers K`` runs episodes in K processes.
+
+Usage::
+
+    cells = [Cell("shape-insertion-v0", False, parse_condition("planner"))]
+    config = EvalConfig(trials=(0, 3), seeds=(0, 1))
+    run_cells(Path("runs/demo"), cells, config, workers=2)
+    results = collect(Path("runs/demo"), cells, config)
+"""
+
+from __future__ import annotations
+
+import json
+import multiprocessing as mp
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+from eval.conditions import Condition, parse_condition
+from patchdata.config import DictConfig
+
+EVAL_SEED_BASE = 1_000_000
+"""Evaluation seed s resets trials with seed ``EVAL_SEED_BASE + s``."""
+DOOR_TASK = "door-opening-v0"
+INSERTION_TASK = "shape-insertion-v0"
+PAPER_SWEEP = (1, 5, 10, 20)
+
+
+@dataclass(frozen=True)
+class EvalConfig(DictConfig):
+    """What every cell of an evaluation shares (saved in ``OUT/eval.json`` and each manifest)."""
+
+    trials: tuple[int, ...] | None = None
+    """Trial indices; None means all of each task's trials."""
+    seeds: tuple[int, ...] = (0,)
+    models: str | None = None
+    """The ``patchdata train all`` bundle the learned conditions use."""
+    images: bool = False
+    """Log every camera with every frame (off: only what a controller reads is rendered)."""
+    camera_size: int = 64
+    max_steps: int = 800
+    """Step budget of a finishing controller (skill, DMP, policy)."""
+
+
+@dataclass(frozen=True)
+class Cell:
+    """One condition on one task, with or without the obstacle."""
+
+    task: str
+    obstacle: bool
+    condition: Condition
+
+    @property
+    def key(self) -> str:
+        """``<task name>[-obstacle]/<condition>``: also the cell's directory under OUT."""
+        name = self.task.rsplit("-v", 1)[0]
+        return f"{name}{'-obstacle' if self.obstacle else ''}/{self.condition.name}"
+
+    def to_dict(self) -> dict:
+        """JSON-ready form."""
+        return {"key": self.key, "task": self.task, "obstacle": self.obstacle, "condition": self.condition.name,
+                "kind": self.condition.kind, "demos": self.condition.demos}
+
+
+def cells_for(task: str, obstacle: bool, conditions: list[str]) -> list[Cell]:
+    """The cells of one task for the named conditions."""
+    return [Cell(task, obstacle, parse_condition(name)) for name in conditions]
+
+
+def paper_cells(conditions: list[str], sweep: tuple[int, ...] = PAPER_SWEEP) -> list[Cell]:
+    """The paper's protocol: every condition on the 21 trials with and without the obstacle,
+    the hybrid with models trained on 1 / 5 / 10 / 20 demonstrations (without the
+    obstacle), and the planner on the 10 door trials."""
+    cells = cells_for(INSERTION_TASK, False, conditions) + cells_for(INSERTION_TASK, True, conditions)
+    if "hybrid" in conditions:
+        cells += [Cell(INSERTION_TASK, False, parse_condition(f"hybrid-{n}")) for n in sweep]
+    cells.append(Cell(DOOR_TASK, False, parse_condition("planner")))
+    return cells
+
+
+def cell_trials(cell: Cell, config: EvalConfig) -> list[int]:
+    """The trials a cell runs (the config's, within the task's range; all by default)."""
+    from patchdata.tasks import spec
+
+    n = spec(cell.task).n_trials
+    return [t for t in (config.trials if config.trials is not None else range(n)) if t < n]
+
+
+def episode_number(cell: Cell, seed_index: int, trial: int) -> int:
+    """The episode number of ``(seed_index, trial)`` in the cell's session."""
+    from patchdata.tasks import spec
+
+    return seed_index * spec(cell.task).n_trials + trial
+
+
+@dataclass(frozen=True)
+class Item:
+    """One episode to run."""
+
+    cell: Cell
+    seed_index: int
+    seed: int
+    trial: int
+    episode: int
+
+
+def work_items(out: Path, cells: list[Cell], config: EvalConfig) -> list[Item]:
+    """The episodes still to run (finished episode files are skipped: resume)."""
+    from patchdata.dataset.session import Session
+
+    items = []
+    for cell in cells:
+        done = set(Session(out / cell.key).finished_episodes())
+        for si, seed in enumerate(config.seeds):
+            for trial in cell_trials(cell, config):
+                number = episode_number(cell, si, trial)
+                if number not in done:
+                    items.append(Item(cell, si, seed, trial, number))
+    return items
+
+
+class Evaluator:
+    """Runs episodes of cells in one process, keeping one task per (task, obstacle) and one
+    set of loaded models per condition."""
+
+    def __init__(self, out: Path, config: EvalConfig) -> None:
+        self.out = Path(out)
+        self.config = config
+        self._tasks: dict = {}
+        self._models: dict = {}
+
+    def task(self, cell: Cell):
+        """The built task of a cell (built once)."""
+        key = (cell.task, cell.obstacle)
+        if key not in self._tasks:
+            from patchdata.tasks import make, spec
+
+            kwargs = {"camera_height": self.config.camera_size, "camera_width": self.config.camera_size}
+            if spec(cell.task).supports_obstacle:
+                kwargs["obstacle"] = cell.obstacle
+            self._tasks[key] = make(cell.task, **kwargs)
+        return self._tasks[key]
+
+    def models(self, cell: Cell):
+        """The loaded models of a cell's condition (None for the planner)."""
+        if not cell.condition.needs_models:
+            return None
+        key = (cell.condition.name, cell.task)
+        if key not in self._models:
+            from eval.learned import load_models
+
+            self._models[key] = load_models(cell.condition, Path(self.config.models) if self.config.models else None, cell.task)
+        return self._models[key]
+
+    def run(self, item: Item) -> dict:
+        """Run and log one episode; returns its summary."""
+        from eval.conditions import episode_hooks
+        from patchdata.anomaly import AnomalyDetector
+        from patchdata.dataset.mcap_episode import EpisodeWriter
+        from patchdata.dataset.session import Session
+        from patchdata.rollout import Rollout, run_episode
+        from recorders.episode import episode_summary
+
+        cell, config = item.cell, self.config
+        task = self.task(cell)
+        session = Session(self.out / cell.key)
+        session.episode_dir.mkdir(parents=True, exist_ok=True)
+        seed = EVAL_SEED_BASE + item.seed
+        metadata = {"episode": item.episode, "trial": item.trial, "seed": seed, "task": task.task_id,
+                    "description": task.describe_trial(item.trial), "mode": "eval", "condition": cell.condition.name}
+        hooks = episode_hooks(cell.condition, task, self.models(cell), seed, item.trial, config.max_steps)
+        t0 = time.perf_counter()
+        with EpisodeWriter(session.episode_path(item.episode), fps=task.config.control_freq, metadata=metadata) as writer:
+            cameras = None if config.images else ()
+            rollout = Rollout(task, AnomalyDetector(), writer=writer, cameras=cameras)
+            result = run_episode(rollout, item.trial, seed, **hooks.run_kwargs())
+            summary = episode_summary(item.episode, result)
+            summary.update({
+                "condition": cell.condition.name,
+                "eval_seed": item.seed,
+                "time_s": round(time.perf_counter() - t0, 3),
+                "finisher": result.finisher,
+                "finisher_steps": result.finisher_steps,
+                **hooks.summary(),
+            })
+            writer.write_phase(result.frames, "done", result.outcome.outcome)
+            writer.write_summary(result.frames, summary)
+        return summary
+
+    def close(self) -> None:
+        """Release the simulators."""
+        for task in self._tasks.values():
+            task.close()
+        self._tasks.clear()
+
+
+def _worker(out: str, config: EvalConfig, items: list[Item], queue, threads: int) -> None:
+    from patchdata._runtime import limit_threads
+
+    limit_threads(threads)
+    evaluator = Evaluator(Path(out), config)
+    try:
+        for item in items:
+            queue.put({"cell": item.cell.key, "summary": evaluator.run(item)})
+        queue.put({"worker_done": True})
+    except KeyboardInterrupt:
+        queue.put({"worker_done": True, "interrupted": True})
+    except Exception as exc:  # reported to the driver, which stops the evaluation
+        import traceback
+
+        queue.put({"worker_done": True, "error": f"{type(exc).__name__}: {exc}", "traceback": traceback.format_exc()})
+    finally:
+        evaluator.close()
+
+
+def write_config(out: Path, cells: list[Cell], config: EvalConfig) -> None:
+    """``OUT/eval.json``: the config and the cells (refuses to change a resumed evaluation's)."""
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / "eval.json"
+    doc = {"config": config.to_dict(), "cells": [c.to_dict() for c in cells]}
+    if path.exists():
+        old = json.loads(path.read_text())
+        if old.get("config") != doc["config"]:
+            raise ValueError(f"{out} holds an evaluation with other settings ({path}); resume it with the same options or choose another --out")
+        known = {c["key"] for c in old.get("cells", [])}
+        doc["cells"] = old["cells"] + [c for c in doc["cells"] if c["key"] not in known]
+    path.write_text(json.dumps(doc, indent=2))
+
+
+def run_cells(out: Path, cells: list[Cell], config: EvalConfig, workers: int = 1, on_episode: Callable[[dict], None] | None = None) -> int:
+    """Run every missing episode of ``cells``; returns how many ran. Sessions are finalised
+    (table, LeRobot dataset, manifest) at the end."""
+    from patchdata._runtime import limit_threads
+
+    out = Path(out)
+    write_config(out, cells, config)
+    items = work_items(out, cells, config)
+    done = 0
+
+    def report(msg: dict) -> None:
+        nonlocal done
+        done += 1
+        if on_episode is not None:
+            on_episode(msg["summary"])
+
+    try:
+        if workers <= 1 or len(items) <= 1:
+            limit_threads(2)
+            evaluator = Evaluator(out, config)
+            try:
+                for item in items:
+                    report({"summary": evaluator.run(item)})
+            finally:
+                evaluator.close()
+        else:
+            _run_parallel(out, config, items, workers, report)
+    finally:
+        finalize_sessions(out, cells, config)
+    return done
+
+
+def _run_parallel(out: Path, config: EvalConfig, items: list[Item], workers: int, report: Callable[[dict], None]) -> None:
+    ctx = mp.get_context("spawn")
+    queue = ctx.Queue()
+    shards = [items[i::workers] for i in range(workers) if items[i::workers]]
+    procs = [ctx.Process(target=_worker, args=(str(out), config, shard, queue, 1), daemon=True) for shard in shards]
+    for p in procs:
+        p.start()
+    running, errors = len(procs), []
+    try:
+        while running:
+            msg = queue.get()
+            if msg.get("worker_done"):
+                running -= 1
+                if "error" in msg:
+                    errors.append(msg)
+                continue
+            report(msg)
+    finally:
+        for p in procs:
+            if p.is_alive():
+                p.terminate()
+            p.join(timeout=10)
+    if errors:
+        raise RuntimeError(f"an evaluation worker failed: {errors[0]['error']}\n{errors[0].get('traceback', '')}")
+
+
+def finalize_sessions(out: Path, cells: list[Cell], config: EvalConfig) -> None:
+    """Write each cell's transition table, LeRobot dataset and manifest from its MCAP files."""
+    from patchdata.dataset.session import Session, rebuild_derived
+
+    for cell in cells:
+        session = Session(out / cell.key)
+        if not session.episode_paths():
+            continue
+        manifest_config = {**config.to_dict(), **cell.to_dict(), "use_videos": False, "created_by": "patchdata eval"}
+        rebuild_derived(session, manifest_config, 20)
+
+
+def collect(out: Path, cells: list[Cell], config: EvalConfig) -> list[dict]:
+    """Per cell: its description, the summaries of its finished episodes and their statistics."""
+    from eval.metrics import summarize
+    from patchdata.dataset.mcap_episode import read_episode
+    from patchdata.dataset.session import Session
+
+    rows = []
+    for cell in cells:
+        session = Session(Path(out) / cell.key)
+        summaries = [read_episode(p, with_images=False).summary for p in session.episode_paths()]
+        wanted = {episode_number(cell, si, t) for si in range(len(config.seeds)) for t in cell_trials(cell, config)}
+        summaries = [s for s in summaries if s["episode"] in wanted]
+        rows.append({**cell.to_dict(), "summary": summarize(summaries), "episodes": summaries})
+    return rows
