@@ -101,8 +101,18 @@ def episode_hooks(condition: Condition, task: Task, models, seed: int, trial: in
         hooks = HybridHooks(task, models, seed=seed, trial=trial)
         return EpisodeHooks(task.spec.make_planner, hooks.guard, hooks.handover, hooks.finisher, max_steps, hooks.summary)
     if condition.kind == "dmp":
-        return EpisodeHooks(task.spec.make_planner, keep_pick(task), None,
-                            lambda reason: models.dmp() if reason == "plan_done" else None, max_steps)
+        pick = keep_pick(task)
+        grasp: dict = {}
+
+        def guard(plan, obs, rollout):
+            if plan is not None:
+                grasp.update(plan.grasp)
+            return pick(plan, obs, rollout)
+
+        def finisher(reason: str):
+            return models.dmp(place_yaw=grasp.get("place_yaw_rad")) if reason == "plan_done" else None
+
+        return EpisodeHooks(task.spec.make_planner, guard, None, finisher, max_steps)
     if condition.kind == "imitation":
         return EpisodeHooks(None, finisher=lambda reason: models.policy(), finisher_max_steps=max_steps)
     raise ConditionError(f"unknown condition kind {condition.kind!r}")

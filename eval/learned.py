@@ -1,0 +1,363 @@
+"""Trained bundles as the evaluator's controllers: the hybrid's models, the DMP, imitation.
+
+A ``patchdata train all`` bundle holds the parts ``failure_map``, ``vae``, ``skill`` (with
+its own ``vae``), ``initiation`` and, when full-demo sessions were given, ``dmp`` and
+``imitation``. The hybrid sweep's bundles (models trained on N demonstrations) are
+``BUNDLE/sweep/demos-N`` or, when the evaluation trained them, ``OUT/models/demos-N``.
+
+The learned controllers see only what the robot sees: the observation (end-effector pose,
+gripper, contact, perceived objects) and the camera their model was trained on, rendered at
+the size it was trained at. The task tells them which perceived object is the target
+(:meth:`patchdata.tasks.base.Task.target_key`), the frame poses are expressed in.
+
+A skill or policy ends after its step budget, or once it has released the piece: its
+gripper command open for ``release_steps`` steps after having been closed (every
+demonstration ends with release and retreat).
+
+Usage::
+
+    check_models(parse_condition("hybrid"), Path("models/demo"), "shape-insertion-v0")
+    models = load_models(parse_condition("hybrid"), Path("models/demo"), "shape-insertion-v0")
+    mean, std = models.plan_failure(plan, obs, "slot/circle")
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+from scipy.spatial.transform import Rotation, Slerp
+
+from eval.conditions import Condition, ConditionError
+from patchdata.control import Command, Controller
+from patchdata.geometry import Pose
+from patchdata.planning.plan import Plan
+from patchdata.tasks.base import Observation, Task, down_quat
+
+HYBRID_PARTS = ("failure_map", "vae", "skill", "initiation")
+MAX_STEP_M = 0.01
+"""Largest translation a learned controller commands per step (the expert's free-motion step)."""
+
+
+def bundle_path(condition: Condition, root: Path, extra: list[Path] | None = None) -> Path:
+    """The bundle directory a condition loads its models from."""
+    if condition.kind == "hybrid" and condition.demos is not None:
+        for candidate in [Path(root) / "sweep" / f"demos-{condition.demos}", *[Path(d) / f"demos-{condition.demos}" for d in extra or []]]:
+            if candidate.exists():
+                return candidate
+        return Path(root) / "sweep" / f"demos-{condition.demos}"
+    return Path(root)
+
+
+def _read(path: Path) -> dict:
+    from patchdata.models.bundle import BundleError, read_config
+
+    try:
+        return read_config(path)
+    except BundleError as exc:
+        raise ConditionError(str(exc)) from None
+
+
+def check_models(condition: Condition, root: Path, task: str, extra: list[Path] | None = None) -> None:
+    """Raise ConditionError (one line) unless the bundle holds what ``condition`` runs."""
+    path = bundle_path(condition, root, extra)
+    if condition.kind == "hybrid" and condition.demos is not None and not path.exists():
+        raise ConditionError(
+            f"condition {condition.name} needs models trained on {condition.demos} demonstrations at {path}; "
+            f"train them with `patchdata train all --session SESSION --demos {condition.demos} --out {path}`")
+    doc = _read(path)
+    if doc["model_type"] != "hybrid":
+        raise ConditionError(f"{path} is a {doc['model_type']} bundle; condition {condition.name} needs a bundle written by `patchdata train all`")
+    parts = set(doc.get("parts", []))
+    needed = {"hybrid": HYBRID_PARTS, "dmp": ("dmp",), "imitation": ("imitation",)}[condition.kind]
+    missing = [p for p in needed if p not in parts]
+    if missing:
+        hint = " (train all with --full-demo-session DIR adds the DMP and imitation policy)" if condition.kind in ("dmp", "imitation") else ""
+        raise ConditionError(f"{path} has no {', '.join(missing)} part, which condition {condition.name} needs{hint}")
+    trained_on = {s.get("task") for s in doc.get("sessions", []) if s.get("task")}
+    if trained_on and task not in trained_on:
+        raise ConditionError(f"{path} was trained on {', '.join(sorted(trained_on))} sessions, not {task}; evaluate it on that task or train on {task}")
+
+
+def load_models(condition: Condition, root: Path | None, task: str, extra: list[Path] | None = None):
+    """The models object a condition's hooks use (:mod:`eval.conditions`)."""
+    if root is None:
+        raise ConditionError(f"condition {condition.name} needs trained models: pass --models DIR")
+    check_models(condition, root, task, extra)
+    path = bundle_path(condition, root, extra)
+    if condition.kind == "hybrid":
+        return HybridModels.load(path)
+    if condition.kind == "dmp":
+        return DMPModels.load(path / "dmp")
+    return ImitationModels.load(path / "imitation")
+
+
+def _image(images: dict[str, np.ndarray], camera: str, size: int) -> np.ndarray:
+    import cv2
+
+    frame = images[camera]
+    if frame.shape[0] != size or frame.shape[1] != size:
+        frame = cv2.resize(frame, (size, size), interpolation=cv2.INTER_AREA)
+    return frame
+
+
+def _target(obs: Observation, key: str) -> tuple[np.ndarray, float]:
+    pose = obs.objects[key]
+    return pose.position, pose.yaw
+
+
+class ForestController(Controller):
+    """A random-forest policy on [VAE z of one camera, end-effector pose] (skill or imitation)."""
+
+    def __init__(self, vae, forest, camera: str, image_size: int, frame: str, phase: str, max_steps: int = 600, release_steps: int = 15) -> None:
+        self.vae = vae
+        self.forest = forest
+        self.cameras = (camera,)
+        self.camera = camera
+        self.image_size = int(image_size)
+        self.frame = frame
+        self.phase = phase
+        self.max_steps = max_steps
+        self.release_steps = release_steps
+        self._steps = 0
+        self._closed = False
+        self._open_run = 0
+        self._key = ""
+
+    def start(self, task: Task, obs: Observation) -> None:
+        """Remember which perceived object is the target."""
+        self._key = task.target_key()
+        self._closed = obs.gripper_width < 0.03
+
+    def act(self, obs: Observation, images: dict[str, np.ndarray]) -> Command | None:
+        """The forest's action for the current image and pose."""
+        from patchdata.models.features import skill_inputs
+
+        if self._steps >= self.max_steps or (self._closed and self._open_run >= self.release_steps):
+            return None
+        z = np.asarray(self.vae.transform(_image(images, self.camera, self.image_size)[None]))
+        pos, yaw = _target(obs, self._key)
+        X = skill_inputs(z, np.asarray(obs.eef_pos)[None], np.asarray(obs.eef_quat)[None], self.frame, pos[None], np.array([yaw]))
+        action = _action(np.asarray(self.forest.predict(X))[0], obs)
+        self._steps += 1
+        if action[7] > 0:
+            self._closed, self._open_run = True, 0
+        else:
+            self._open_run += 1
+        return Command(action, self.phase)
+
+
+def _action(a: np.ndarray, obs: Observation) -> np.ndarray:
+    """A predicted action made valid: translation clipped, quaternion normalised, gripper +-1."""
+    delta = np.asarray(a[:3], dtype=float)
+    norm = float(np.linalg.norm(delta))
+    if norm > MAX_STEP_M:
+        delta *= MAX_STEP_M / norm
+    quat = np.asarray(a[3:7], dtype=float)
+    quat = quat / np.linalg.norm(quat) if np.linalg.norm(quat) > 1e-6 else np.asarray(obs.eef_quat, dtype=float)
+    return np.concatenate([delta, quat, [1.0 if a[7] > 0 else -1.0]])
+
+
+class HybridModels:
+    """The hybrid's failure map, initiation set and skill (see :class:`eval.hybrid.HybridModels`)."""
+
+    def __init__(self, failure_map, features: str, threshold: float, initiation, init_frame: str, vae, forest, camera: str, image_size: int, skill_frame: str, skill_steps: int = 600) -> None:
+        self.failure_map = failure_map
+        self.features = features
+        self.threshold = float(threshold)
+        self.initiation = initiation
+        self.init_frame = init_frame
+        self.vae = vae
+        self.forest = forest
+        self.camera = camera
+        self.image_size = image_size
+        self.skill_frame = skill_frame
+        self.skill_steps = skill_steps
+
+    @classmethod
+    def load(cls, path: Path) -> "HybridModels":
+        """From a ``train all`` bundle."""
+        from patchdata.models.bundle import load_model, read_config
+
+        fm_doc = read_config(path / "failure_map")["config"]
+        init_doc = read_config(path / "initiation")["config"]
+        skill_doc = read_config(path / "skill")["config"]
+        return cls(
+            load_model(path / "failure_map"), fm_doc.get("features", "relative"), fm_doc.get("threshold", 0.75),
+            load_model(path / "initiation"), init_doc.get("frame", "relative"),
+            load_model(path / "skill" / "vae") if (path / "skill" / "vae").exists() else load_model(path / "vae"),
+            load_model(path / "skill"), skill_doc["camera"], int(skill_doc["image_size"]), skill_doc.get("frame", "relative"),
+        )
+
+    def plan_failure(self, plan: Plan, obs: Observation, target_key: str) -> tuple[np.ndarray, np.ndarray]:
+        """GP mean and standard deviation over the plan's states s_0 .. s_n."""
+        from eval.hybrid import plan_states
+        from patchdata.models.features import failure_map_features
+
+        pos, quat, contact, action = plan_states(plan)
+        target_pos, yaw = _target(obs, target_key)
+        n = len(pos)
+        X = failure_map_features(self.features, pos=pos, quat=quat, contact=contact, action=action,
+                                 target_pos=np.tile(target_pos, (n, 1)), target_yaw=np.full(n, yaw))
+        mean, std = self.failure_map.predict(X, return_std=True)
+        return np.asarray(mean, dtype=float), np.asarray(std, dtype=float)
+
+    def sample_goal(self, obs: Observation, target_key: str, rng: np.random.Generator) -> Pose:
+        """A grip-site pose sampled from the initiation set, in the world."""
+        state = np.asarray(self.initiation.sample(1, rng))[0]
+        if self.init_frame == "relative":
+            target_pos, yaw = _target(obs, target_key)
+            turn = Rotation.from_euler("z", yaw)
+            pos = turn.apply(state[:3]) + target_pos
+            quat = (turn * Rotation.from_quat(state[3:7] / np.linalg.norm(state[3:7]))).as_quat()
+        else:
+            pos, quat = state[:3], state[3:7] / np.linalg.norm(state[3:7])
+        return Pose.of(pos, quat)
+
+    def skill(self) -> Controller:
+        """A new skill controller."""
+        return ForestController(self.vae, self.forest, self.camera, self.image_size, self.skill_frame, "skill", self.skill_steps)
+
+
+class DMPController(Controller):
+    """The DMP baseline after the planner's grasp: transport and insert along the DMP's
+    trajectory to the goal it learned relative to the target, then release and retreat.
+
+    The DMP models the three translations (paper V-A); the hand turns from its orientation
+    after the lift to the planner's place orientation along the way.
+    """
+
+    phase = "dmp"
+
+    def __init__(self, dmp, goal_in_target: np.ndarray, steps: int, dt: float, place_yaw: float | None) -> None:
+        self.dmp = dmp
+        self.goal_in_target = np.asarray(goal_in_target, dtype=float)
+        self.n_steps = int(steps)
+        self.dt = dt
+        self.place_yaw = place_yaw
+        self._plan: list[tuple[np.ndarray, np.ndarray, float]] = []
+        self._task: Task | None = None
+
+    def start(self, task: Task, obs: Observation) -> None:
+        """Roll the DMP out from the current position to the goal at the perceived target."""
+        self._task = task
+        target_pos, yaw = _target(obs, task.target_key())
+        goal = Rotation.from_euler("z", yaw).apply(self.goal_in_target) + target_pos
+        traj = np.asarray(self.dmp.rollout(np.asarray(obs.eef_pos, dtype=float), goal, n_steps=self.n_steps))
+        q0 = Rotation.from_quat(obs.eef_quat)
+        q1 = Rotation.from_quat(down_quat(self.place_yaw)) if self.place_yaw is not None else q0
+        slerp = Slerp([0.0, 1.0], Rotation.concatenate([q0, q1]))
+        quats = slerp(np.linspace(0.0, 1.0, len(traj))).as_quat()
+        self._plan = [(p, q, 1.0) for p, q in zip(traj[1:], quats[1:])]
+        end, q_end = traj[-1], quats[-1]
+        self._plan += [(end, q_end, 1.0)] * 8 + [(end, q_end, -1.0)] * 12
+        self._plan += [(end + [0.0, 0.0, 0.01 * k], q_end, -1.0) for k in range(1, 7)]
+
+    def act(self, obs: Observation, images: dict[str, np.ndarray]) -> Command | None:
+        """The next point of the trajectory."""
+        if not self._plan:
+            return None
+        target, quat, gripper = self._plan.pop(0)
+        delta = target - self._task.commanded_position()
+        norm = float(np.linalg.norm(delta))
+        if norm > 0.03:
+            delta *= 0.03 / norm
+        return Command(np.concatenate([delta, quat, [gripper]]), self.phase)
+
+
+class DMPModels:
+    """The DMP part of a bundle."""
+
+    def __init__(self, dmp, config: dict) -> None:
+        self.model = dmp
+        self.config = config
+
+    @classmethod
+    def load(cls, path: Path) -> "DMPModels":
+        """From the bundle's ``dmp`` part."""
+        from patchdata.models.bundle import load_model, read_config
+
+        return cls(load_model(path), read_config(path)["config"])
+
+    def dmp(self, place_yaw: float | None = None) -> Controller:
+        """A new DMP controller."""
+        return DMPController(self.model, self.config["goal_in_target_frame"], self.config.get("frames", 100), self.config.get("dt", 0.05), place_yaw)
+
+
+class LeRobotController(Controller):
+    """A policy trained through lerobot, acting from the observation state and its cameras."""
+
+    phase = "policy"
+
+    def __init__(self, policy, pre, post, cameras: tuple[str, ...], image_size: int, task_text: str, max_steps: int = 600, release_steps: int = 15) -> None:
+        self.policy = policy
+        self.pre = pre
+        self.post = post
+        self.cameras = cameras
+        self.image_size = image_size
+        self.task_text = task_text
+        self.max_steps = max_steps
+        self.release_steps = release_steps
+        self._steps = 0
+        self._closed = False
+        self._open_run = 0
+
+    def start(self, task: Task, obs: Observation) -> None:
+        """Reset the policy's action queue."""
+        self.policy.reset()
+
+    def act(self, obs: Observation, images: dict[str, np.ndarray]) -> Command | None:
+        """The policy's next action."""
+        import torch
+
+        if self._steps >= self.max_steps or (self._closed and self._open_run >= self.release_steps):
+            return None
+        batch = {"observation.state": torch.as_tensor(obs.state_vector(), dtype=torch.float32)[None], "task": [self.task_text]}
+        for camera in self.cameras:
+            frame = _image(images, camera, self.image_size)
+            batch[f"observation.images.{camera}"] = torch.as_tensor(frame, dtype=torch.float32).permute(2, 0, 1)[None] / 255.0
+        with torch.inference_mode():
+            action = self.post(self.policy.select_action(self.pre(batch)))
+        a = np.asarray(action.detach().cpu().numpy() if hasattr(action, "detach") else action, dtype=float).reshape(-1)
+        self._steps += 1
+        command = _action(a, obs)
+        if command[7] > 0:
+            self._closed, self._open_run = True, 0
+        else:
+            self._open_run += 1
+        return Command(command, self.phase)
+
+
+class ImitationModels:
+    """The imitation part of a bundle: a forest policy or a lerobot policy."""
+
+    def __init__(self, path: Path, doc: dict) -> None:
+        self.path = path
+        self.doc = doc
+        self._loaded = None
+
+    @classmethod
+    def load(cls, path: Path) -> "ImitationModels":
+        """From the bundle's ``imitation`` part."""
+        from patchdata.models.bundle import read_config
+
+        return cls(path, read_config(path))
+
+    def policy(self) -> Controller:
+        """A new policy controller."""
+        from patchdata.models.bundle import load_lerobot_processors, load_model
+
+        config = self.doc["config"]
+        if self.doc["model_type"] == "imitation-forest":
+            if self._loaded is None:
+                self._loaded = (load_model(self.path / "vae"), load_model(self.path))
+            vae, forest = self._loaded
+            return ForestController(vae, forest, config["camera"], int(config["image_size"]), config.get("frame", "relative"), "policy")
+        if self._loaded is None:
+            policy = load_model(self.path)
+            policy.eval()
+            self._loaded = (policy, *load_lerobot_processors(self.path))
+        policy, pre, post = self._loaded
+        cameras = tuple(k.split(".")[-1] for k in policy.config.input_features if k.startswith("observation.images."))
+        size = int(next((f.shape[-1] for k, f in policy.config.input_features.items() if k.startswith("observation.images.")), 64))
+        return LeRobotController(policy, pre, post, cameras, size, config.get("task_text", ""))
