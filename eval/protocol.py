@@ -239,7 +239,7 @@ def write_config(out: Path, cells: list[Cell], config: EvalConfig) -> None:
     """``OUT/eval.json``: the config and the cells (refuses to change a resumed evaluation's)."""
     out.mkdir(parents=True, exist_ok=True)
     path = out / "eval.json"
-    doc = {"config": config.to_dict(), "cells": [c.to_dict() for c in cells]}
+    doc = json.loads(json.dumps({"config": config.to_dict(), "cells": [c.to_dict() for c in cells]}))
     if path.exists():
         old = json.loads(path.read_text())
         if old.get("config") != doc["config"]:

@@ -26,9 +26,9 @@ def planner_run(tmp_path_factory):
 
 def test_wilson_interval():
     lo, hi = wilson(19, 21)
-    assert 0.69 < lo < 0.71 and 0.97 < hi < 0.98
+    assert lo == pytest.approx(0.7109, abs=1e-3) and hi == pytest.approx(0.9735, abs=1e-3)
     assert wilson(0, 0) == (0.0, 1.0)
-    assert wilson(0, 10)[0] == 0.0 and wilson(10, 10)[1] == 1.0
+    assert wilson(0, 10)[0] == pytest.approx(0.0, abs=1e-12) and wilson(10, 10)[1] == pytest.approx(1.0)
 
 
 def test_each_cell_is_a_valid_session_and_resumes_without_redoing(planner_run):
