@@ -1,12 +1,18 @@
-"""How long viewing a recorded episode takes: bulk (columnar) logging against a per-value loop.
+"""How long viewing a recorded episode takes: bulk (columnar) logging against a per-value loop,
+and what drawing the robot adds.
 
 `patchdata view` logs a whole episode with one ``rr.send_columns`` call per entity
 (:func:`patchdata.viewer.episode_log.log_episode`). The baseline here logs the same
-entities and values with one ``rec.log`` call per value and frame, the way a loop over the
-episode would. Both write to an .rrd file in the same process, one after the other, each
-repeated; the best run of each is printed, and their ratio. Also printed: the time to read
-the MCAP file, and what ``record --viz`` adds per recorded frame (the live logger, with raw
-images, here into a file instead of a viewer).
+entities and values, without the robot, with one ``rec.log`` call per value and frame, the
+way a loop over the episode would. The robot layer (link meshes and per-frame link poses
+from forward kinematics, the planner's arm, :mod:`patchdata.viewer.robot_log`) is timed as
+bulk logging with it against bulk logging without it. Everything writes to an .rrd file in
+the same process, one after the other, each repeated; the best run of each is printed (wall
+and CPU seconds), and the ratios. Also printed: the time to read the MCAP file, the one-off
+cost of building the robot model in a process (robosuite's MJCF, the compile, the mesh
+clustering), the .rrd size per episode with and without the robot (and for 50 episodes),
+and what ``record --viz`` adds per recorded frame (the live logger, with raw images and the
+robot, here into a file instead of a viewer).
 
     uv run python benchmarks/view_speed.py [DIR] [--episode 0] [--repeat 3]
 
@@ -72,7 +78,7 @@ def frames_of(episode) -> list:
         s = episode.state[i]
         out.append(Frame(
             index=i, images={c: episode.image(c, i) for c in episode.images}, state=s, eef_pos=s[:3], eef_quat=s[3:7],
-            gripper_width=float(s[7]), contact=bool(episode.contact[i]), force=np.zeros(3), joint_pos=np.zeros(7),
+            gripper_width=float(s[7]), contact=bool(episode.contact[i]), force=episode.force[i], joint_pos=episode.joint_pos[i],
             intended=episode.intended[i], executed=episode.executed[i], phase=episode.phase[i],
             waypoint_index=int(episode.waypoint_index[i]), anomaly=bool(episode.anomaly[i]), sim_state=episode.sim_states[i],
             poses={k: (np.array(p), np.array(q)) for k, (p, q) in episode.transforms[i].items()},
@@ -80,12 +86,13 @@ def frames_of(episode) -> list:
     return out
 
 
-def _timed(fn, repeat: int) -> float:
-    best = float("inf")
+def _timed(fn, repeat: int) -> tuple[float, float]:
+    """Best wall time of ``repeat`` runs, and the CPU time of that run."""
+    best = (float("inf"), float("inf"))
     for _ in range(repeat):
-        start = time.perf_counter()
+        start, cpu = time.perf_counter(), time.process_time()
         fn()
-        best = min(best, time.perf_counter() - start)
+        best = min(best, (time.perf_counter() - start, time.process_time() - cpu))
     return best
 
 
@@ -101,7 +108,7 @@ def main() -> None:
     from patchdata.dataset.mcap_episode import read_episode
     from patchdata.dataset.session import Session
     from patchdata.viewer.blueprint import episode_blueprint
-    from patchdata.viewer.episode_log import episode_fps, log_episode, new_recording
+    from patchdata.viewer.episode_log import camera_order, episode_fps, log_episode, new_recording
     from patchdata.viewer.live import LiveEpisode
 
     tmp = tempfile.TemporaryDirectory()
@@ -120,14 +127,24 @@ def main() -> None:
     episode_blueprint()  # the first blueprint imports pandas (visible time ranges): not timed
     out = Path(tmp.name)
 
+    def build_robot() -> None:
+        from patchdata.viewer.robot_model import ARM_DETAIL, GHOST_DETAIL, panda
+
+        robot = panda()
+        robot.meshes(ARM_DETAIL)
+        robot.meshes(GHOST_DETAIL)
+
+    robot_s = _timed(build_robot, 1)  # once per process: cached from then on
+
     def run(log, name: str) -> None:
         rec = new_recording(episode)
-        rec.save(out / f"{name}.rrd", default_blueprint=episode_blueprint(fps=fps))
+        rec.save(out / f"{name}.rrd", default_blueprint=episode_blueprint(camera_order(episode.images), fps=fps))
         log(rec)
         rec.flush()
         rec.disconnect()
 
-    bulk_s = _timed(lambda: run(lambda rec: log_episode(rec, episode, fps), "bulk"), args.repeat)
+    plain_s = _timed(lambda: run(lambda rec: log_episode(rec, episode, fps, robot=False), "plain"), args.repeat)
+    robot_bulk_s = _timed(lambda: run(lambda rec: log_episode(rec, episode, fps), "robot"), args.repeat)
     loop_s = _timed(lambda: run(lambda rec: log_per_value(rec, episode, fps), "loop"), args.repeat)
     frames = frames_of(episode)
 
@@ -139,14 +156,21 @@ def main() -> None:
     live_s = _timed(lambda: run(live, "live"), args.repeat)
     n = episode.n_frames
     h, w = episode.image(next(iter(episode.images)), 0).shape[:2]
-    size = (out / "bulk.rrd").stat().st_size / 1e6
-    print(f"episode {path.name}: {n} frames, {len(episode.images)} cameras {w}x{h}, {len(episode.transitions)} transitions; .rrd {size:.1f} MB")
-    print(f"read MCAP            {read_s:7.3f} s")
-    print(f"bulk (send_columns)  {bulk_s:7.3f} s   {1e3 * bulk_s / n:6.2f} ms/frame")
-    print(f"per-value log loop   {loop_s:7.3f} s   {1e3 * loop_s / n:6.2f} ms/frame")
-    print(f"bulk vs loop         {loop_s / bulk_s:7.1f}x faster")
-    print(f"view = read + bulk   {read_s + bulk_s:7.3f} s")
-    print(f"live logger (--viz)  {1e3 * live_s / n:7.2f} ms per recorded frame")
+    plain_mb = (out / "plain.rrd").stat().st_size / 1e6
+    robot_mb = (out / "robot.rrd").stat().st_size / 1e6
+    print(f"episode {path.name}: {n} frames, {len(episode.images)} cameras {w}x{h}, {len(episode.transitions)} transitions")
+    print("                              wall       cpu")
+    print(f"read MCAP                 {read_s[0]:7.3f} s {read_s[1]:7.3f} s")
+    print(f"robot model (once)        {robot_s[0]:7.3f} s {robot_s[1]:7.3f} s   robosuite MJCF, compile, mesh clustering")
+    print(f"bulk, no robot            {plain_s[0]:7.3f} s {plain_s[1]:7.3f} s   {1e3 * plain_s[0] / n:6.2f} ms/frame")
+    print(f"bulk with robot           {robot_bulk_s[0]:7.3f} s {robot_bulk_s[1]:7.3f} s   {1e3 * robot_bulk_s[0] / n:6.2f} ms/frame")
+    print(f"per-value loop, no robot  {loop_s[0]:7.3f} s {loop_s[1]:7.3f} s   {1e3 * loop_s[0] / n:6.2f} ms/frame")
+    print(f"robot / no robot          {robot_bulk_s[0] / plain_s[0]:7.2f}x   (target: under 2x)")
+    print(f"loop / bulk (no robot)    {loop_s[0] / plain_s[0]:7.1f}x")
+    print(f"view = read + bulk        {read_s[0] + robot_bulk_s[0]:7.3f} s   (+ the robot model once per process)")
+    print(f"live logger (--viz)       {1e3 * live_s[0] / n:7.2f} ms per recorded frame, robot included")
+    print(f".rrd per episode          {plain_mb:7.2f} MB without the robot, {robot_mb:.2f} MB with it ({robot_mb - plain_mb:+.2f} MB)")
+    print(f".rrd for 50 episodes      {50 * plain_mb:7.1f} MB without the robot, {50 * robot_mb:.1f} MB with it")
     tmp.cleanup()
 
 

@@ -16,13 +16,25 @@ lays out a recorded and a live episode alike::
                                    sphere (bound_z * sigma_pos), green or red by label
     world/transitions/observed     per transition: the observed position
     world/transitions/unexpected   per unexpected transition: a marker labelled with its reason
-    cameras/<camera>               the camera images (overhead, angled)
+    world/plan/grip_path           per plan: the model's grip site through the waypoints' q
+    world/robot                    the robot layer (one switch in the blueprint hides it all):
+    world/robot/arm/<link>           the recorded arm: link meshes (static), poses per frame
+    world/robot/ghost/<link>         the planner's model at the current waypoint's q (translucent)
+    world/robot/unexpected/expected/<link>, .../observed/<link>
+                                     at an unexpected transition: the model's arm at the
+                                     waypoint against the recorded one, both kept in view
+    world/decisions/<kind>         an evaluated episode's decisions: predicted failures at their
+                                   waypoint, hand-overs and re-plans at the end effector, the
+                                   initiation samples as poses
+    cameras/<camera>               the camera images (overhead, angled, wrist)
     timeseries/action/<dim>        intended against executed action (dx, dy, dz, gripper)
     timeseries/contact             binary contact
-    timeseries/phase               0 plan, 1 expert_reset, 2 expert_skill
+    timeseries/phase               the phase's code (0 plan, 1 expert_reset, 2 expert_skill, ...)
     timeseries/transition/*        error / sigma at each transition, its bound, unexpected marks
     events                         text log: phase changes, transitions, the outcome
     events/unexpected              text log: the unexpected transitions with their reasons
+    events/decisions               text log: the controller's decisions
+    timeseries/decision/*          predicted failure probability at each prediction
     episode                        markdown: the episode's metadata and outcome (static)
 
 Usage::
@@ -32,6 +44,8 @@ Usage::
 """
 
 from __future__ import annotations
+
+from patchdata.dataset.schema import PHASES
 
 APPLICATION_ID = "patchdata"
 """Rerun application id of every recording patchdata writes (one blueprint for all)."""
@@ -56,14 +70,28 @@ TRANSITION_SERIES = "timeseries/transition"
 EVENTS = "events"
 EVENTS_UNEXPECTED = "events/unexpected"
 EPISODE_INFO = "episode"
+PLAN_GRIP_PATH = "world/plan/grip_path"
+ROBOT = "world/robot"
+ROBOT_ARM = "world/robot/arm"
+ROBOT_GHOST = "world/robot/ghost"
+ROBOT_UNEXPECTED_EXPECTED = "world/robot/unexpected/expected"
+ROBOT_UNEXPECTED_OBSERVED = "world/robot/unexpected/observed"
+DECISIONS = "world/decisions"
+EVENTS_DECISIONS = "events/decisions"
+DECISION_SERIES = "timeseries/decision"
+FAILURE_PROBABILITY = "timeseries/decision/failure_probability"
 
 ACTION_DIMS: tuple[tuple[str, int], ...] = (("dx", 0), ("dy", 1), ("dz", 2), ("gripper", 7))
 """Plotted action dimensions and their index in the 8-d action (dx dy dz qx qy qz qw gripper)."""
 
-PHASE_CODES: dict[str, int] = {"plan": 0, "expert_reset": 1, "expert_skill": 2}
+PHASE_CODES: dict[str, int] = {phase: code for code, phase in enumerate(PHASES)}
+"""The per-frame phase codes of the data format (0 plan, 1 expert_reset, 2 expert_skill, 3 skill, ...)."""
 
 RGB = tuple[int, int, int]
-PHASE_COLORS: dict[str, RGB] = {"plan": (66, 133, 244), "expert_reset": (251, 140, 0), "expert_skill": (52, 168, 83)}
+PHASE_COLORS: dict[str, RGB] = {
+    "plan": (66, 133, 244), "expert_reset": (251, 140, 0), "expert_skill": (52, 168, 83),
+    "skill": (171, 71, 188), "dmp": (141, 110, 99), "policy": (0, 172, 193), "replan": (121, 134, 203),
+}
 TRUE_COLOR: RGB = (40, 200, 90)
 PERCEIVED_COLOR: RGB = (255, 150, 30)
 EXPECTED_COLOR: RGB = (60, 200, 120)
@@ -73,6 +101,15 @@ UNEXPECTED_COLOR: RGB = (230, 40, 40)
 OBSERVED_COLOR: RGB = (240, 240, 240)
 INTENDED_COLOR: RGB = (66, 133, 244)
 EXECUTED_COLOR: RGB = (251, 140, 0)
+RGBA = tuple[int, int, int, int]
+GHOST_COLOR: RGBA = (110, 160, 255, 90)
+"""The planner's arm: translucent blue (the alpha is the mesh's transparency)."""
+EXPECTED_ARM_COLOR: RGBA = (230, 40, 40, 110)
+OBSERVED_ARM_COLOR: RGBA = (245, 245, 245, 110)
+GRIP_PATH_COLOR: RGB = (110, 160, 255)
+DECISION_COLORS: dict[str, RGB] = {
+    "predicted_failure": (216, 27, 96), "initiation_sample": (0, 200, 200), "handover": (255, 214, 0), "replan": (121, 134, 203),
+}
 
 
 def camera_entity(camera: str) -> str:
@@ -88,6 +125,21 @@ def frame_entity(frame: str) -> str:
 def action_entity(dim: str) -> str:
     """Entity path of one plotted action dimension."""
     return f"{ACTION}/{dim}"
+
+
+def link_entity(root: str, link: str) -> str:
+    """Entity path of one robot link under a robot root (``ROBOT_ARM``, ``ROBOT_GHOST``, ...)."""
+    return f"{root}/{link}"
+
+
+def decision_entity(kind: str) -> str:
+    """Entity path of one kind of decision marker in the 3D scene."""
+    return f"{DECISIONS}/{kind}"
+
+
+def decision_color(kind: str) -> RGB:
+    """Display colour of a decision kind (grey for an unknown one)."""
+    return DECISION_COLORS.get(kind, (160, 160, 160))
 
 
 def phase_color(phase: str) -> RGB:

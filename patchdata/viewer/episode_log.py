@@ -2,9 +2,9 @@
 
 An episode read from its MCAP file (:func:`patchdata.dataset.mcap_episode.read_episode`) is
 known in advance, so every per-frame stream -- camera images (the PNG bytes as they are
-stored, no decoding), transforms, the end-effector trail, actions, contact, phase -- goes to
-Rerun in one ``send_columns`` call per entity, and the per-transition streams in one call
-each. Only the static scene and a handful of phase events use ``log``. The entity layout is
+stored, no decoding), transforms, the robot's link poses (:mod:`patchdata.viewer.robot_log`),
+the end-effector trail, actions, contact, phase -- goes to Rerun in one ``send_columns`` call
+per entity, and the per-transition and per-decision streams in one call each. Only the static scene and a handful of phase events use ``log``. The entity layout is
 in :mod:`patchdata.viewer.entities`; ``benchmarks/view_speed.py`` measures the gain over a
 per-value logging loop.
 
@@ -33,6 +33,8 @@ import rerun as rr
 from patchdata.dataset.mcap_episode import EpisodeData
 from patchdata.viewer import entities as E
 from patchdata.viewer.blueprint import episode_blueprint
+from patchdata.viewer.decision_log import log_decisions
+from patchdata.viewer.robot_log import log_robot
 from patchdata.viewer.scene import log_frame_geometry, log_world
 
 DEFAULT_FPS = 20
@@ -101,7 +103,8 @@ def log_series_styles(rec: rr.RecordingStream) -> None:
         strong, light = shades[dim]
         rec.log(E.action_entity(dim), rr.SeriesLines(names=[f"{dim} intended", f"{dim} executed"], colors=[strong, light], widths=[2.0, 1.0]), static=True)
     rec.log(E.CONTACT, rr.SeriesLines(names="contact", colors=[(230, 120, 20)], widths=1.5), static=True)
-    rec.log(E.PHASE, rr.SeriesLines(names="phase (0 plan, 1 reset, 2 skill)", colors=[(90, 90, 90)], widths=1.5), static=True)
+    rec.log(E.PHASE, rr.SeriesLines(names=f"phase ({', '.join(f'{c} {p}' for p, c in E.PHASE_CODES.items())})", colors=[(90, 90, 90)], widths=1.5), static=True)
+    rec.log(E.FAILURE_PROBABILITY, rr.SeriesPoints(names="predicted failure probability", colors=[E.decision_color("predicted_failure")], markers="diamond", marker_sizes=6.0), static=True)
     rec.log(f"{E.TRANSITION_SERIES}/error", rr.SeriesPoints(names="|error| / sigma (position)", colors=[(60, 160, 220)], markers="circle", marker_sizes=3.0), static=True)
     rec.log(f"{E.TRANSITION_SERIES}/bound", rr.SeriesLines(names="bound", colors=[(120, 120, 120)], widths=1.0), static=True)
     rec.log(f"{E.TRANSITION_SERIES}/unexpected", rr.SeriesPoints(names="unexpected", colors=[E.UNEXPECTED_COLOR], markers="cross", marker_sizes=8.0), static=True)
@@ -117,8 +120,11 @@ def transition_text(record: dict) -> str:
     )
 
 
-def log_episode(rec: rr.RecordingStream, episode: EpisodeData, fps: int | None = None) -> None:
-    """Log a recorded episode into ``rec``, every per-frame stream as one column."""
+def log_episode(rec: rr.RecordingStream, episode: EpisodeData, fps: int | None = None, robot: bool = True) -> None:
+    """Log a recorded episode into ``rec``, every per-frame stream as one column.
+
+    ``robot=False`` leaves out the robot layer (``world/robot``, ``world/plan/grip_path``).
+    """
     fps = fps or episode_fps(episode)
     n = episode.n_frames
     frames = np.arange(n)
@@ -146,6 +152,9 @@ def log_episode(rec: rr.RecordingStream, episode: EpisodeData, fps: int | None =
     _log_plans(rec, episode.plans, fps)
     _log_transitions(rec, episode.transitions, fps)
     _log_events(rec, episode, fps)
+    if robot:
+        log_robot(rec, episode, fps)
+    log_decisions(rec, episode, fps)
 
 
 def _log_transforms(rec: rr.RecordingStream, episode: EpisodeData, fps: int) -> None:

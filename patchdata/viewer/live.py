@@ -14,6 +14,7 @@ Usage::
     live.log_frame(frame)                            # a patchdata.dataset.mcap_episode.Frame
     live.log_transition(frame_index, waypoint_index, phase, transition_dict)
     live.log_phase(frame_index, "expert_reset")
+    live.log_decision(frame_index, "handover", {"to": "skill", "reason": "...", "waypoint": 12})
     live.log_summary(frame_index, summary)           # ends the episode's recording
 
     writer = viewer.tee(EpisodeWriter(...), metadata)  # what EpisodeRunner does with viewer=...
@@ -137,6 +138,7 @@ class LiveEpisode:
         import rerun as rr
 
         from patchdata.viewer.episode_log import episode_markdown, log_series_styles
+        from patchdata.viewer.robot_log import LiveRobot
         from patchdata.viewer.scene import log_world
 
         self._rr = rr
@@ -145,8 +147,10 @@ class LiveEpisode:
         self.fps = fps
         self._frames_seen: set[str] = set()
         self._last_eef: np.ndarray | None = None
+        self._plan: dict | None = None
         log_world(rec, str(metadata.get("task", "")))
         log_series_styles(rec)
+        self.robot = LiveRobot(rec)
         rec.log(E.EPISODE_INFO, rr.TextDocument(episode_markdown(self.metadata), media_type=rr.MediaType.MARKDOWN), static=True)
 
     def _at(self, frame_index: int) -> None:
@@ -155,7 +159,7 @@ class LiveEpisode:
         set_frame_time(self.rec, frame_index, self.fps)
 
     def log_frame(self, frame: Frame) -> None:
-        """Log one control step: images, transforms, trail, actions, contact, phase."""
+        """Log one control step: images, transforms, the robot, trail, actions, contact, phase."""
         from patchdata.viewer.episode_log import trail_segment
         from patchdata.viewer.scene import log_frame_geometry
 
@@ -177,6 +181,7 @@ class LiveEpisode:
             rec.log(E.action_entity(dim), rr.Scalars([float(frame.intended[k]), float(frame.executed[k])]))
         rec.log(E.CONTACT, rr.Scalars(float(bool(frame.contact))))
         rec.log(E.PHASE, rr.Scalars(float(E.PHASE_CODES.get(frame.phase, -1))))
+        self.robot.log_frame(frame)
 
     def log_phase(self, frame_index: int, phase: str, note: str = "") -> None:
         """Log a phase change (plan, expert_reset, expert_skill, done)."""
@@ -186,18 +191,30 @@ class LiveEpisode:
         log_phase_event(self.rec, phase, note)
 
     def log_plan(self, frame_index: int, plan: dict) -> None:
-        """Log the plan's waypoints."""
+        """Log the plan's waypoints and the model's grip-site path; the ghost follows it from now on."""
         from patchdata.viewer.episode_log import log_plan
 
         self._at(frame_index)
         log_plan(self.rec, plan)
+        self.robot.log_plan(plan)
+        self._plan = plan
 
     def log_transition(self, frame_index: int, waypoint_index: int, phase: str, transition: dict) -> None:
         """Log one labelled plan transition (its marker and reason when unexpected)."""
         from patchdata.viewer.episode_log import log_transition
 
         self._at(frame_index)
-        log_transition(self.rec, {"frame_index": frame_index, "waypoint_index": waypoint_index, "phase": phase, "transition": transition})
+        record = {"frame_index": frame_index, "waypoint_index": waypoint_index, "phase": phase, "transition": transition}
+        log_transition(self.rec, record)
+        self.robot.log_transition(record)
+
+    def log_decision(self, frame_index: int, kind: str, details: dict) -> None:
+        """Log a controller's decision (its event line and marker; see :mod:`patchdata.viewer.decision_log`)."""
+        from patchdata.viewer.decision_log import log_decision
+
+        self._at(frame_index)
+        eef = self._last_eef if self._last_eef is not None else np.zeros(3)
+        log_decision(self.rec, {"frame_index": frame_index, "kind": kind, "details": details}, self._plan, eef)
 
     def log_summary(self, frame_index: int, summary: dict) -> None:
         """Log the outcome, update the episode text and name, and flush the recording."""
@@ -246,6 +263,11 @@ class TeeWriter:
         """Write and stream one labelled transition."""
         self.writer.write_transition(frame_index, waypoint_index, phase, transition)
         self.live.log_transition(frame_index, waypoint_index, phase, transition)
+
+    def write_decision(self, frame_index: int, kind: str, details: dict) -> None:
+        """Write and stream a controller's decision."""
+        self.writer.write_decision(frame_index, kind, details)
+        self.live.log_decision(frame_index, kind, details)
 
     def write_summary(self, frame_index: int, summary: dict) -> None:
         """Write the summary and end the live recording."""

@@ -62,3 +62,42 @@ def saved_rrd(viewed_session, tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("view") / "episode.rrd"
     assert main(["view", str(viewed_session.root), "--save", str(out)]) == 0
     return out
+
+
+@pytest.fixture(scope="session")
+def task_model():
+    """``task_model(task_id)``: the MuJoCo model the task's simulator runs (built once per task, a few seconds)."""
+    import functools
+
+    from patchdata.tasks import make
+
+    @functools.cache
+    def build(task_id: str):
+        return make(task_id).sim.model._model
+
+    return build
+
+
+@pytest.fixture(scope="session")
+def decided_session(viewed_session, episode, tmp_path_factory) -> Path:
+    """A copy of the session whose episode also holds an evaluator's decisions (``/decision``)."""
+    import shutil
+
+    from episode_tools import evaluated_decisions, write_with_decisions
+
+    root = tmp_path_factory.mktemp("decided") / "session"
+    shutil.copytree(viewed_session.root, root)
+    path = root / "episodes" / episode.path.name
+    path.unlink()
+    write_with_decisions(episode, path, evaluated_decisions(episode))
+    return root
+
+
+@pytest.fixture(scope="session")
+def decided_rrd(decided_session, tmp_path_factory) -> Path:
+    """``patchdata view`` of the session with decisions, saved to a file."""
+    from patchdata.cli import main
+
+    out = tmp_path_factory.mktemp("decided-view") / "episode.rrd"
+    assert main(["view", str(decided_session), "--save", str(out)]) == 0
+    return out

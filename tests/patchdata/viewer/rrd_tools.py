@@ -95,3 +95,24 @@ def rrd_verify(path: Path, home: Path, footers: bool = True) -> subprocess.Compl
     """``rerun rrd verify`` on a file."""
     args = [RERUN, "rrd", "verify", str(path)] + ([] if footers else ["--check-footers", "false"])
     return subprocess.run(args, env=rerun_env(home), capture_output=True, text=True, timeout=120)
+
+
+def rrd_column(path: Path, entity: str, component: str, static: bool = False) -> list[tuple[int | None, object]]:
+    """(frame_index, value) of one component of one entity, in frame order; frame None when static."""
+    from rerun.chunk import RrdReader
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        reader = RrdReader(path)
+        (store,) = reader.recordings()
+        out: list[tuple[int | None, object]] = []
+        for chunk in reader.stream(store=store):
+            if chunk.entity_path != f"/{entity}" or chunk.is_static != static:
+                continue
+            batch = chunk.to_record_batch()
+            if component not in batch.schema.names:
+                continue
+            values = batch.column(component).to_pylist()
+            frames = batch.column("frame_index").to_pylist() if not static else [None] * len(values)
+            out.extend((f, v) for f, v in zip(frames, values) if v is not None)
+    return sorted(out, key=lambda fv: -1 if fv[0] is None else fv[0])

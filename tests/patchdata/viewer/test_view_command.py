@@ -24,9 +24,11 @@ EXPECTED_TEMPORAL = {
     "/timeseries/contact", "/timeseries/phase",
     "/timeseries/transition/error", "/timeseries/transition/bound",
     "/events/phases", "/events/transitions", "/events/outcome",
+    "/world/robot/arm/robot0_link7", "/world/robot/arm/gripper0_right_leftfinger", "/world/robot/ghost/robot0_link7",
+    "/world/plan/grip_path",
 }
-EXPECTED_STATIC = {"/world", "/world/table", "/world/board", "/world/true/slot/rectangle", "/world/eef", "/episode"}
-PER_FRAME = ("/cameras/overhead", "/cameras/angled", "/world/eef", "/world/trajectory", "/timeseries/action/dx", "/timeseries/contact", "/timeseries/phase")
+EXPECTED_STATIC = {"/world", "/world/table", "/world/board", "/world/true/slot/rectangle", "/world/eef", "/episode", "/world/robot/arm/robot0_link0"}
+PER_FRAME = ("/cameras/overhead", "/cameras/angled", "/cameras/wrist", "/world/eef", "/world/robot/arm/robot0_link1", "/world/trajectory", "/timeseries/action/dx", "/timeseries/contact", "/timeseries/phase")
 
 
 def one_line_error(capsys, argv: list[str]) -> str:
@@ -74,7 +76,7 @@ def test_saved_rrd_has_both_timelines_and_a_blueprint(saved_rrd, episode):
     np.testing.assert_allclose(seconds, np.array(batch.column("frame_index").to_pylist()) / 20.0, atol=1e-9)
     blueprint = {c.entity_path for c in reader.stream(store=reader.blueprints()[0])}
     views = {p.split("/")[2] for p in blueprint if p.startswith("/view/")}
-    assert len(views) == 8  # 2 cameras, episode text, 3D scene, events, 3 time series
+    assert len(views) == 9  # 3 cameras, episode text, 3D scene, events, 3 time series
 
 
 def test_console_script_saves_a_verified_file(viewed_session, tmp_path, rerun_home):
