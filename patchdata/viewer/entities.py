@@ -20,9 +20,10 @@ lays out a recorded and a live episode alike::
     world/robot                    the robot layer (one switch in the blueprint hides it all):
     world/robot/arm/<link>           the recorded arm: link meshes (static), poses per frame
     world/robot/ghost/<link>         the planner's model at the current waypoint's q (translucent)
-    world/robot/unexpected/expected/<link>, .../observed/<link>
+    world/robot/unexpected/expected, .../observed
                                      at an unexpected transition: the model's arm at the
-                                     waypoint against the recorded one, both kept in view
+                                     waypoint against the recorded one (whole-arm meshes in
+                                     world coordinates), both kept in view
     world/decisions/<kind>         an evaluated episode's decisions: predicted failures at their
                                    waypoint, hand-overs and re-plans at the end effector, the
                                    initiation samples as poses

@@ -196,7 +196,7 @@ class LiveEpisode:
 
         self._at(frame_index)
         log_plan(self.rec, plan)
-        self.robot.log_plan(plan)
+        self.robot.log_plan(frame_index, plan)
         self._plan = plan
 
     def log_transition(self, frame_index: int, waypoint_index: int, phase: str, transition: dict) -> None:

@@ -7,12 +7,14 @@ Three things are drawn under ``world/robot`` (one switch in the blueprint hides 
   MuJoCo's forward kinematics (:class:`patchdata.viewer.robot_model.RobotModel`). The base
   and the mount do not move: their poses are static too.
 - ``ghost/<link>`` -- the planner's approximate model at the current waypoint's ``q`` (the
-  joint configuration it expects the transition to end in), translucent, on every frame of a
-  plan phase; after the plan hands over it stays at the waypoint where the plan stopped.
-  Its fingers are open where the waypoint opens the gripper, else as the recorded fingers.
-- ``unexpected/expected/<link>`` and ``unexpected/observed/<link>`` -- at each unexpected
-  transition, the model's arm at that waypoint (red) beside the arm as observed at that
-  frame (white), so the two remain in view while the expert takes over.
+  joint configuration it expects the transition to end in), translucent, coarser meshes
+  (static), a pose wherever the waypoint changes (:class:`GhostTrack`); after the plan hands
+  over it stays at the waypoint where the plan stopped. Its fingers are open where the
+  waypoint opens the gripper, else as the recorded fingers when the waypoint began.
+- ``unexpected/expected`` and ``unexpected/observed`` -- at each unexpected transition, the
+  model's arm at that waypoint (red) beside the arm as observed at that frame (white), each
+  one mesh of the whole arm in world coordinates logged at the transition's frame, so both
+  stay in view while the expert takes over.
 
 Beside them, ``world/plan/grip_path`` is each plan's grip-site path through its waypoints'
 ``q`` (the model's expected end-effector positions), next to the waypoint targets.
@@ -25,7 +27,7 @@ Usage::
     log_robot(rec, episode, fps)            # a whole recorded episode
 
     live = LiveRobot(rec)                   # while recording: at the recording's current time
-    live.log_plan(plan_dict)
+    live.log_plan(frame_index, plan_dict)
     live.log_frame(frame)
     live.log_transition(record)
 """
@@ -87,13 +89,19 @@ def log_link_poses(rec: rr.RecordingStream, robot: RobotModel, root: str, qpos: 
             rec.log(E.link_entity(root, link), rr.Transform3D(translation=pos[0, k], quaternion=quat[0, k]))
 
 
-def current_plan(plans: list[dict], frame: int) -> dict | None:
+def current_plan_record(plans: list[dict], frame: int) -> dict | None:
     """The last ``/plan`` record logged at or before ``frame`` (the plan then executing)."""
     best = None
     for record in plans:
         if record["frame_index"] <= frame and (best is None or record["frame_index"] >= best["frame_index"]):
             best = record
-    return best["plan"] if best is not None else None
+    return best
+
+
+def current_plan(plans: list[dict], frame: int) -> dict | None:
+    """The plan executing at ``frame`` (see :func:`current_plan_record`)."""
+    record = current_plan_record(plans, frame)
+    return record["plan"] if record is not None else None
 
 
 def waypoint_qpos(plan: dict | None, waypoint: int, fingers: float) -> np.ndarray | None:
@@ -118,32 +126,45 @@ def _indexes(frames: np.ndarray, fps: int) -> list[rr.TimeColumn]:
     return [rr.TimeColumn(E.TIMELINE_FRAME, sequence=frames), rr.TimeColumn(E.TIMELINE_TIME, duration=frames / float(fps))]
 
 
-def _send_meshes_at(rec: rr.RecordingStream, robot: RobotModel, root: str, detail: MeshDetail, color: E.RGBA, frame: int, fps: int) -> None:
-    """The moving links' translucent meshes as one temporal row at ``frame`` (nothing shows before it)."""
-    meshes = robot.meshes(detail)
-    for k, link in enumerate(robot.link_names):
-        if not robot.moving[k]:
-            continue
-        mesh = meshes[k]
-        columns = [
-            *rr.Mesh3D.columns(vertex_positions=mesh.vertices, vertex_normals=mesh.normals).partition([len(mesh.vertices)]),
-            *rr.Mesh3D.columns(triangle_indices=mesh.faces).partition([len(mesh.faces)]),
-            *rr.Mesh3D.columns(albedo_factor=[color]),
-        ]
-        rec.send_columns(E.link_entity(root, link), _indexes(np.array([frame]), fps), columns)
+class GhostTrack:
+    """When the planner's arm moves and where to: a row at frame 0, then one whenever the waypoint changes.
+
+    During a plan phase the ghost goes to the current waypoint's ``q``; it stays there after
+    the plan hands over (latest-at), so a row is only needed where the (plan, waypoint) pair
+    changes. Frame 0 always gets a row (the recorded arm's pose when no plan waypoint is
+    executing yet), so that the ghost's static meshes are never drawn without a pose. The
+    bulk and the live loggers share this rule and so log the same rows.
+    """
+
+    def __init__(self) -> None:
+        self._last: tuple[int, int] | None = None
+        self.started = False
+
+    def row(self, frame: int, phase: str, waypoint: int, plan_record: dict | None, qpos: np.ndarray) -> np.ndarray | None:
+        """The ghost's joint row to log at ``frame`` (``qpos``: the recorded joints), or None."""
+        row, key = None, None
+        if phase in GHOST_PHASES and plan_record is not None:
+            row = waypoint_qpos(plan_record["plan"], waypoint, float(qpos[FINGER_JOINT]))
+            key = (int(plan_record["frame_index"]), waypoint) if row is not None else None
+        if frame == 0 and key is None:
+            return np.asarray(qpos, dtype=np.float64)
+        if key is None or key == self._last:
+            return None
+        self._last = key
+        self.started = True
+        return row
 
 
-def ghost_rows(episode: EpisodeData, qpos: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Frames of a plan phase with a waypoint, and the model's joint row at each frame's waypoint."""
+def ghost_rows(episode: EpisodeData, qpos: np.ndarray) -> tuple[np.ndarray, np.ndarray, bool]:
+    """The ghost's rows: frames, joint rows, and whether a plan waypoint was ever shown (see :class:`GhostTrack`)."""
+    track = GhostTrack()
     frames, rows = [], []
     for i in range(episode.n_frames):
-        if episode.phase[i] not in GHOST_PHASES:
-            continue
-        row = waypoint_qpos(current_plan(episode.plans, i), int(episode.waypoint_index[i]), qpos[i, FINGER_JOINT])
+        row = track.row(i, episode.phase[i], int(episode.waypoint_index[i]), current_plan_record(episode.plans, i), qpos[i])
         if row is not None:
             frames.append(i)
             rows.append(row)
-    return np.array(frames, dtype=np.int64), np.array(rows).reshape(-1, qpos.shape[1])
+    return np.array(frames, dtype=np.int64), np.array(rows).reshape(-1, qpos.shape[1]), track.started
 
 
 def unexpected_rows(episode: EpisodeData, qpos: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -153,13 +174,29 @@ def unexpected_rows(episode: EpisodeData, qpos: np.ndarray) -> tuple[np.ndarray,
         f = int(record["frame_index"])
         if record["transition"]["label"] == "expected" or f >= episode.n_frames:
             continue
-        row = waypoint_qpos(current_plan(episode.plans, f), int(record["waypoint_index"]), qpos[f, FINGER_JOINT])
+        row = waypoint_qpos(current_plan(episode.plans, f), int(record["waypoint_index"]), float(qpos[f, FINGER_JOINT]))
         if row is not None:
             frames.append(f)
             expected.append(row)
             observed.append(qpos[f])
     shape = (-1, qpos.shape[1])
     return np.array(frames, dtype=np.int64), np.array(expected).reshape(shape), np.array(observed).reshape(shape)
+
+
+def _arm_mesh(vertices: np.ndarray, faces: np.ndarray, normals: np.ndarray, color: E.RGBA) -> rr.Mesh3D:
+    return rr.Mesh3D(vertex_positions=vertices, triangle_indices=faces, vertex_normals=normals, albedo_factor=color)
+
+
+def send_posed_arms(rec: rr.RecordingStream, robot: RobotModel, entity: str, frames: np.ndarray, rows: np.ndarray, color: E.RGBA, fps: int) -> None:
+    """One whole-arm mesh in world coordinates per frame (a snapshot; the view keeps every one up to the cursor)."""
+    posed = [robot.posed_mesh(GHOST_DETAIL, row) for row in rows]
+    nv, nt = [len(p[0]) for p in posed], [len(p[1]) for p in posed]
+    columns = [
+        *rr.Mesh3D.columns(vertex_positions=np.concatenate([p[0] for p in posed]), vertex_normals=np.concatenate([p[2] for p in posed])).partition(nv),
+        *rr.Mesh3D.columns(triangle_indices=np.concatenate([p[1] for p in posed])).partition(nt),
+        *rr.Mesh3D.columns(albedo_factor=np.array([color] * len(posed), dtype=np.uint8)),
+    ]
+    rec.send_columns(entity, _indexes(frames, fps), columns)
 
 
 def log_robot(rec: rr.RecordingStream, episode: EpisodeData, fps: int) -> None:
@@ -175,16 +212,16 @@ def log_robot(rec: rr.RecordingStream, episode: EpisodeData, fps: int) -> None:
     log_arm_static(rec, robot)
     send_link_poses(rec, robot, E.ROBOT_ARM, qpos, _indexes(np.arange(episode.n_frames), fps))
 
-    frames, rows = ghost_rows(episode, qpos)
+    frames, rows, started = ghost_rows(episode, qpos)
+    if started:
+        log_link_meshes(rec, robot, E.ROBOT_GHOST, GHOST_DETAIL, robot.moving_links, E.GHOST_COLOR, static=True)
     if len(frames):
-        _send_meshes_at(rec, robot, E.ROBOT_GHOST, GHOST_DETAIL, E.GHOST_COLOR, int(frames[0]), fps)
         send_link_poses(rec, robot, E.ROBOT_GHOST, rows, _indexes(frames, fps))
 
     frames, expected, observed = unexpected_rows(episode, qpos)
     if len(frames):
-        for root, color, rows in ((E.ROBOT_UNEXPECTED_EXPECTED, E.EXPECTED_ARM_COLOR, expected), (E.ROBOT_UNEXPECTED_OBSERVED, E.OBSERVED_ARM_COLOR, observed)):
-            _send_meshes_at(rec, robot, root, GHOST_DETAIL, color, int(frames[0]), fps)
-            send_link_poses(rec, robot, root, rows, _indexes(frames, fps))
+        send_posed_arms(rec, robot, E.ROBOT_UNEXPECTED_EXPECTED, frames, expected, E.EXPECTED_ARM_COLOR, fps)
+        send_posed_arms(rec, robot, E.ROBOT_UNEXPECTED_OBSERVED, frames, observed, E.OBSERVED_ARM_COLOR, fps)
 
     plans = [(r["frame_index"], grip_path(robot, r["plan"])) for r in episode.plans]
     plans = [p for p in plans if len(p[1])]
@@ -206,46 +243,40 @@ class LiveRobot:
     def __init__(self, rec: rr.RecordingStream) -> None:
         self.rec = rec
         self.robot = panda()
-        self.plan: dict | None = None
-        self._ghost_shown = False
-        self._surprises_shown = False
+        self.plan_record: dict | None = None
+        self._ghost = GhostTrack()
+        self._ghost_meshes = False
         self._pending: tuple[int, dict | None, int] | None = None
         log_arm_static(rec, self.robot)
 
-    def log_plan(self, plan: dict) -> None:
+    def log_plan(self, frame_index: int, plan: dict) -> None:
         """A new plan: its grip-site path now, its waypoints for the ghost from now on."""
-        self.plan = plan
+        self.plan_record = {"frame_index": frame_index, "plan": plan}
         path = grip_path(self.robot, plan)
         if len(path):
             self.rec.log(E.PLAN_GRIP_PATH, rr.LineStrips3D([path.astype(np.float32)], radii=0.0012, colors=[E.GRIP_PATH_COLOR]))
 
     def log_frame(self, frame) -> None:
         """One recorded frame (a :class:`patchdata.dataset.mcap_episode.Frame`): the arm, the ghost, a pending surprise."""
-        robot = self.robot
+        robot, rec = self.robot, self.rec
         qpos = robot.qpos_from_sim_states(np.asarray(frame.sim_state)[None], np.asarray(frame.joint_pos)[None])[0]
-        fingers = float(qpos[FINGER_JOINT])
-        log_link_poses(self.rec, robot, E.ROBOT_ARM, qpos)
-        if frame.phase in GHOST_PHASES:
-            row = waypoint_qpos(self.plan, int(frame.waypoint_index), fingers)
-            if row is not None:
-                if not self._ghost_shown:
-                    log_link_meshes(self.rec, robot, E.ROBOT_GHOST, GHOST_DETAIL, robot.moving_links, E.GHOST_COLOR)
-                    self._ghost_shown = True
-                log_link_poses(self.rec, robot, E.ROBOT_GHOST, row)
+        log_link_poses(rec, robot, E.ROBOT_ARM, qpos)
+        row = self._ghost.row(frame.index, frame.phase, int(frame.waypoint_index), self.plan_record, qpos)
+        if self._ghost.started and not self._ghost_meshes:
+            log_link_meshes(rec, robot, E.ROBOT_GHOST, GHOST_DETAIL, robot.moving_links, E.GHOST_COLOR, static=True)
+            self._ghost_meshes = True
+        if row is not None:
+            log_link_poses(rec, robot, E.ROBOT_GHOST, row)
         if self._pending is not None and self._pending[0] == frame.index:
             _, plan, waypoint = self._pending
             self._pending = None
-            expected = waypoint_qpos(plan, waypoint, fingers)
-            if expected is None:
-                return
-            if not self._surprises_shown:
-                for root, color in ((E.ROBOT_UNEXPECTED_EXPECTED, E.EXPECTED_ARM_COLOR), (E.ROBOT_UNEXPECTED_OBSERVED, E.OBSERVED_ARM_COLOR)):
-                    log_link_meshes(self.rec, robot, root, GHOST_DETAIL, robot.moving_links, color)
-                self._surprises_shown = True
-            log_link_poses(self.rec, robot, E.ROBOT_UNEXPECTED_EXPECTED, expected)
-            log_link_poses(self.rec, robot, E.ROBOT_UNEXPECTED_OBSERVED, qpos)
+            expected = waypoint_qpos(plan, waypoint, float(qpos[FINGER_JOINT]))
+            if expected is not None:
+                rec.log(E.ROBOT_UNEXPECTED_EXPECTED, _arm_mesh(*robot.posed_mesh(GHOST_DETAIL, expected), E.EXPECTED_ARM_COLOR))
+                rec.log(E.ROBOT_UNEXPECTED_OBSERVED, _arm_mesh(*robot.posed_mesh(GHOST_DETAIL, qpos), E.OBSERVED_ARM_COLOR))
 
     def log_transition(self, record: dict) -> None:
         """A labelled transition: an unexpected one is drawn with the frame it ended in."""
         if record["transition"]["label"] != "expected":
-            self._pending = (int(record["frame_index"]), self.plan, int(record["waypoint_index"]))
+            plan = self.plan_record["plan"] if self.plan_record is not None else None
+            self._pending = (int(record["frame_index"]), plan, int(record["waypoint_index"]))

@@ -208,6 +208,22 @@ class RobotModel:
             quat[i] = self.data.xquat[self.body_ids][:, [1, 2, 3, 0]]
         return pos, quat
 
+    def posed_mesh(self, detail: MeshDetail, qpos: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The moving links' meshes merged into one, in world coordinates, at one joint row:
+        (vertices, faces, normals), the links in :attr:`moving_links` order."""
+        self._forward(np.asarray(qpos, dtype=np.float64))
+        vertices, faces, normals = [], [], []
+        count = 0
+        for mesh, body, moves in zip(self.meshes(detail), self.body_ids, self.moving):
+            if not moves:
+                continue
+            rot = self.data.xmat[body].reshape(3, 3)
+            vertices.append(mesh.vertices @ rot.T + self.data.xpos[body])
+            normals.append(mesh.normals @ rot.T)
+            faces.append(mesh.faces.astype(np.int64) + count)
+            count += len(mesh.vertices)
+        return np.concatenate(vertices).astype(np.float32), np.concatenate(faces).astype(np.uint32), np.concatenate(normals).astype(np.float32)
+
     def grip_positions(self, qpos: np.ndarray) -> np.ndarray:
         """World position of the grip site (the task's end effector) for each row of ``qpos``."""
         qpos = np.atleast_2d(np.asarray(qpos, dtype=np.float64))

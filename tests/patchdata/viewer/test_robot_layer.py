@@ -69,16 +69,27 @@ def test_saved_rrd_holds_every_link_of_the_arm_and_the_planners_arm(saved_rrd, e
         assert f"/{E.ROBOT_ARM}/{link}" in static, link
     for link in MOVING_LINKS:
         assert rows[f"/{E.ROBOT_ARM}/{link}"] == list(range(n)), link
-    plan_frames = [i for i in range(n) if episode.phase[i] == "plan" and episode.waypoint_index[i] >= 0]
-    assert plan_frames
+    ghost = _ghost_frames(episode)
+    assert len(ghost) > 1
     for link in MOVING_LINKS:
-        assert rows[f"/{E.ROBOT_GHOST}/{link}"] == sorted(plan_frames + plan_frames[:1]), link  # a pose per frame, the mesh once
-    assert not any(p.startswith(f"/{E.ROBOT_GHOST}/{link}") for p in static for link in FIXED_LINKS)
+        assert f"/{E.ROBOT_GHOST}/{link}" in static, link
+        assert rows[f"/{E.ROBOT_GHOST}/{link}"] == ghost, link
     assert rows[f"/{E.PLAN_GRIP_PATH}"] == [r["frame_index"] for r in episode.plans]
     surprises = [r["frame_index"] for r in episode.transitions if r["transition"]["label"] != "expected" and r["frame_index"] < n]
-    for root in (E.ROBOT_UNEXPECTED_EXPECTED, E.ROBOT_UNEXPECTED_OBSERVED):
-        for link in MOVING_LINKS:
-            assert sorted(set(rows.get(f"/{root}/{link}", []))) == surprises, (root, link)
+    for entity in (E.ROBOT_UNEXPECTED_EXPECTED, E.ROBOT_UNEXPECTED_OBSERVED):
+        assert rows.get(f"/{entity}", []) == surprises, entity
+
+
+def _ghost_frames(episode) -> list[int]:
+    """Frame 0, then every frame of the plan where the waypoint changes (the recorder's episode has one plan)."""
+    frames, last = [0], None
+    for i in range(episode.n_frames):
+        waypoint = int(episode.waypoint_index[i])
+        if episode.phase[i] == "plan" and waypoint >= 0 and waypoint != last:
+            last = waypoint
+            if i:
+                frames.append(i)
+    return frames
 
 
 def test_link_poses_match_forward_kinematics_of_the_recorded_state(saved_rrd, episode, task_model):
@@ -150,10 +161,10 @@ def test_ghost_is_the_planners_model_at_the_current_waypoint(saved_rrd, episode)
     world = _planner_world()
     plan = episode.plans[0]["plan"]
     waypoints = {wp["index"]: wp for wp in plan["waypoints"]}
+    assert episode.plans[0]["frame_index"] == 0 and episode.phase[0] == "plan"
     for link in ("robot0_link4", "gripper0_right_right_gripper", "gripper0_right_leftfinger"):
         poses = _poses(saved_rrd, f"{E.ROBOT_GHOST}/{link}")
-        for f in _sample(len(poses), 8):
-            frame = sorted(poses)[f]
+        for frame in sorted(poses):
             wp = waypoints[int(episode.waypoint_index[frame])]
             fingers = 0.04 if wp["gripper"] <= 0 else episode.sim_states[frame, 1 + 7]
             _assert_pose(*poses[frame], *_model_link_pose(world, wp["q"], fingers, link), f"ghost {link} at frame {frame}")
@@ -167,25 +178,43 @@ def test_grip_path_runs_through_the_models_grip_site_at_each_waypoint(saved_rrd,
     np.testing.assert_allclose(np.array(strips[0]), np.array(expected), atol=TOLERANCE_M)
 
 
-def test_unexpected_transition_shows_the_expected_arm_beside_the_observed_one(saved_rrd, episode):
+def _posed_vertices(robot, xpos, xmat_of) -> np.ndarray:
+    """The ghost-detail meshes of the moving links placed at the given link poses, concatenated."""
+    out = []
+    for mesh, name, moves in zip(robot.meshes(GHOST_DETAIL), robot.link_names, robot.moving):
+        if moves:
+            out.append(mesh.vertices @ xmat_of(name).T + xpos(name))
+    return np.concatenate(out)
+
+
+def test_unexpected_transition_shows_the_expected_arm_beside_the_observed_one(saved_rrd, episode, task_model):
     surprises = [r for r in episode.transitions if r["transition"]["label"] != "expected" and r["frame_index"] < episode.n_frames]
     if not surprises:
         pytest.skip("this episode had no unexpected transition")
-    world = _planner_world()
+    robot, world = panda(), _planner_world()
+    m = task_model(episode.metadata["task"])
+    d = mujoco.MjData(m)
     waypoints = {wp["index"]: wp for wp in episode.plans[0]["plan"]["waypoints"]}
-    for link in ("robot0_link6", "gripper0_right_rightfinger"):
-        expected = _poses(saved_rrd, f"{E.ROBOT_UNEXPECTED_EXPECTED}/{link}")
-        observed = _poses(saved_rrd, f"{E.ROBOT_UNEXPECTED_OBSERVED}/{link}")
-        arm = _poses(saved_rrd, f"{E.ROBOT_ARM}/{link}")
-        for record in surprises:
-            f = record["frame_index"]
-            wp = waypoints[record["waypoint_index"]]
-            fingers = 0.04 if wp["gripper"] <= 0 else episode.sim_states[f, 1 + 7]
-            _assert_pose(*expected[f], *_model_link_pose(world, wp["q"], fingers, link), f"expected {link}")
-            np.testing.assert_array_equal(observed[f][0], arm[f][0])
-            np.testing.assert_array_equal(observed[f][1], arm[f][1])
-    (mesh,) = [v for _, v in rrd_column(saved_rrd, f"{E.ROBOT_UNEXPECTED_EXPECTED}/robot0_link6", "Mesh3D:albedo_factor")]
-    assert len(mesh) == 1 and (mesh[0] & 0xFF) < 255  # translucent (RGBA packed, alpha in the low byte)
+    expected = dict(rrd_column(saved_rrd, E.ROBOT_UNEXPECTED_EXPECTED, "Mesh3D:vertex_positions"))
+    observed = dict(rrd_column(saved_rrd, E.ROBOT_UNEXPECTED_OBSERVED, "Mesh3D:vertex_positions"))
+    for record in surprises:
+        f = record["frame_index"]
+        wp = waypoints[record["waypoint_index"]]
+        world.fingers = 0.04 if wp["gripper"] <= 0 else episode.sim_states[f, 1 + 7]
+        world.set_config(np.array(wp["q"]))
+        wm, wd = world.model, world.data
+
+        def body(name, model=wm):
+            return mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, name)
+
+        model_arm = _posed_vertices(robot, lambda n: wd.xpos[body(n)], lambda n: wd.xmat[body(n)].reshape(3, 3))
+        np.testing.assert_allclose(np.array(expected[f]), model_arm, atol=1e-5)  # float32 vertices
+        d.qpos[:] = episode.sim_states[f, 1:1 + m.nq]
+        mujoco.mj_kinematics(m, d)
+        recorded_arm = _posed_vertices(robot, lambda n: d.xpos[m.body(n).id], lambda n: d.xmat[m.body(n).id].reshape(3, 3))
+        np.testing.assert_allclose(np.array(observed[f]), recorded_arm, atol=1e-5)
+    ((_, factor),) = rrd_column(saved_rrd, E.ROBOT_UNEXPECTED_EXPECTED, "Mesh3D:albedo_factor")[:1]
+    assert len(factor) == 1 and (factor[0] & 0xFF) < 255  # translucent (RGBA packed, alpha in the low byte)
 
 
 def test_blueprint_has_a_robot_layer_to_switch(saved_rrd):
