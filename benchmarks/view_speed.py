@@ -9,8 +9,8 @@ from forward kinematics, the planner's arm, :mod:`patchdata.viewer.robot_log`) i
 bulk logging with it against bulk logging without it. Everything writes to an .rrd file in
 the same process, one after the other, each repeated; the best run of each is printed (wall
 and CPU seconds), and the ratios. Also printed: the time to read the MCAP file, the one-off
-cost of building the robot model in a process (robosuite's MJCF, the compile, the mesh
-clustering), the .rrd size per episode with and without the robot (and for 50 episodes),
+cost of building the robot model (robosuite's MJCF, the compile, the mesh clustering: the
+first view only) and of reading it from its cache file (once per process), the .rrd size per episode with and without the robot (and for 50 episodes),
 and what ``record --viz`` adds per recorded frame (the live logger, with raw images and the
 robot, here into a file instead of a viewer).
 
@@ -127,14 +127,23 @@ def main() -> None:
     episode_blueprint()  # the first blueprint imports pandas (visible time ranges): not timed
     out = Path(tmp.name)
 
-    def build_robot() -> None:
-        from patchdata.viewer.robot_model import ARM_DETAIL, GHOST_DETAIL, panda
+    from patchdata.viewer.robot_cache import load_robot, save_robot
+    from patchdata.viewer.robot_model import ARM_DETAIL, GHOST_DETAIL, RobotModel
 
-        robot = panda()
+    built: list = []
+
+    def build_robot() -> None:
+        from patchdata.planning.world_model import robot_xml
+
+        robot = RobotModel.from_xml(robot_xml())
         robot.meshes(ARM_DETAIL)
         robot.meshes(GHOST_DETAIL)
+        built.append(robot)
 
-    robot_s = _timed(build_robot, 1)  # once per process: cached from then on
+    robot_s = _timed(build_robot, 1)  # the first time only: robosuite's import and mesh loading are one-off
+    save_robot(built[0], out / "robot.npz")
+    cache_s = _timed(lambda: load_robot(out / "robot.npz"), args.repeat)
+    cache_mb = (out / "robot.npz").stat().st_size / 1e6
 
     def run(log, name: str) -> None:
         rec = new_recording(episode)
@@ -161,14 +170,15 @@ def main() -> None:
     print(f"episode {path.name}: {n} frames, {len(episode.images)} cameras {w}x{h}, {len(episode.transitions)} transitions")
     print("                              wall       cpu")
     print(f"read MCAP                 {read_s[0]:7.3f} s {read_s[1]:7.3f} s")
-    print(f"robot model (once)        {robot_s[0]:7.3f} s {robot_s[1]:7.3f} s   robosuite MJCF, compile, mesh clustering")
+    print(f"robot model, built        {robot_s[0]:7.3f} s {robot_s[1]:7.3f} s   import robosuite, compile, cluster meshes (first view only)")
+    print(f"robot model, from cache   {cache_s[0]:7.3f} s {cache_s[1]:7.3f} s   {cache_mb:.2f} MB file (once per process after that)")
     print(f"bulk, no robot            {plain_s[0]:7.3f} s {plain_s[1]:7.3f} s   {1e3 * plain_s[0] / n:6.2f} ms/frame")
     print(f"bulk with robot           {robot_bulk_s[0]:7.3f} s {robot_bulk_s[1]:7.3f} s   {1e3 * robot_bulk_s[0] / n:6.2f} ms/frame")
     print(f"per-value loop, no robot  {loop_s[0]:7.3f} s {loop_s[1]:7.3f} s   {1e3 * loop_s[0] / n:6.2f} ms/frame")
-    print(f"robot / no robot          {robot_bulk_s[0] / plain_s[0]:7.2f}x   (target: under 2x)")
+    print(f"robot / no robot          {robot_bulk_s[0] / plain_s[0]:7.2f}x wall {robot_bulk_s[1] / plain_s[1]:5.2f}x cpu   (target: under 2x)")
     print(f"loop / bulk (no robot)    {loop_s[0] / plain_s[0]:7.1f}x")
-    print(f"view = read + bulk        {read_s[0] + robot_bulk_s[0]:7.3f} s   (+ the robot model once per process)")
-    print(f"live logger (--viz)       {1e3 * live_s[0] / n:7.2f} ms per recorded frame, robot included")
+    print(f"view = read + bulk        {read_s[0] + robot_bulk_s[0]:7.3f} s   (+ the robot model from its cache, once per process)")
+    print(f"live logger (--viz)       {1e3 * live_s[0] / n:7.2f} ms {1e3 * live_s[1] / n:5.2f} ms cpu per recorded frame, robot included")
     print(f".rrd per episode          {plain_mb:7.2f} MB without the robot, {robot_mb:.2f} MB with it ({robot_mb - plain_mb:+.2f} MB)")
     print(f".rrd for 50 episodes      {50 * plain_mb:7.1f} MB without the robot, {50 * robot_mb:.1f} MB with it")
     tmp.cleanup()
