@@ -1,9 +1,10 @@
 """Take the screenshot of `patchdata view` shown in the README (docs/images/viewer.png).
 
 Writes an episode of a session to a .rrd file, opens it in a headless viewer (no window,
-no display needed), moves the time cursor to a frame of the expert's skill (so the trail,
-the transitions and the marker of the unexpected one are on screen) and saves a 1920x1080
-screenshot. The viewer still needs a graphics stack: a GPU, or Mesa's software Vulkan
+no display needed), moves the time cursor to a frame shortly after the first unexpected
+transition (so the trail, the transitions, the marker of the unexpected one, and the
+planner's arm at that waypoint beside the observed arm are on screen, with the robot as it
+moves on) and saves a 1920x1080 screenshot. The viewer still needs a graphics stack: a GPU, or Mesa's software Vulkan
 (lavapipe, Debian's mesa-vulkan-drivers), which is what made docs/images/viewer.png:
 
     uv run python docs/viewer_screenshot.py DIR [--episode 0] [--frame N]
@@ -22,7 +23,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("dir", type=Path, help="session directory")
     parser.add_argument("--episode", type=int, default=0)
-    parser.add_argument("--frame", type=int, default=None, help="time cursor (default: 40 frames into the skill)")
+    parser.add_argument("--frame", type=int, default=None, help="time cursor (default: 15 frames after the first unexpected transition)")
     parser.add_argument("--out", type=Path, default=Path(__file__).parent / "images" / "viewer.png")
     parser.add_argument("--port", type=int, default=9881)
     args = parser.parse_args()
@@ -37,8 +38,8 @@ def main() -> None:
     episode = read_episode(Session(args.dir).episode_path(args.episode))
     frame = args.frame
     if frame is None:
-        skill = [e["frame_index"] for e in episode.phase_events if e["phase"] == "expert_skill"]
-        frame = min(episode.n_frames - 1, (skill[0] + 40) if skill else episode.n_frames - 1)
+        surprises = [r["frame_index"] for r in episode.transitions if r["transition"]["label"] != "expected"]
+        frame = min(episode.n_frames - 1, (surprises[0] + 15) if surprises else episode.n_frames - 1)
     with tempfile.TemporaryDirectory() as tmp:
         rrd = save_episode(episode, Path(tmp) / "episode.rrd")
         viewer = ViewerClient.spawn(headless=True, port=args.port, executable_path=rerun_executable(), hide_welcome_screen=True)

@@ -40,9 +40,9 @@ import rerun.blueprint as rrb
 from patchdata.viewer import entities as E
 
 
-EYE_POSITION = (0.55, -0.95, 1.45)
+EYE_POSITION = (0.42, -0.98, 1.5)
 """Where the 3D view's camera starts: in front of the board, to the robot's right, above."""
-EYE_TARGET = (-0.18, 0.0, 0.95)
+EYE_TARGET = (-0.22, 0.0, 1.0)
 """What it looks at: between the board and the robot's shoulder, so both are in view."""
 
 

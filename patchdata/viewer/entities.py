@@ -106,7 +106,7 @@ RGBA = tuple[int, int, int, int]
 GHOST_COLOR: RGBA = (110, 160, 255, 90)
 """The planner's arm: translucent blue (the alpha is the mesh's transparency)."""
 EXPECTED_ARM_COLOR: RGBA = (230, 40, 40, 110)
-OBSERVED_ARM_COLOR: RGBA = (245, 245, 245, 110)
+OBSERVED_ARM_COLOR: RGBA = (255, 190, 40, 120)
 GRIP_PATH_COLOR: RGB = (110, 160, 255)
 DECISION_COLORS: dict[str, RGB] = {
     "predicted_failure": (216, 27, 96), "initiation_sample": (0, 200, 200), "handover": (255, 214, 0), "replan": (121, 134, 203),

@@ -8,11 +8,12 @@ Three things are drawn under ``world/robot`` (one switch in the blueprint hides 
   and the mount do not move: their poses are static too.
 - ``ghost/<link>`` -- the planner's approximate model at the current waypoint's ``q`` (the
   joint configuration it expects the transition to end in), translucent, coarser meshes
-  (static), a pose wherever the waypoint changes (:class:`GhostTrack`); after the plan hands
-  over it stays at the waypoint where the plan stopped. Its fingers are open where the
-  waypoint opens the gripper, else as the recorded fingers when the waypoint began.
+  (static), a pose wherever the waypoint changes (:class:`GhostTrack`), hidden outside the
+  plan's phases (once the plan hands over, the arms of the surprise below take its place).
+  Its fingers are open where the waypoint opens the gripper, else as the recorded fingers
+  when the waypoint began.
 - ``unexpected/expected`` and ``unexpected/observed`` -- at each unexpected transition, the
-  model's arm at that waypoint (red) beside the arm as observed at that frame (white), each
+  model's arm at that waypoint (red) beside the arm as observed at that frame (amber), each
   one mesh of the whole arm in world coordinates logged at the transition's frame, so both
   stay in view while the expert takes over.
 
@@ -49,6 +50,10 @@ FINGER_OPEN = 0.04
 """Finger joint position of an open Panda gripper (the planner's model opens to this)."""
 FINGER_JOINT = ARM_JOINTS
 """Index of the first finger joint in a robot joint row (the second is its mirror)."""
+HIDDEN_SCALE = 1e-6
+"""Scale of a hidden ghost's links. Rerun has no visibility that changes over time; a link
+shrunk to a micrometre shows nothing (scale 0 would do too, but the viewer warns that the
+transform is not invertible)."""
 
 
 def _mesh(robot: RobotModel, detail: MeshDetail, link: str, color: E.RGBA | None):
@@ -73,20 +78,24 @@ def log_arm_static(rec: rr.RecordingStream, robot: RobotModel) -> None:
             rec.log(E.link_entity(E.ROBOT_ARM, link), rr.Transform3D(translation=pos[0, k], quaternion=quat[0, k]), static=True)
 
 
-def send_link_poses(rec: rr.RecordingStream, robot: RobotModel, root: str, qpos: np.ndarray, index: list) -> None:
-    """Send the moving links' poses for each joint row of ``qpos`` as one Transform3D column per link."""
+def send_link_poses(rec: rr.RecordingStream, robot: RobotModel, root: str, qpos: np.ndarray, index: list, scales: np.ndarray | None = None) -> None:
+    """Send the moving links' poses for each joint row of ``qpos`` as one Transform3D column per link.
+
+    With ``scales`` (one per row) every pose also gets that scale (:data:`HIDDEN_SCALE` hides the link).
+    """
+    pos, quat = robot.link_poses(qpos)
+    scale = None if scales is None else np.repeat(np.asarray(scales, dtype=np.float64)[:, None], 3, axis=1)
+    for k, link in enumerate(robot.link_names):
+        if robot.moving[k]:
+            rec.send_columns(E.link_entity(root, link), index, rr.Transform3D.columns(translation=pos[:, k], quaternion=quat[:, k], scale=scale))
+
+
+def log_link_poses(rec: rr.RecordingStream, robot: RobotModel, root: str, qpos: np.ndarray, scale: float | None = None) -> None:
+    """Log the moving links' poses for one joint row, at the recording's current time (``scale``: see :func:`send_link_poses`)."""
     pos, quat = robot.link_poses(qpos)
     for k, link in enumerate(robot.link_names):
         if robot.moving[k]:
-            rec.send_columns(E.link_entity(root, link), index, rr.Transform3D.columns(translation=pos[:, k], quaternion=quat[:, k]))
-
-
-def log_link_poses(rec: rr.RecordingStream, robot: RobotModel, root: str, qpos: np.ndarray) -> None:
-    """Log the moving links' poses for one joint row, at the recording's current time."""
-    pos, quat = robot.link_poses(qpos)
-    for k, link in enumerate(robot.link_names):
-        if robot.moving[k]:
-            rec.log(E.link_entity(root, link), rr.Transform3D(translation=pos[0, k], quaternion=quat[0, k]))
+            rec.log(E.link_entity(root, link), rr.Transform3D(translation=pos[0, k], quaternion=quat[0, k], scale=None if scale is None else [scale] * 3))
 
 
 def current_plan_record(plans: list[dict], frame: int) -> dict | None:
@@ -127,44 +136,57 @@ def _indexes(frames: np.ndarray, fps: int) -> list[rr.TimeColumn]:
 
 
 class GhostTrack:
-    """When the planner's arm moves and where to: a row at frame 0, then one whenever the waypoint changes.
+    """When the planner's arm moves, where to, and when it is hidden.
 
-    During a plan phase the ghost goes to the current waypoint's ``q``; it stays there after
-    the plan hands over (latest-at), so a row is only needed where the (plan, waypoint) pair
-    changes. Frame 0 always gets a row (the recorded arm's pose when no plan waypoint is
-    executing yet), so that the ghost's static meshes are never drawn without a pose. The
-    bulk and the live loggers share this rule and so log the same rows.
+    During a plan phase the ghost goes to the current waypoint's ``q``; a pose is logged only
+    where the (plan, waypoint) pair changes, since a transform holds until the next one.
+    Outside a plan phase (before the plan, once the expert or a skill has taken over) the
+    ghost is hidden: its pose gets :data:`HIDDEN_SCALE`. Frame 0 always gets a row, so that the ghost's
+    static meshes never show without a pose. The bulk and the live loggers share this rule
+    and so log the same rows.
     """
 
     def __init__(self) -> None:
         self._last: tuple[int, int] | None = None
+        self._row: np.ndarray | None = None
+        self._shown = False
         self.started = False
+        """Whether a plan waypoint has been shown (the ghost's meshes are needed)."""
 
-    def row(self, frame: int, phase: str, waypoint: int, plan_record: dict | None, qpos: np.ndarray) -> np.ndarray | None:
-        """The ghost's joint row to log at ``frame`` (``qpos``: the recorded joints), or None."""
+    def row(self, frame: int, phase: str, waypoint: int, plan_record: dict | None, qpos: np.ndarray) -> tuple[np.ndarray, float] | None:
+        """The ghost's joint row and scale (1 shown, :data:`HIDDEN_SCALE` hidden) to log at ``frame``, or None.
+
+        ``qpos`` is the recorded joint row of the frame (its fingers close the ghost's
+        gripper where the waypoint closes it).
+        """
         row, key = None, None
         if phase in GHOST_PHASES and plan_record is not None:
             row = waypoint_qpos(plan_record["plan"], waypoint, float(qpos[FINGER_JOINT]))
             key = (int(plan_record["frame_index"]), waypoint) if row is not None else None
-        if frame == 0 and key is None:
-            return np.asarray(qpos, dtype=np.float64)
-        if key is None or key == self._last:
+        if key is None:
+            if frame == 0 or self._shown:
+                self._shown = False
+                self._last = None
+                self._row = self._row if self._row is not None else np.asarray(qpos, dtype=np.float64)
+                return self._row, HIDDEN_SCALE
             return None
-        self._last = key
-        self.started = True
-        return row
+        if key == self._last:
+            return None
+        self._last, self._row, self._shown, self.started = key, row, True, True
+        return row, 1.0
 
 
-def ghost_rows(episode: EpisodeData, qpos: np.ndarray) -> tuple[np.ndarray, np.ndarray, bool]:
-    """The ghost's rows: frames, joint rows, and whether a plan waypoint was ever shown (see :class:`GhostTrack`)."""
+def ghost_rows(episode: EpisodeData, qpos: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool]:
+    """The ghost's rows: frames, joint rows, scales, and whether a plan waypoint was ever shown (see :class:`GhostTrack`)."""
     track = GhostTrack()
-    frames, rows = [], []
+    frames, rows, scales = [], [], []
     for i in range(episode.n_frames):
-        row = track.row(i, episode.phase[i], int(episode.waypoint_index[i]), current_plan_record(episode.plans, i), qpos[i])
-        if row is not None:
+        out = track.row(i, episode.phase[i], int(episode.waypoint_index[i]), current_plan_record(episode.plans, i), qpos[i])
+        if out is not None:
             frames.append(i)
-            rows.append(row)
-    return np.array(frames, dtype=np.int64), np.array(rows).reshape(-1, qpos.shape[1]), track.started
+            rows.append(out[0])
+            scales.append(out[1])
+    return np.array(frames, dtype=np.int64), np.array(rows).reshape(-1, qpos.shape[1]), np.array(scales), track.started
 
 
 def unexpected_rows(episode: EpisodeData, qpos: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -212,11 +234,11 @@ def log_robot(rec: rr.RecordingStream, episode: EpisodeData, fps: int) -> None:
     log_arm_static(rec, robot)
     send_link_poses(rec, robot, E.ROBOT_ARM, qpos, _indexes(np.arange(episode.n_frames), fps))
 
-    frames, rows, started = ghost_rows(episode, qpos)
+    frames, rows, scales, started = ghost_rows(episode, qpos)
     if started:
         log_link_meshes(rec, robot, E.ROBOT_GHOST, GHOST_DETAIL, robot.moving_links, E.GHOST_COLOR, static=True)
     if len(frames):
-        send_link_poses(rec, robot, E.ROBOT_GHOST, rows, _indexes(frames, fps))
+        send_link_poses(rec, robot, E.ROBOT_GHOST, rows, _indexes(frames, fps), scales)
 
     frames, expected, observed = unexpected_rows(episode, qpos)
     if len(frames):
@@ -261,12 +283,12 @@ class LiveRobot:
         robot, rec = self.robot, self.rec
         qpos = robot.qpos_from_sim_states(np.asarray(frame.sim_state)[None], np.asarray(frame.joint_pos)[None])[0]
         log_link_poses(rec, robot, E.ROBOT_ARM, qpos)
-        row = self._ghost.row(frame.index, frame.phase, int(frame.waypoint_index), self.plan_record, qpos)
+        ghost = self._ghost.row(frame.index, frame.phase, int(frame.waypoint_index), self.plan_record, qpos)
         if self._ghost.started and not self._ghost_meshes:
             log_link_meshes(rec, robot, E.ROBOT_GHOST, GHOST_DETAIL, robot.moving_links, E.GHOST_COLOR, static=True)
             self._ghost_meshes = True
-        if row is not None:
-            log_link_poses(rec, robot, E.ROBOT_GHOST, row)
+        if ghost is not None:
+            log_link_poses(rec, robot, E.ROBOT_GHOST, *ghost)
         if self._pending is not None and self._pending[0] == frame.index:
             _, plan, waypoint = self._pending
             self._pending = None

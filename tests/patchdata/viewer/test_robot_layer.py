@@ -69,27 +69,31 @@ def test_saved_rrd_holds_every_link_of_the_arm_and_the_planners_arm(saved_rrd, e
         assert f"/{E.ROBOT_ARM}/{link}" in static, link
     for link in MOVING_LINKS:
         assert rows[f"/{E.ROBOT_ARM}/{link}"] == list(range(n)), link
-    ghost = _ghost_frames(episode)
-    assert len(ghost) > 1
+    shown, hidden = _ghost_frames(episode)
+    assert len(shown) > 1 and shown[0] == 0 and len(hidden) == 1  # the plan from frame 0, then the expert
     for link in MOVING_LINKS:
         assert f"/{E.ROBOT_GHOST}/{link}" in static, link
-        assert rows[f"/{E.ROBOT_GHOST}/{link}"] == ghost, link
+        assert rows[f"/{E.ROBOT_GHOST}/{link}"] == sorted(shown + hidden), link
     assert rows[f"/{E.PLAN_GRIP_PATH}"] == [r["frame_index"] for r in episode.plans]
     surprises = [r["frame_index"] for r in episode.transitions if r["transition"]["label"] != "expected" and r["frame_index"] < n]
     for entity in (E.ROBOT_UNEXPECTED_EXPECTED, E.ROBOT_UNEXPECTED_OBSERVED):
         assert rows.get(f"/{entity}", []) == surprises, entity
 
 
-def _ghost_frames(episode) -> list[int]:
-    """Frame 0, then every frame of the plan where the waypoint changes (the recorder's episode has one plan)."""
-    frames, last = [0], None
+def _ghost_frames(episode) -> tuple[list[int], list[int]]:
+    """Where the ghost gets a pose (frame 0, every change of waypoint in the plan) and where it
+    is hidden (outside the plan, from its first frame there); the recorder's episode has one plan."""
+    shown, hidden, last = [], [], None
     for i in range(episode.n_frames):
         waypoint = int(episode.waypoint_index[i])
-        if episode.phase[i] == "plan" and waypoint >= 0 and waypoint != last:
-            last = waypoint
-            if i:
-                frames.append(i)
-    return frames
+        if episode.phase[i] == "plan" and waypoint >= 0:
+            if waypoint != last:
+                shown.append(i)
+                last = waypoint
+        elif i == 0 or last is not None:
+            hidden.append(i)
+            last = None
+    return shown, hidden
 
 
 def test_link_poses_match_forward_kinematics_of_the_recorded_state(saved_rrd, episode, task_model):
@@ -158,16 +162,23 @@ def _model_link_pose(world, q, fingers: float, link: str):
 
 
 def test_ghost_is_the_planners_model_at_the_current_waypoint(saved_rrd, episode):
+    from patchdata.viewer.robot_log import HIDDEN_SCALE
+
     world = _planner_world()
     plan = episode.plans[0]["plan"]
     waypoints = {wp["index"]: wp for wp in plan["waypoints"]}
     assert episode.plans[0]["frame_index"] == 0 and episode.phase[0] == "plan"
+    shown, hidden = _ghost_frames(episode)
     for link in ("robot0_link4", "gripper0_right_right_gripper", "gripper0_right_leftfinger"):
         poses = _poses(saved_rrd, f"{E.ROBOT_GHOST}/{link}")
-        for frame in sorted(poses):
+        scales = dict(rrd_column(saved_rrd, f"{E.ROBOT_GHOST}/{link}", "Transform3D:scale"))
+        for frame in shown:
             wp = waypoints[int(episode.waypoint_index[frame])]
             fingers = 0.04 if wp["gripper"] <= 0 else episode.sim_states[frame, 1 + 7]
             _assert_pose(*poses[frame], *_model_link_pose(world, wp["q"], fingers, link), f"ghost {link} at frame {frame}")
+            np.testing.assert_array_equal(scales[frame], [[1.0, 1.0, 1.0]])
+        for frame in hidden:
+            np.testing.assert_allclose(scales[frame], [[HIDDEN_SCALE] * 3])
 
 
 def test_grip_path_runs_through_the_models_grip_site_at_each_waypoint(saved_rrd, episode):
