@@ -157,12 +157,13 @@ def main() -> None:
     loop_s = _timed(lambda: run(lambda rec: log_per_value(rec, episode, fps), "loop"), args.repeat)
     frames = frames_of(episode)
 
-    def live(rec) -> None:
-        ep = LiveEpisode(rec, episode.metadata, fps)
+    def live(rec, robot: bool) -> None:
+        ep = LiveEpisode(rec, episode.metadata, fps, robot=robot)
         for frame in frames:
             ep.log_frame(frame)
 
-    live_s = _timed(lambda: run(live, "live"), args.repeat)
+    live_plain_s = _timed(lambda: run(lambda rec: live(rec, False), "live_plain"), args.repeat)
+    live_s = _timed(lambda: run(lambda rec: live(rec, True), "live"), args.repeat)
     n = episode.n_frames
     h, w = episode.image(next(iter(episode.images)), 0).shape[:2]
     plain_mb = (out / "plain.rrd").stat().st_size / 1e6
@@ -178,7 +179,8 @@ def main() -> None:
     print(f"robot / no robot          {robot_bulk_s[0] / plain_s[0]:7.2f}x wall {robot_bulk_s[1] / plain_s[1]:5.2f}x cpu   (target: under 2x)")
     print(f"loop / bulk (no robot)    {loop_s[0] / plain_s[0]:7.1f}x")
     print(f"view = read + bulk        {read_s[0] + robot_bulk_s[0]:7.3f} s   (+ the robot model from its cache, once per process)")
-    print(f"live logger (--viz)       {1e3 * live_s[0] / n:7.2f} ms {1e3 * live_s[1] / n:5.2f} ms cpu per recorded frame, robot included")
+    print(f"live logger, no robot     {1e3 * live_plain_s[0] / n:7.2f} ms {1e3 * live_plain_s[1] / n:5.2f} ms cpu per recorded frame")
+    print(f"live logger with robot    {1e3 * live_s[0] / n:7.2f} ms {1e3 * live_s[1] / n:5.2f} ms cpu per recorded frame (record --viz)")
     print(f".rrd per episode          {plain_mb:7.2f} MB without the robot, {robot_mb:.2f} MB with it ({robot_mb - plain_mb:+.2f} MB)")
     print(f".rrd for 50 episodes      {50 * plain_mb:7.1f} MB without the robot, {50 * robot_mb:.1f} MB with it")
     tmp.cleanup()

@@ -4,7 +4,8 @@ Writes an episode of a session to a .rrd file, opens it in a headless viewer (no
 no display needed), moves the time cursor to a frame shortly after the first unexpected
 transition (so the trail, the transitions, the marker of the unexpected one, and the
 planner's arm at that waypoint beside the observed arm are on screen, with the robot as it
-moves on) and saves a 1920x1080 screenshot. The viewer still needs a graphics stack: a GPU, or Mesa's software Vulkan
+moves on) and saves a 1920x1080 screenshot, stored with a 256-colour palette (a quarter of
+the size). The viewer still needs a graphics stack: a GPU, or Mesa's software Vulkan
 (lavapipe, Debian's mesa-vulkan-drivers), which is what made docs/images/viewer.png:
 
     uv run python docs/viewer_screenshot.py DIR [--episode 0] [--frame N]
@@ -52,6 +53,9 @@ def main() -> None:
             viewer.save_screenshot(str(args.out))
         finally:
             viewer.quit()
+    from PIL import Image
+
+    Image.open(args.out).convert("RGB").quantize(colors=256).save(args.out, optimize=True)
     print(f"wrote {args.out} (episode {args.episode}, frame {frame})")
 
 

@@ -7,6 +7,11 @@ seconds), in Z-up world coordinates. The modules:
 - :mod:`patchdata.viewer.entities` -- the entity paths, colours and timeline names
 - :mod:`patchdata.viewer.scene` -- static 3D geometry: table, board, slots, pieces, obstacle
 - :mod:`patchdata.viewer.episode_log` -- a whole recorded episode, logged as columns
+- :mod:`patchdata.viewer.robot_log` -- the robot layer: the recorded arm, the planner's arm,
+  both arms at an unexpected transition (:mod:`~patchdata.viewer.robot_model`,
+  :mod:`~patchdata.viewer.robot_meshes`, :mod:`~patchdata.viewer.mesh_decimate`,
+  :mod:`~patchdata.viewer.robot_cache` make the robot)
+- :mod:`patchdata.viewer.decision_log` -- an evaluated episode's decisions
 - :mod:`patchdata.viewer.live` -- one frame at a time while the recorder runs
 - :mod:`patchdata.viewer.blueprint` -- the default layout of the viewer
 

@@ -134,7 +134,8 @@ class LiveViewer:
 class LiveEpisode:
     """One episode's recording, logged frame by frame as the recorder produces it."""
 
-    def __init__(self, rec, metadata: dict, fps: int) -> None:
+    def __init__(self, rec, metadata: dict, fps: int, robot: bool = True) -> None:
+        """``robot=False`` leaves out the robot layer (as ``log_episode(..., robot=False)`` does)."""
         import rerun as rr
 
         from patchdata.viewer.episode_log import episode_markdown, log_series_styles
@@ -150,7 +151,7 @@ class LiveEpisode:
         self._plan: dict | None = None
         log_world(rec, str(metadata.get("task", "")))
         log_series_styles(rec)
-        self.robot = LiveRobot(rec)
+        self.robot = LiveRobot(rec) if robot else None
         rec.log(E.EPISODE_INFO, rr.TextDocument(episode_markdown(self.metadata), media_type=rr.MediaType.MARKDOWN), static=True)
 
     def _at(self, frame_index: int) -> None:
@@ -181,7 +182,8 @@ class LiveEpisode:
             rec.log(E.action_entity(dim), rr.Scalars([float(frame.intended[k]), float(frame.executed[k])]))
         rec.log(E.CONTACT, rr.Scalars(float(bool(frame.contact))))
         rec.log(E.PHASE, rr.Scalars(float(E.PHASE_CODES.get(frame.phase, -1))))
-        self.robot.log_frame(frame)
+        if self.robot is not None:
+            self.robot.log_frame(frame)
 
     def log_phase(self, frame_index: int, phase: str, note: str = "") -> None:
         """Log a phase change (plan, expert_reset, expert_skill, done)."""
@@ -196,7 +198,8 @@ class LiveEpisode:
 
         self._at(frame_index)
         log_plan(self.rec, plan)
-        self.robot.log_plan(frame_index, plan)
+        if self.robot is not None:
+            self.robot.log_plan(frame_index, plan)
         self._plan = plan
 
     def log_transition(self, frame_index: int, waypoint_index: int, phase: str, transition: dict) -> None:
@@ -206,7 +209,8 @@ class LiveEpisode:
         self._at(frame_index)
         record = {"frame_index": frame_index, "waypoint_index": waypoint_index, "phase": phase, "transition": transition}
         log_transition(self.rec, record)
-        self.robot.log_transition(record)
+        if self.robot is not None:
+            self.robot.log_transition(record)
 
     def log_decision(self, frame_index: int, kind: str, details: dict) -> None:
         """Log a controller's decision (its event line and marker; see :mod:`patchdata.viewer.decision_log`)."""
