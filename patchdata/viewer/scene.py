@@ -42,13 +42,9 @@ def _xyzw(wxyz: Iterable[float] | None) -> list[float]:
     return [x, y, z, w]
 
 
-def task_family(task_id: str) -> str:
-    """The unversioned task name (``shape-insertion-v0`` -> ``shape-insertion``)."""
-    return task_id.rsplit("-v", 1)[0] if "-v" in task_id else task_id
-
-
 def log_world(rec: rr.RecordingStream, task_id: str) -> None:
-    """Log the static scene: Z-up world coordinates, the table and (shape-insertion) the board."""
+    """Log the static scene: Z-up world coordinates, the table and the task's own static scene
+    (its registry entry's ``viewer_scene``, e.g. shape-insertion's board)."""
     rec.log(E.WORLD, rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
     rec.log(
         E.TABLE,
@@ -58,11 +54,18 @@ def log_world(rec: rr.RecordingStream, task_id: str) -> None:
         ),
         static=True,
     )
-    if task_family(task_id) == "shape-insertion":
-        _log_board(rec)
+    from patchdata.tasks import UnknownTaskError, load_entry_point, spec
+
+    try:
+        scene = spec(task_id).viewer_scene
+    except UnknownTaskError:
+        scene = None  # a session of a task this installation does not register
+    if scene:
+        load_entry_point(scene)(rec)
 
 
-def _log_board(rec: rr.RecordingStream) -> None:
+def log_board(rec: rr.RecordingStream) -> None:
+    """Shape insertion's board from the simulator's own geoms."""
     from patchdata.tasks.shape_insertion import BOARD_ORIGIN, board_geoms
 
     boxes = [g for g in board_geoms() if g["type"] == "box"]
