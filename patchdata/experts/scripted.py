@@ -268,9 +268,42 @@ class ScriptedInsertionExpert:
                 delta *= self.config.step_m / norm
             yield np.concatenate([delta, quat, [1.0]])
         yield from self._hold(1.0, 4, quat)
-        yield from self._hold(-1.0, 10, quat)
+        yield from self._release(quat)
+
+    RELEASE_WIDTH_M = 0.02
+    """Finger opening that frees the knob (12 mm across) with 4 mm to spare on each side."""
+
+    def release_half_width(self) -> float:
+        """How far each finger may open from the knob without reaching into the obstacle
+        (12 mm allowed for the finger's own thickness and half width); 4 cm (fully open) when nothing is near."""
+        full = 0.04
+        placement = self.task.placement if self.task.obstacle_pose() is not None else None
+        if placement is None:
+            return full
+        knob = self.task.knob_pose(self.shape).position[:2] - self.task.board_pose().position[:2]
+        axis = self.task.eef_pose().rotation.apply([1.0, 0.0, 0.0])[:2]
+        axis /= np.linalg.norm(axis)
+        for d in np.arange(0.006, full + 0.0125, 0.001):
+            if placement.footprint_contains(np.array([knob + d * axis, knob - d * axis]), tol=0.012).any():
+                return max(0.0, d - 0.012)
+        return full
+
+    def _release(self, quat):
+        """Open the gripper and lift away; beside the obstacle, open only as far as it allows
+        (the gripper holds a partial opening with command 0) and lift before opening fully."""
+        allowed = self.release_half_width()
+        if allowed >= 0.04:
+            yield from self._hold(-1.0, 10, quat)
+            here = self.task.eef_pose().position
+            yield from self._reach(here + [0, 0, 0.06], quat, -1.0, limit=40)
+            return
+        for _ in range(10):
+            if self.task.gripper_width() >= min(self.RELEASE_WIDTH_M, 2 * allowed):
+                break
+            yield from self._hold(-1.0, 1, quat)
+        yield from self._hold(0.0, 4, quat)
         here = self.task.eef_pose().position
-        yield from self._reach(here + [0, 0, 0.06], quat, -1.0, limit=40)
+        yield from self._reach(here + [0, 0, 0.06], quat, 0.0, limit=40)
 
     def actions(self) -> Iterator[tuple[np.ndarray, str]]:
         """Yield (intended action, segment) until the demonstration is done.
