@@ -24,7 +24,9 @@ is chosen.
 
 Predicted contact follows the paper's rule (contact where s_{t+1} would penetrate an
 object): the pads pinch the bar and the door turns with the hand, so no waypoint penetrates
-anything and no contact is predicted (see docs/planner.md for what the wrist senses).
+anything and no contact is predicted. The task pulls with a compliant arm while the gripper
+holds, and the wrist then stays below the contact threshold during the turn
+(docs/tasks-door.md has the forces before and after).
 
 Usage::
 
@@ -49,7 +51,6 @@ from patchdata.planning.rrt import RRTConfig, birrt, interpolate
 from patchdata.planning.segments import cartesian_line, path_waypoints, screw_interpolate
 from patchdata.planning.world_model import ObjectModel, Scene, Shape, WorldModel
 from patchdata.tasks.base import Observation, TABLE_HALF_SIZE, TABLE_TOP_Z
-
 
 
 @dataclass(frozen=True)

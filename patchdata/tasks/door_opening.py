@@ -14,6 +14,11 @@ off the straight line a simple model predicts. The planner's model of the door
 (:func:`planner_handle_model`) has a plain rectangular bar instead; both hang off the same
 handle frame, which is what perception reports (``"handle/door"``).
 
+Arm control: robosuite's stiff operational-space controller while the gripper is open, and
+a Franka-like Cartesian impedance (:data:`HOLDING_IMPEDANCE`, 200 N/m and 20 N m/rad, see
+:mod:`patchdata.tasks.impedance`) while the gripper holds the handle, so that the door's
+hinge, not the arm, decides the path the hand takes while pulling (docs/tasks-door.md).
+
 Frames (all lengths in metres):
 
 * door frame -- on the hinge axis at table height; x along the door's back-face normal,
@@ -47,7 +52,8 @@ from scipy.spatial.transform import Rotation
 
 from patchdata._runtime import import_robosuite
 from patchdata.geometry import Pose
-from patchdata.tasks.base import TABLE_TOP_Z, Task, TaskConfig, table_arena
+from patchdata.tasks.base import TABLE_TOP_Z, Observation, Task, TaskConfig, table_arena
+from patchdata.tasks.impedance import FRANKA_EXAMPLE, CartesianImpedance, ImpedanceSwitch
 from patchdata.tasks.outcome import Outcome, classify_door
 
 
@@ -91,12 +97,21 @@ CURL_RADIUS = 0.03
 CURL_END_ANGLE = math.radians(45.0)
 """Tangent angle at the end of the upward tip curl (above horizontal)."""
 KNOB_RADIUS = 0.011
+LEVER_DIAMETER = 2 * LEVER_RADIUS
 GRASP_DEPTH = 0.01
 """How far past the handle's axis (towards the door) a grasp puts the grip site. The Panda's
 finger pads sit 4 mm behind the grip site, so the bar then lies just palm-side of the pads'
 centres: a perception error of a centimetre along the approach still leaves it between them."""
 ARC_SEGMENTS = 6
 CURL_SEGMENTS = 4
+
+# -- arm control while holding --------------------------------------------------------
+HOLDING_IMPEDANCE = FRANKA_EXAMPLE
+"""Cartesian impedance of the arm while the gripper holds (or closes on) the handle:
+Franka's example controller's defaults, 200 N/m and 20 N m/rad (docs/tasks-door.md)."""
+RELEASED_WIDTH_M = 0.04
+"""Finger opening beyond which an opening gripper has let go of the 16 mm lever (12 mm of
+clearance on each side); until then the arm stays compliant."""
 
 # -- placement --------------------------------------------------------------------------
 NOMINAL_HINGE_XY = (0.15, 0.32)
@@ -454,16 +469,51 @@ def env_class() -> type:
 
 
 class DoorOpeningTask(Task):
-    """Open the hinged door by its curved handle; 10 trials of door placement."""
+    """Open the hinged door by its curved handle; 10 trials of door placement.
+
+    The arm runs robosuite's stiff OSC while the gripper is open and the compliant
+    :data:`HOLDING_IMPEDANCE` while the gripper is commanded closed or has not yet let go of
+    the lever (finger opening below :data:`RELEASED_WIDTH_M`): the door is pulled the way a
+    Franka pulls one, with a soft Cartesian spring between the commanded and the actual
+    hand pose. ``holding_impedance=None`` keeps the stiff OSC throughout.
+    """
 
     task_id = "door-opening-v0"
     n_trials = len(TRIAL_PLACEMENTS)
 
-    def __init__(self, config: TaskConfig | None = None) -> None:
+    def __init__(self, config: TaskConfig | None = None, holding_impedance: CartesianImpedance | None = HOLDING_IMPEDANCE) -> None:
         self.placement: DoorPlacement | None = None
         self.hinge_xy = np.array(NOMINAL_HINGE_XY)
         self.door_yaw = NOMINAL_YAW
+        self.holding_impedance = holding_impedance
+        self._impedance: ImpedanceSwitch | None = None
         super().__init__(config)
+
+    # -- arm control --------------------------------------------------------------------
+    @property
+    def arm_compliant(self) -> bool:
+        """Whether the arm runs the compliant holding impedance now."""
+        return self._impedance is not None and self._impedance.compliant
+
+    def step(self, action: np.ndarray) -> Observation:
+        """Apply one action (see :meth:`Task.step`); the gripper command and the finger
+        opening first decide whether the arm runs stiff or compliant."""
+        action = np.asarray(action, dtype=float)
+        if action.shape == (8,):
+            self._update_compliance(float(action[7]))
+        return super().step(action)
+
+    def _update_compliance(self, gripper: float) -> None:
+        switch = self._impedance
+        if switch is None:
+            return
+        holding = gripper > 0.0 or self.gripper_width() < RELEASED_WIDTH_M
+        if switch.compliant and not holding:
+            # The pull is over and the fingers are off the lever: the stiff controller takes
+            # over from where the hand is, as a new motion on the robot starts from the
+            # measured pose (not from a setpoint the soft spring left centimetres away).
+            self._setpoint = self.eef_pose().position
+        switch.active = holding
 
     def _make_env(self):
         return env_class()(**self._env_kwargs())
@@ -489,6 +539,8 @@ class DoorOpeningTask(Task):
             model.body_quat[bid] = quat
         self.sim.data.qpos[env.hinge_qpos_addr] = 0.0
         self.sim.data.qvel[env.hinge_qvel_addr] = 0.0
+        # robosuite builds new controllers on every reset: put the switch on the new arm controller
+        self._impedance = ImpedanceSwitch(self.robot.part_controllers["right"], self.holding_impedance)
 
     # -- true state ---------------------------------------------------------------------
     def hinge_angle(self) -> float:

@@ -47,3 +47,30 @@ def test_screw_interpolation_is_the_hinge_arc():
         b = rotate_about_axis(start, point, axis, 0.7 * t)
         assert np.allclose(a.position, b.position, atol=1e-9)
         assert abs(abs(np.dot(a.quat, b.quat)) - 1.0) < 1e-9
+
+
+@pytest.mark.slow
+def test_compliant_pull_meets_the_predicted_no_contact(door_task):
+    """The model predicts no contact while the held door turns (nothing penetrates); with the
+    arm compliant while holding, the wrist indeed stays below the contact threshold during the
+    turn, and the plan opens the door."""
+    from patchdata.anomaly import AnomalyDetector
+    from patchdata.planning.executor import execute_plan
+
+    obs = door_task.reset(trial=0, seed=0)
+    plan = DoorPlanner().plan(obs)
+    turn = {wp.index for wp in plan.waypoints if wp.phase == "turn"}
+    assert not any(plan.waypoints[i].contact for i in turn)
+    forces: list[float] = []
+    done: list[int] = []
+
+    def on_step(action, o):
+        if len(done) in turn:
+            forces.append(float(np.linalg.norm(o.force)))
+            assert door_task.arm_compliant
+
+    result = execute_plan(door_task, plan, AnomalyDetector(), on_step=on_step, on_transition=lambda wp, t, o: done.append(wp.index))
+    assert result.outcome.outcome == "success"
+    threshold = door_task.contact_sensor.threshold_n
+    assert max(forces) < threshold, max(forces)
+    assert not any(t.observed.contact for t in result.transitions if t.phase == "turn")

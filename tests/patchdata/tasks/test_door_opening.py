@@ -14,6 +14,7 @@ from patchdata.tasks import door_opening as door
 from patchdata.tasks.base import CAMERAS
 
 HEIGHT, WIDTH = 96, 128
+SCENE_CAMERAS = tuple(c for c in CAMERAS if c != "wrist")
 
 
 @pytest.fixture(scope="module")
@@ -96,7 +97,9 @@ def test_cameras_render_upright_images_of_the_handle(door_task):
     door_task.reset(trial=0, seed=0)
     # a point on the brass lever, between the neck and the grasp
     lever = door_task.handle_pose().transform(door.lever_point(0.04)[0])[0]
-    for camera in CAMERAS:
+    # the two scene cameras; the wrist camera looks down at the table from the start pose
+    # (the conformance test checks that it renders)
+    for camera in SCENE_CAMERAS:
         image = door_task.render(camera)
         assert image.shape == (HEIGHT, WIDTH, 3)
         assert image.dtype == np.uint8
@@ -180,9 +183,9 @@ def test_true_handle_is_curved_and_differs_from_the_planner_bar(door_task):
     assert boxes == ["door_panel"]
 
 
-def open_with_true_handle(task, trial: int) -> None:
-    """Scripted expert on the true state: reach the lever sideways, grasp it and pull the door
-    along its true arc to PLAN_OPEN_ANGLE with move_to steps."""
+def grasp_true_handle(task, trial: int):
+    """Reset ``trial``, reach the true lever sideways and close the gripper on it (move_to
+    steps on the true state); returns the grasp pose."""
     from patchdata.motion import move_to, set_gripper
 
     task.reset(trial=trial, seed=0)
@@ -197,6 +200,15 @@ def open_with_true_handle(task, trial: int) -> None:
     assert move_to(task, grasp.position, quat, -1.0, step_m=0.01, max_steps=60)
     set_gripper(task, 1.0, steps=15)
     assert 0.012 < task.gripper_width() < 0.03, "the fingers should close on the 16 mm lever"
+    return grasp
+
+
+def open_with_true_handle(task, trial: int) -> None:
+    """Scripted pull on the true state: grasp the lever and pull the door along its true arc
+    to PLAN_OPEN_ANGLE with move_to steps."""
+    from patchdata.motion import move_to
+
+    grasp = grasp_true_handle(task, trial)
     point, axis = task.hinge_axis()
     for k in range(1, 21):
         target = door.rotate_about_axis(grasp, point, axis, door.PLAN_OPEN_ANGLE * k / 20)
@@ -214,3 +226,82 @@ def test_panda_pulls_the_door_open_by_the_true_handle(door_task, trial):
     assert door_task.hinge_angle() > door.SUCCESS_ANGLE + math.radians(5.0)
     # the hand still holds the lever: the fingers did not close on nothing
     assert door_task.gripper_width() > 0.012
+
+
+def test_arm_is_compliant_while_the_gripper_holds(door_task):
+    """Stiff OSC with the gripper open; the holding impedance from the first closing command
+    until the fingers have let go; then stiff again, from where the hand is."""
+    door_task.reset(trial=0, seed=0)
+    assert door_task.holding_impedance == door.HOLDING_IMPEDANCE
+    assert door.HOLDING_IMPEDANCE.translational_stiffness == 200.0 and door.HOLDING_IMPEDANCE.rotational_stiffness == 20.0
+    assert not door_task.arm_compliant
+    door_task.step(door_task.hold_action(-1.0))
+    assert not door_task.arm_compliant
+    for _ in range(15):
+        door_task.step(door_task.hold_action(1.0))
+        assert door_task.arm_compliant
+    assert door_task.gripper_width() < door.RELEASED_WIDTH_M
+    opened_at = None
+    for i in range(20):
+        door_task.step(door_task.hold_action(-1.0))
+        if not door_task.arm_compliant and opened_at is None:
+            opened_at = i
+            assert door_task.gripper_width() >= door.RELEASED_WIDTH_M
+            # the stiff controller starts from the measured hand (the action's zero step added)
+            assert np.linalg.norm(door_task.commanded_position() - door_task.eef_pose().position) < 0.003
+    assert opened_at is not None and opened_at > 0, "compliant until the fingers are open"
+    # a new episode starts stiff
+    door_task.reset(trial=0, seed=0)
+    assert not door_task.arm_compliant
+
+
+def _holding_force(task, trial: int, lift_m: float) -> np.ndarray:
+    """Grasp the true lever, command the hand ``lift_m`` up (the hinge holds the door
+    vertically) and return the settled external wrist force."""
+    grasp_true_handle(task, trial)
+    action = task.hold_action(1.0)
+    action[:3] = [0.0, 0.0, lift_m]
+    task.step(action)
+    forces = []
+    for _ in range(40):
+        forces.append(task.step(task.hold_action(1.0)).force)
+    return np.mean(forces[-10:], axis=0)
+
+
+@pytest.mark.slow
+def test_holding_stiffness_is_the_holding_impedance(door_task):
+    """While holding, the hand is a 200 N/m spring: a 1 cm offset of the commanded hand pulls
+    with about 2 N (in series with the finger servos); robosuite's OSC pulls with far more."""
+    lift = 0.01
+    try:
+        soft = _holding_force(door_task, 0, lift)
+        door_task.holding_impedance = None
+        stiff = _holding_force(door_task, 0, lift)
+    finally:
+        door_task.holding_impedance = door.HOLDING_IMPEDANCE
+        door_task.reset(trial=0, seed=0)
+    k = door.HOLDING_IMPEDANCE.translational_stiffness
+    assert 0.6 * k * lift < soft[2] < 1.1 * k * lift, soft
+    assert stiff[2] > 4 * soft[2], (soft, stiff)
+    assert stiff[2] > door_task.contact_sensor.threshold_n > soft[2]
+
+
+def test_hand_load_compensation_holds_with_the_hand_turned_sideways(door_task):
+    """The contact sensor is calibrated with the hand pointing down; turned 90 degrees to the
+    door's pre-grasp pose in free space it still reads no external force (the hand's weight
+    is compensated in the world frame, where it does not turn)."""
+    from patchdata.motion import move_to
+
+    door_task.reset(trial=0, seed=0)
+    grasp = door_task.true_grasp_pose()
+    pre = grasp.position - 0.10 * grasp.rotation.apply([0.0, 0.0, 1.0])
+    start = door_task.eef_pose()
+    turn = Slerp([0.0, 1.0], Rotation.concatenate([start.rotation, grasp.rotation]))
+    for k in range(1, 9):
+        move_to(door_task, start.position + k / 8 * (pre - start.position), turn(k / 8).as_quat(), -1.0, max_steps=6)
+    move_to(door_task, pre, np.array(grasp.quat), -1.0, max_steps=60)
+    tilt = quat_angle(np.array(door_task.eef_pose().quat), np.array(start.quat))
+    assert tilt > math.radians(80.0)
+    forces = [np.linalg.norm(door_task.step(door_task.hold_action()).force) for _ in range(10)]
+    assert max(forces) < 1.0, forces
+    assert not door_task.observe().contact
