@@ -39,11 +39,12 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from patchdata.config import DictConfig
 from patchdata.geometry import Pose
 from patchdata.planning.ik import IKConfig, solve_ik
 from patchdata.planning.plan import NoPlanError, Plan, PlanBuilder
@@ -54,7 +55,7 @@ from patchdata.tasks.base import Observation, TABLE_HALF_SIZE, TABLE_TOP_Z
 
 
 @dataclass(frozen=True)
-class DoorPlannerConfig:
+class DoorPlannerConfig(DictConfig):
     """Settings of the door planner."""
 
     rrt: RRTConfig = field(default_factory=RRTConfig)
@@ -71,10 +72,6 @@ class DoorPlannerConfig:
     fast_step_m: float = 0.015
     slow_step_m: float = 0.008
     resolution_rad: float = 0.015
-
-    def to_dict(self) -> dict:
-        """JSON-ready form."""
-        return asdict(self)
 
 
 def door_scene(handle: Pose, model) -> Scene:
@@ -97,10 +94,14 @@ class DoorPlanner:
         self.config = config or DoorPlannerConfig()
         self.seed = seed
 
-    def plan(self, obs: Observation) -> Plan:
-        """A plan from the observed state, or :class:`NoPlanError`."""
+    def plan(self, obs: Observation, goal: Pose | None = None) -> Plan:
+        """A plan from the observed state to an opened door (or to the grip-site pose
+        ``goal``: a free motion there, e.g. a sample of a skill's initiation set), or
+        :class:`NoPlanError`."""
         from patchdata.tasks.door_opening import planner_handle_model
 
+        if goal is not None:
+            return self._plan_to(obs, goal)
         t0 = time.perf_counter()
         cfg = self.config
         if "handle/door" not in obs.objects:
@@ -146,6 +147,30 @@ class DoorPlanner:
             f"no grasp of the handle has a collision-free plan; {messages[reason]}",
             {"failed_candidates": failures, "messages": messages},
         )
+
+    def _plan_to(self, obs: Observation, goal: Pose) -> Plan:
+        """A collision-free joint-space motion (bidirectional RRT) to the grip-site pose ``goal``."""
+        from patchdata.tasks.door_opening import planner_handle_model
+
+        t0 = time.perf_counter()
+        cfg = self.config
+        if "handle/door" not in obs.objects:
+            raise NoPlanError("not_perceived", f"perception reports no handle/door, only {sorted(obs.objects)}")
+        world = WorldModel(door_scene(obs.objects["handle/door"], planner_handle_model()))
+        rng = np.random.default_rng(self.seed)
+        q0 = np.asarray(obs.joint_pos, dtype=float)
+        start = world.grip_pose(q0)
+        free = lambda q: not world.in_collision(q)  # noqa: E731
+        q_goal = solve_ik(world, goal, q0, rng, cfg.ik, q_ref=q0, valid=free)
+        if q_goal is None:
+            raise NoPlanError("goal_unreachable", "no collision-free configuration reaches the goal pose")
+        path = birrt(q0, q_goal, world.in_collision, world.limits, cfg.rrt, rng)
+        if path is None:
+            raise NoPlanError("no_motion_plan", "no collision-free path to the goal pose")
+        b = PlanBuilder(start)
+        for p in path_waypoints(world, path, cfg.waypoint_spacing_m, cfg.waypoint_rotation_rad):
+            b.add("approach", p.q, p.pose, 1.0 if obs.gripper_width < 0.03 else -1.0, step_m=cfg.fast_step_m)
+        return Plan(self.task_id, q0, start, tuple(b.waypoints), time.perf_counter() - t0, {"goal": goal.as_dict()}, {"collision_checks": world.n_checks})
 
     # -- helpers -------------------------------------------------------------------------
     def _door_at(self, world: WorldModel, handle: Pose, model, angle: float) -> None:

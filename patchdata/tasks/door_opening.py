@@ -289,10 +289,6 @@ class PlannerHandleModel:
     """Unit hinge axis; a positive rotation about it opens the door."""
     open_angle: float = PLAN_OPEN_ANGLE
 
-    def bar_pose(self, handle: Pose) -> Pose:
-        """World pose of the bar's centre, given the handle frame's world pose."""
-        return _compose(handle, self.bar_in_handle)
-
     def grasp_pose(self, handle: Pose) -> Pose:
         """World grip-site pose of the planned grasp."""
         return _compose(handle, self.grasp_in_handle)
