@@ -147,7 +147,8 @@ class ScriptedDoorExpert:
                 return
             if waited >= settle:
                 return
-            if np.linalg.norm(self.task.commanded_position() - goal.position) < 1e-4:
+            # within DART noise of the goal (5 mm a step on each axis, corrected by the next action)
+            if np.linalg.norm(self.task.commanded_position() - goal.position) < 0.01:
                 waited += 1
             covered = 1.0 - float(np.linalg.norm(goal.position - self.task.commanded_position())) / total
             quat = slerp([float(np.clip(covered + 0.15, 0.0, 1.0))])[0].as_quat()

@@ -88,9 +88,17 @@ def test_expert_pulls_on_from_the_middle_of_the_planned_turn(door_task):
 
 
 @pytest.mark.slow
-def test_expert_regrasps_from_an_open_hand_at_the_handle(door_task):
-    run_plan_until(door_task, trial=5, phase="reach")
-    assert door_task.gripper_width() > 0.06
+def test_expert_regrasps_after_the_hand_let_go_mid_turn(door_task):
+    """The hand opened at the lever with the door half open: back off, grasp the real lever
+    where it is now, pull on."""
+    run_plan_until(door_task, trial=7, phase="turn", fraction=0.5)
+    for _ in range(15):
+        door_task.step(door_task.hold_action(-1.0))
+    angle = door_task.hinge_angle()
+    assert angle > math.radians(10.0) and door_task.gripper_width() > 0.06
+    expert = ScriptedDoorExpert(door_task)
+    assert not expert.holding()
     counts = run_expert(door_task, seed=2)
     assert counts["reset"] > 0
     assert door_task.outcome().outcome == "success"
+    assert door_task.hinge_angle() > angle + math.radians(10.0)
