@@ -25,6 +25,7 @@ COMMANDS: dict[str, str] = {
     "record": "Record a session (Algorithm 1): plans, labelled transitions and DART demos.",
     "info": "Summarise and validate a recorded session.",
     "recover": "Rebuild a session's LeRobot dataset, table and manifest from its MCAP files.",
+    "migrate": "Rewrite an older session's derived views and manifest in the current schema.",
     "view": "Show recorded episodes in Rerun (cameras, 3D scene, actions, transitions).",
 }
 """Subcommand name -> one-line help; the module is patchdata.commands.<name>."""
@@ -61,6 +62,14 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return int(args._module.run(args) or 0)
     except CliError as exc:
+        print(f"patchdata {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except Exception as exc:
+        from patchdata.dataset.errors import SessionError
+
+        if not isinstance(exc, SessionError):
+            raise
+        # e.g. a session of a newer schema met by a command that does not catch it itself
         print(f"patchdata {args.command}: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

@@ -1,5 +1,11 @@
 """Record a session: Algorithm 1 over the task's trials, one MCAP file per episode.
 
+The recorder holds the session's write lock (:class:`patchdata.dataset.lock.SessionLock`)
+while it writes. Each finished episode is hashed by the driver, which records it in the
+manifest. When a write fails for lack of space or an I/O error, the episode in flight is
+dropped, every finished one stays as it is, and :class:`DiskFullError` says how much space the
+rest needs and how to continue.
+
 Usage::
 
     from recorders.record import record_session
@@ -8,7 +14,10 @@ Usage::
 
 from __future__ import annotations
 
+import errno
 import multiprocessing as mp
+import os
+import shutil
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
@@ -16,7 +25,16 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from recorders.config import RecorderConfig
-from patchdata.dataset.session import Session, SessionError, manifest_entry, read_episodes, rebuild_derived
+from patchdata.dataset.errors import DiskFullError
+from patchdata.dataset.integrity import FileDigest, check_episode_files, hash_file, recorded_digests
+from patchdata.dataset.lock import SessionLock, check_unlocked
+from patchdata.dataset.session import Session, SessionError, manifest_entry, read_episodes, rebuild_derived, resume_command
+from patchdata.dataset.versions import check_readable
+
+WRITE_ERRNOS = (errno.ENOSPC, errno.EDQUOT, errno.EIO, errno.EFBIG)
+"""Write failures that stop a recording cleanly (no space, quota, I/O error, file too large)."""
+DERIVED_FRACTION = 0.25
+"""Space the derived views take, as a fraction of the MCAP files (measured: 0.18 at 48 px)."""
 
 if TYPE_CHECKING:
     from patchdata.viewer.live import LiveViewer
@@ -77,28 +95,97 @@ def _worker(root: str, config: RecorderConfig, episodes: list[int], queue, viewe
     except KeyboardInterrupt:
         queue.put({"worker_done": True, "interrupted": True})
     except Exception as exc:  # reported to the parent, which stops the session
-        queue.put({"worker_done": True, "error": f"{type(exc).__name__}: {exc}"})
+        queue.put({"worker_done": True, "error": f"{type(exc).__name__}: {exc}", "errno": getattr(exc, "errno", None), "filename": getattr(exc, "filename", None)})
 
 
 def prepare_session(root: Path, config: RecorderConfig, resume: bool) -> tuple[Session, RecorderConfig, list[int]]:
-    """Check the target directory and return the session, its config and the episodes to record."""
+    """Check the target directory and return the session, its config and the episodes to record.
+
+    Refuses (SessionError, one line) a session another writer holds, an existing session
+    without ``resume``, a session of a newer schema or, with ``resume``, of an older one
+    (``patchdata migrate`` it first) or of another task, obstacle or mode.
+    """
     session = Session(root)
+    if session.root.exists():
+        check_unlocked(session.root)
     if session.exists() and not resume:
         raise SessionError(f"{root} already holds a session; pass --resume to continue it or choose another --out")
     if resume:
         if not session.exists():
             raise SessionError(f"nothing to resume in {root}: no session there; drop --resume to start one")
-        stored = RecorderConfig.from_dict(session.config())
+        manifest = session.read_manifest()  # damaged: recover first; newer schema: refused
+        if check_readable(manifest.get("schema_version"), root) < 2:
+            raise SessionError(f"{root} has schema {manifest.get('schema_version')}; run `patchdata migrate {root}` before recording more episodes into it")
+        stored = RecorderConfig.from_dict(dict(manifest["config"]))
         if stored.task != config.task or stored.obstacle != config.obstacle or stored.mode != config.mode:
             raise SessionError(
                 f"--resume must keep the session's task, obstacle and mode ({stored.task}, obstacle={stored.obstacle}, mode={stored.mode})"
             )
         config = replace(stored, episodes=max(config.episodes, stored.episodes))
-        for partial in session.partial_files():
-            partial.unlink()
     done = set(session.finished_episodes())
     todo = [e for e in range(config.episodes) if e not in done]
     return session, config, todo
+
+
+def _existing_entries(session: Session, resume: bool) -> tuple[dict[int, dict], dict[str, FileDigest], dict]:
+    """Manifest entries and digests of the episodes already there, verified; refuses damaged ones."""
+    if not resume:
+        return {}, {}, {}
+    manifest = session.read_manifest()
+    good, damaged = check_episode_files(session, recorded_digests(manifest))
+    if damaged:
+        path, why = damaged[0]
+        raise SessionError(f"{path} is damaged ({why}); run `patchdata recover {session.root}` to set it aside, then --resume records it again")
+    entries = {int(e["episode"]): e for e in manifest.get("episodes", []) if e.get("file") in good}
+    listed = {e["file"] for e in entries.values()}
+    unlisted = [session.root / rel for rel in good if rel not in listed]
+    if unlisted:  # finished after the last manifest write: summaries from the files themselves
+        for ep in read_episodes(session, with_images=False)[0]:
+            if ep.path in unlisted:
+                rel = ep.path.relative_to(session.root).as_posix()
+                entries[int(ep.summary["episode"])] = manifest_entry(ep.summary, ep.path, good[rel])
+    return entries, good, manifest.get("derived") or {}
+
+
+def _space_needed(session: Session, config: RecorderConfig, partial_bytes: int) -> tuple[int, int, int, bool]:
+    """(bytes needed, episodes left, mean episode bytes, whether the mean is only a lower bound)."""
+    sizes = [p.stat().st_size for p in session.episode_paths()]
+    left = max(0, config.episodes - len(sizes))
+    mean = int(sum(sizes) / len(sizes)) if sizes else partial_bytes
+    total_mcap = sum(sizes) + left * mean
+    return int(left * mean + DERIVED_FRACTION * total_mcap), left, mean, not sizes
+
+
+def _disk_full(session: Session, config: RecorderConfig, code: int | None, filename: str | None) -> DiskFullError:
+    """Clean up after a failed write and say how much space the rest needs, in one line."""
+    partial_bytes = 0
+    dropped = []
+    for partial in session.partial_files():
+        partial_bytes = max(partial_bytes, partial.stat().st_size)
+        dropped.append(partial.name.split(".")[0])
+        partial.unlink(missing_ok=True)
+    for tmp in session.root.glob("*.tmp"):
+        tmp.unlink(missing_ok=True)
+    need, left, mean, lower_bound = _space_needed(session, config, partial_bytes)
+    free = shutil.disk_usage(session.root).free
+    what = os.strerror(code) if code else "a write failed"
+    where = f" ({filename})" if filename else ""
+    kept = len(session.episode_paths())
+    dropped_text = f"{', '.join(sorted(dropped))} dropped" if dropped else "the episode in flight dropped"
+    about = "at least" if lower_bound else "about"
+    return DiskFullError(
+        f"{what} writing {session.root}{where}: {dropped_text}, {kept} finished episode{'s' if kept != 1 else ''} kept; "
+        f"{about} {need / 1e6:.1f} MB more are needed ({left} episode{'s' if left != 1 else ''} of ~{mean / 1e6:.1f} MB and the derived views), "
+        f"{free / 1e6:.1f} MB are free; free space, then continue with `{resume_command(session.root, config.to_dict())}`"
+    )
+
+
+class _WriteFailed(Exception):
+    """A worker's write failed with one of WRITE_ERRNOS."""
+
+    def __init__(self, code: int | None, filename: str | None) -> None:
+        super().__init__(code, filename)
+        self.code, self.filename = code, filename
 
 
 def record_session(
@@ -109,22 +196,45 @@ def record_session(
     on_episode: Callable[[Progress], None] | None = None,
     on_rebuild: Callable[[int], None] | None = None,
     viewer: LiveViewer | None = None,
+    command: str | None = None,
 ) -> Progress:
     """Record the missing episodes of a session, then build its derived views.
 
     ``viewer`` (a :class:`patchdata.viewer.live.LiveViewer`) streams every episode live to a
     Rerun viewer, one recording per episode; parallel workers each stream to it too.
+    ``command`` is what the lock file shows (default: this process's command line).
+    Raises SessionLockedError if another writer holds the session, DiskFullError when a
+    write fails for lack of space.
     """
-    session, config, todo = prepare_session(root, config, resume)
+    prepare_session(root, config, resume)
+    Path(root).mkdir(parents=True, exist_ok=True)
+    with SessionLock(Path(root), command):
+        session, config, todo = prepare_session(root, config, resume)  # again, now that nobody else writes
+        for partial in session.partial_files():
+            partial.unlink()
+        try:
+            return _record_locked(session, config, todo, resume, workers, on_episode, on_rebuild, viewer)
+        except _WriteFailed as exc:
+            raise _disk_full(session, config, exc.code, exc.filename) from None
+        except OSError as exc:
+            if exc.errno not in WRITE_ERRNOS:
+                raise
+            raise _disk_full(session, config, exc.errno, exc.filename) from None
+
+
+def _record_locked(session: Session, config: RecorderConfig, todo: list[int], resume: bool, workers: int, on_episode, on_rebuild, viewer) -> Progress:
+    root = session.root
     session.episode_dir.mkdir(parents=True, exist_ok=True)
     progress = Progress()
-    existing, _ = read_episodes(session, with_images=False)
-    entries = {int(ep.summary["episode"]): manifest_entry(ep.summary, ep.path) for ep in existing}
-    session.write_manifest(config.to_dict(), list(entries.values()))
+    entries, digests, derived = _existing_entries(session, resume)
+    session.write_manifest(config.to_dict(), list(entries.values()), derived=derived)
 
     def report(summary: dict) -> None:
-        entries[summary["episode"]] = manifest_entry(summary, session.episode_path(summary["episode"]))
-        session.write_manifest(config.to_dict(), list(entries.values()))
+        path = session.episode_path(summary["episode"])
+        digest = hash_file(path)  # the file was just finished and renamed into place
+        digests[path.relative_to(root).as_posix()] = digest
+        entries[summary["episode"]] = manifest_entry(summary, path, digest)
+        session.write_manifest(config.to_dict(), list(entries.values()), derived=derived)
         progress.add(summary)
         if on_episode is not None:
             on_episode(progress)
@@ -139,7 +249,7 @@ def record_session(
         interrupted = True
     from patchdata.tasks.base import TaskConfig
 
-    rebuild_derived(session, config.to_dict(), TaskConfig().control_freq, on_episode=on_rebuild)
+    rebuild_derived(session, config.to_dict(), TaskConfig().control_freq, on_episode=on_rebuild, digests=digests)
     if interrupted:
         raise KeyboardInterrupt
     return progress
@@ -159,6 +269,8 @@ def _run_parallel(root: str, config: RecorderConfig, todo: list[int], workers: i
             msg = queue.get()
             if msg.get("worker_done"):
                 running -= 1
+                if msg.get("errno") in WRITE_ERRNOS:
+                    raise _WriteFailed(msg["errno"], msg.get("filename"))  # stop the others: the disk is full
                 if "error" in msg:
                     errors.append(msg["error"])
                 continue

@@ -1,8 +1,11 @@
-"""Rebuild a session's derived data from its MCAP files.
+"""Rebuild a session's derived data from its intact MCAP files.
 
-Removes unfinished episode files left by an interrupted recorder, moves unreadable episode
-files to episodes/damaged/, and rewrites the LeRobot dataset, transitions.parquet and the
-manifest from the remaining episodes. Every finished episode is kept.
+Removes unfinished episode files left by an interrupted recorder, moves damaged episode files
+(their SHA-256 differs from the manifest's, or their CRCs fail) to episodes/damaged/, and
+rewrites the LeRobot dataset, transitions.parquet and the manifest, with fresh checksums, from
+the remaining episodes. Every intact episode is kept; `patchdata record --out DIR --resume`
+records the set-aside ones again. The session keeps its schema version (see `patchdata
+migrate`). Takes the session's write lock: it refuses while a recorder writes there.
 
 Example:
     patchdata recover datasets/patch-21
@@ -22,9 +25,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Recover, then print the validated summary."""
+    """Recover, then print the verified summary."""
     from recorders.recover import recover_session
-    from patchdata.dataset.session import SessionError
+    from patchdata.dataset.session import SessionError, resume_command
 
     try:
         report = recover_session(args.dir)
@@ -33,11 +36,16 @@ def run(args: argparse.Namespace) -> int:
     for name in report["partial_removed"]:
         print(f"removed unfinished episode file {name}")
     for name in report["damaged"]:
-        print(f"moved damaged episode file {name} to episodes/damaged/")
+        print(f"moved damaged episode file {name} to episodes/damaged/ ({report['damaged_why'][name]})")
+    if report["manifest_rebuilt"]:
+        print("rebuilt manifest.json from the episode files")
     print(f"rebuilt {args.dir}: {report['episodes']} episodes, {report['frames']} frames, {report['transitions']} transitions")
     from patchdata.commands.info import print_info
+    from patchdata.dataset.session import Session
     from patchdata.dataset.validate import session_info
 
     info = session_info(args.dir)
     print_info(info)
+    if report["damaged"]:
+        print(f"record the set-aside episodes again with `{resume_command(args.dir, Session(args.dir).config())}`")
     return 0 if info["valid"] else 1

@@ -30,6 +30,7 @@ import cv2
 import numpy as np
 
 from patchdata.dataset import schema
+from patchdata.dataset.versions import EPISODE_SCHEMA_METADATA, check_readable, require_readable_session
 
 PARTIAL_SUFFIX = ".partial"
 
@@ -69,12 +70,21 @@ class EpisodeWriter:
     """Writes one episode's MCAP file (see the module docstring)."""
 
     def __init__(self, path: Path, fps: int, metadata: dict[str, str], attachments: dict[str, bytes] | None = None) -> None:
-        from mcap.writer import CompressionType, Writer
-
         self.path = Path(path)
         self.partial = self.path.with_name(self.path.name + PARTIAL_SUFFIX)
         self.fps = fps
         self._file = open(self.partial, "wb")
+        self._closed = False
+        try:
+            self._start(metadata, attachments or {})
+        except BaseException:
+            self._closed = True
+            self._discard()  # e.g. the disk filled while writing the header
+            raise
+
+    def _start(self, metadata: dict[str, str], attachments: dict[str, bytes]) -> None:
+        from mcap.writer import CompressionType, Writer
+
         self._writer = Writer(self._file, compression=CompressionType.ZSTD)
         self._writer.start(profile="", library="patchdata")
         self._channels: dict[str, int] = {}
@@ -83,9 +93,9 @@ class EpisodeWriter:
             sid = self._writer.register_schema(schema_name, "jsonschema", json.dumps(schema.JSON_SCHEMAS[schema_name]).encode())
             self._channels[topic] = self._writer.register_channel(topic, "json", sid)
         self._writer.add_metadata("episode", {k: str(v) for k, v in metadata.items()})
-        for name, data in (attachments or {}).items():
+        self._writer.add_metadata(EPISODE_SCHEMA_METADATA, {"version": schema.SCHEMA_VERSION})
+        for name, data in attachments.items():
             self._writer.add_attachment(0, 0, name, "application/json", data)
-        self._closed = False
 
     def _register_protobuf(self) -> None:
         from foxglove_schemas_protobuf.CompressedImage_pb2 import CompressedImage
@@ -181,20 +191,33 @@ class EpisodeWriter:
         if self._closed:
             return
         self._closed = True
+        if not keep:
+            self._discard()
+            return
         self._writer.finish()
         self._file.flush()
         os.fsync(self._file.fileno())
         self._file.close()
-        if keep:
-            os.replace(self.partial, self.path)
-        else:
-            self.partial.unlink(missing_ok=True)
+        os.replace(self.partial, self.path)
+
+    def _discard(self) -> None:
+        """Drop the unfinished file without writing more to it (the write may have failed: full disk)."""
+        try:
+            self._file.close()
+        except OSError:
+            pass  # flushing the buffer fails again on a full disk; the file goes anyway
+        self.partial.unlink(missing_ok=True)
 
     def __enter__(self) -> "EpisodeWriter":
         return self
 
     def __exit__(self, exc_type, exc, tb) -> None:
-        self.close(keep=exc_type is None)
+        try:
+            self.close(keep=exc_type is None)
+        except BaseException:
+            if exc_type is None:
+                self._discard()  # finishing failed (full disk): no half-written file stays
+            raise
 
 
 @dataclass
@@ -238,8 +261,19 @@ def _damaged(path: Path, why: str) -> DamagedEpisodeError:
     return DamagedEpisodeError(f"{path} is damaged ({why}); run `patchdata recover {session}` to set it aside and rebuild the session")
 
 
+def _check_episode_schema(path: Path, version: str | None) -> None:
+    """NewerSchemaError if the episode file, or the session holding it, is of a newer schema."""
+    if version is not None:
+        check_readable(version, path)
+    if path.parent.name == schema.EPISODE_DIR:
+        require_readable_session(path.parent.parent)
+
+
 def read_episode(path: Path, with_images: bool = True) -> EpisodeData:
-    """Read a finished episode; raises DamagedEpisodeError naming the file and the fix."""
+    """Read a finished episode; raises DamagedEpisodeError naming the file and the fix.
+
+    NewerSchemaError if the file (or its session) was written by a newer patchdata.
+    """
     from foxglove_schemas_protobuf.CompressedImage_pb2 import CompressedImage
     from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
     from mcap.exceptions import McapError
@@ -256,9 +290,13 @@ def read_episode(path: Path, with_images: bool = True) -> EpisodeData:
             if reader.get_summary() is None:
                 raise _damaged(path, "no summary section: the file was not closed")
             metadata = {}
+            version = None
             for record in reader.iter_metadata():
                 if record.name == "episode":
                     metadata = dict(record.metadata)
+                elif record.name == EPISODE_SCHEMA_METADATA:
+                    version = record.metadata.get("version")
+            _check_episode_schema(path, version)
             attachments = {a.name: bytes(a.data) for a in reader.iter_attachments()}
             for _schema, channel, message in reader.iter_messages():
                 topic = channel.topic

@@ -2,7 +2,10 @@
 
 The MCAP files under ``episodes/`` are the source of truth. The LeRobot dataset, the
 transition table and the manifest's per-episode entries are derived from them and can
-always be rebuilt (:func:`rebuild_derived`, which ``patchdata recover`` runs).
+always be rebuilt (:func:`rebuild_derived`, which ``patchdata recover`` runs). The manifest
+records the size and SHA-256 of every file and its own checksum
+(:mod:`patchdata.dataset.integrity`); reading it refuses a session written by a newer
+patchdata (:mod:`patchdata.dataset.versions`).
 
 Usage::
 
@@ -26,13 +29,10 @@ from pathlib import Path
 import numpy as np
 
 from patchdata.dataset import schema
+from patchdata.dataset.errors import SessionError
 from patchdata.dataset.mcap_episode import PARTIAL_SUFFIX, DamagedEpisodeError, EpisodeData, read_episode
 
 EPISODE_GLOB = "episode_*.mcap"
-
-
-class SessionError(Exception):
-    """A session cannot be used as asked; the message says why and what to do."""
 
 
 def software_versions() -> dict[str, str]:
@@ -47,12 +47,17 @@ def software_versions() -> dict[str, str]:
 
 
 def _atomic_write(path: Path, text: str) -> None:
+    """Write ``text`` to ``path`` through a temporary file: readers see the old or the new file."""
     tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "w") as f:
-        f.write(text)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
+    try:
+        with open(tmp, "w") as f:
+            f.write(text)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except OSError:
+        tmp.unlink(missing_ok=True)  # a full disk leaves the old file, not a half-written one
+        raise
 
 
 class Session:
@@ -106,22 +111,44 @@ class Session:
         return sorted(self.episode_dir.glob("*" + PARTIAL_SUFFIX))
 
     def read_manifest(self) -> dict:
-        """The manifest, or a SessionError naming the problem and the fix."""
+        """The manifest, checked: SessionError if missing or damaged, NewerSchemaError if too new.
+
+        Its own checksum is verified first (a sealed manifest that changed is damaged), then its
+        schema version (:func:`patchdata.dataset.versions.check_readable`).
+        """
+        from patchdata.dataset.integrity import manifest_seal
+        from patchdata.dataset.versions import check_readable
+
         if not self.manifest_path.exists():
             raise SessionError(f"{self.root} has no {schema.MANIFEST_FILE}; run `patchdata recover {self.root}` to rebuild it from the episode files")
+        data = self.manifest_path.read_bytes()
+        damaged = f"run `patchdata recover {self.root}` to rebuild it from the episode files"
+        if manifest_seal(data) == "damaged":
+            raise SessionError(f"{self.manifest_path} is damaged (its checksum does not match its contents); {damaged}")
         try:
-            return json.loads(self.manifest_path.read_text())
+            manifest = json.loads(data)
         except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-            raise SessionError(f"{self.manifest_path} is damaged ({exc.msg if hasattr(exc, 'msg') else exc}); run `patchdata recover {self.root}` to rebuild it") from None
+            raise SessionError(f"{self.manifest_path} is damaged ({exc.msg if hasattr(exc, 'msg') else exc}); {damaged}") from None
+        if not isinstance(manifest, dict):
+            raise SessionError(f"{self.manifest_path} is damaged (not a JSON object); {damaged}")
+        check_readable(manifest.get("schema_version"), self.root)
+        return manifest
 
     def config(self) -> dict:
         """The recorder configuration stored with the session (as saved by the recorder)."""
         return dict(self.read_manifest()["config"])
 
-    def write_manifest(self, config: dict, episodes: list[dict], task_config: dict | None = None) -> None:
-        """Write the manifest atomically; ``config`` is the recorder configuration as a dict."""
+    def write_manifest(self, config: dict, episodes: list[dict], task_config: dict | None = None, derived: dict[str, dict] | None = None, schema_version: str | None = None) -> None:
+        """Write the manifest atomically and sealed with its own checksum.
+
+        ``config`` is the recorder configuration as a dict; ``derived`` the digests of the
+        derived files (:func:`patchdata.dataset.integrity.digest_derived`); ``schema_version``
+        keeps an older session's version (default: this patchdata's).
+        """
+        from patchdata.dataset.integrity import seal_manifest
+
         payload = {
-            "schema_version": schema.SCHEMA_VERSION,
+            "schema_version": schema_version or schema.SCHEMA_VERSION,
             "created_by": "patchdata record",
             "updated": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
             "software": software_versions(),
@@ -131,15 +158,38 @@ class Session:
             "task_config": task_config or {},
             "phases": list(schema.PHASES),
             "episodes": sorted(episodes, key=lambda e: e["episode"]),
+            "derived": dict(sorted((derived or {}).items())),
         }
         self.root.mkdir(parents=True, exist_ok=True)
-        _atomic_write(self.manifest_path, json.dumps(payload, indent=2))
+        _atomic_write(self.manifest_path, seal_manifest(payload))
 
 
-def manifest_entry(summary: dict, path: Path) -> dict:
-    """The manifest's record of one finished episode."""
+def manifest_entry(summary: dict, path: Path, digest=None) -> dict:
+    """The manifest's record of one finished episode, with the file's size and SHA-256.
+
+    ``digest`` (a :class:`~patchdata.dataset.integrity.FileDigest`) is the one taken when the
+    episode was finished; without it the file is hashed now.
+    """
+    from patchdata.dataset.integrity import hash_file
+
     keys = ("episode", "trial", "seed", "frames", "outcome", "reason", "transitions", "unexpected", "demo", "status")
-    return {**{k: summary.get(k) for k in keys}, "file": f"{schema.EPISODE_DIR}/{path.name}"}
+    digest = digest or hash_file(path)
+    return {**{k: summary.get(k) for k in keys}, "file": f"{schema.EPISODE_DIR}/{path.name}", "size": digest.size, "sha256": digest.sha256}
+
+
+def resume_command(root: Path, config: dict) -> str:
+    """The ``patchdata record ... --resume`` line that continues the session ``root``."""
+    parts = ["patchdata record", f"--out {root}"]
+    task = str(config.get("task") or "")
+    if task and task.rsplit("-v", 1)[0] != "shape-insertion":
+        parts.append(f"--task {task}")
+    if config.get("obstacle"):
+        parts.append("--obstacle")
+    if config.get("mode") and config.get("mode") != "patch":
+        parts.append(f"--mode {config['mode']}")
+    if config.get("episodes"):
+        parts.append(f"--episodes {config['episodes']}")
+    return " ".join(parts + ["--resume"])
 
 
 def task_string(metadata: dict[str, str]) -> str:
@@ -175,11 +225,13 @@ def recorded_cameras(episodes: list[EpisodeData]) -> tuple[str, ...]:
     return tuple(c for c in CAMERAS if c in names) + tuple(sorted(names - set(CAMERAS)))
 
 
-def build_lerobot(session: Session, episodes: list[EpisodeData], use_videos: bool, fps: int, on_episode: Callable[[int], None] | None = None) -> None:
+def build_lerobot(session: Session, episodes: list[EpisodeData], use_videos: bool, fps: int, on_episode: Callable[[int], None] | None = None, schema_major: int = 2) -> None:
     """(Re)write the LeRobot v3 dataset from episode data through ``LeRobotDataset``.
 
     Episodes without frames have no LeRobot episode; every frame carries patchdata's
     episode number (:data:`~patchdata.dataset.schema.EPISODE_FEATURE`) to join on.
+    ``schema_major=1`` writes the layout of schema 1.x instead (``action.executed``, no
+    episode column), so that recovering an old session does not migrate it unasked.
     """
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
@@ -191,6 +243,10 @@ def build_lerobot(session: Session, episodes: list[EpisodeData], use_videos: boo
     cameras = recorded_cameras(sized)
     height, width = sized[0].image(cameras[0], 0).shape[:2] if cameras else (0, 0)
     features = schema.lerobot_features((height, width), use_videos, cameras)
+    executed_key = schema.EXECUTED_ACTION_FEATURE
+    if schema_major < 2:
+        features = _features_v1(features)
+        executed_key = schema.EXECUTED_ACTION_FEATURE_V1
     repo_id = f"patchdata/{session.root.name}"
     with _QuietStderr():
         dataset = LeRobotDataset.create(repo_id, fps=fps, features=features, root=session.lerobot_root, robot_type="franka_panda", use_videos=use_videos and bool(cameras), streaming_encoding=use_videos and bool(cameras))
@@ -202,7 +258,7 @@ def build_lerobot(session: Session, episodes: list[EpisodeData], use_videos: boo
                     frame = {
                         "observation.state": ep.state[i],
                         "action": ep.intended[i],
-                        schema.EXECUTED_ACTION_FEATURE: ep.executed[i],
+                        executed_key: ep.executed[i],
                         schema.EPISODE_FEATURE: number,
                         "phase": np.array([schema.PHASES.index(ep.phase[i])], dtype=np.int64),
                         "waypoint_index": np.array([ep.waypoint_index[i]], dtype=np.int64),
@@ -210,6 +266,8 @@ def build_lerobot(session: Session, episodes: list[EpisodeData], use_videos: boo
                         "anomaly": np.array([int(ep.anomaly[i])], dtype=np.int64),
                         "task": task,
                     }
+                    if schema_major < 2:
+                        del frame[schema.EPISODE_FEATURE]
                     for camera in cameras:
                         frame[f"observation.images.{camera}"] = ep.image(camera, i)
                     dataset.add_frame(frame)
@@ -218,6 +276,33 @@ def build_lerobot(session: Session, episodes: list[EpisodeData], use_videos: boo
                     on_episode(int(ep.summary["episode"]))
         finally:
             dataset.finalize()
+
+
+def _features_v1(features: dict) -> dict:
+    """Schema 1.x's LeRobot features from 2.x's: the executed action as ``action.executed``, no episode column."""
+    out = {}
+    for key, spec in features.items():
+        if key == schema.EPISODE_FEATURE:
+            continue
+        out[schema.EXECUTED_ACTION_FEATURE_V1 if key == schema.EXECUTED_ACTION_FEATURE else key] = spec
+    return out
+
+
+def check_lerobot_loads(session: Session) -> None:
+    """Load the LeRobot dataset through lerobot itself; SessionError (one line) if it does not.
+
+    Run once when the dataset is built, before its files are hashed: afterwards the recorded
+    hashes show that the files are still the ones lerobot loaded.
+    """
+    if not session.lerobot_root.exists():
+        return
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    try:
+        LeRobotDataset(f"patchdata/{session.root.name}", root=session.lerobot_root)
+    except Exception as exc:  # any failure to load is reported in one line
+        first = str(exc).splitlines()[0] if str(exc) else ""
+        raise SessionError(f"the LeRobot dataset just built in {session.lerobot_root} does not load ({type(exc).__name__}: {first})") from None
 
 
 def build_transitions(session: Session, episodes: list[EpisodeData]) -> int:
@@ -258,8 +343,12 @@ def build_transitions(session: Session, episodes: list[EpisodeData]) -> int:
         "observed_contact", "error_pos_m", "error_rot", "sigma_pos_m", "sigma_rot", "bound_z",
     ])
     tmp = session.transitions_path.with_name(session.transitions_path.name + ".tmp")
-    table.to_parquet(tmp, index=False)
-    os.replace(tmp, session.transitions_path)
+    try:
+        table.to_parquet(tmp, index=False, write_page_checksum=True)
+        os.replace(tmp, session.transitions_path)
+    except OSError:
+        tmp.unlink(missing_ok=True)
+        raise
     return len(table)
 
 
@@ -276,15 +365,34 @@ def read_episodes(session: Session, with_images: bool = True, skip_damaged: bool
     return good, damaged
 
 
-def rebuild_derived(session: Session, config: dict, fps: int, task_config: dict | None = None, on_episode: Callable[[int], None] | None = None) -> dict:
+def rebuild_derived(
+    session: Session,
+    config: dict,
+    fps: int,
+    task_config: dict | None = None,
+    on_episode: Callable[[int], None] | None = None,
+    digests: dict | None = None,
+    schema_version: str | None = None,
+) -> dict:
     """Rebuild the LeRobot dataset, transition table and manifest from the MCAP files.
 
     ``config`` is the recorder configuration as a dict (its ``use_videos`` picks video or
-    image storage for the cameras).
+    image storage for the cameras). ``digests`` maps episode files (relative paths) to the
+    :class:`~patchdata.dataset.integrity.FileDigest` taken when each was finished; files
+    without one are hashed now. ``schema_version`` keeps an older session in its own schema
+    (default: this patchdata's). The new derived files are checked to load through lerobot
+    and hashed into the manifest.
     """
+    from patchdata.dataset.integrity import digest_derived
+    from patchdata.dataset.versions import check_readable
+
+    version = schema_version or schema.SCHEMA_VERSION
+    major = check_readable(version, session.root)
     episodes, _ = read_episodes(session)
-    build_lerobot(session, episodes, bool(config.get("use_videos", True)), fps, on_episode)
+    build_lerobot(session, episodes, bool(config.get("use_videos", True)), fps, on_episode, schema_major=major)
     n_rows = build_transitions(session, episodes)
-    entries = [manifest_entry(ep.summary, ep.path) for ep in episodes]
-    session.write_manifest(config, entries, task_config)
+    check_lerobot_loads(session)
+    digests = digests or {}
+    entries = [manifest_entry(ep.summary, ep.path, digests.get(f"{schema.EPISODE_DIR}/{ep.path.name}")) for ep in episodes]
+    session.write_manifest(config, entries, task_config, derived=digest_derived(session.root), schema_version=version)
     return {"episodes": len(episodes), "frames": sum(ep.n_frames for ep in episodes), "transitions": n_rows}
