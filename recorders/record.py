@@ -98,15 +98,16 @@ def _worker(root: str, config: RecorderConfig, episodes: list[int], queue, viewe
         queue.put({"worker_done": True, "error": f"{type(exc).__name__}: {exc}", "errno": getattr(exc, "errno", None), "filename": getattr(exc, "filename", None)})
 
 
-def prepare_session(root: Path, config: RecorderConfig, resume: bool) -> tuple[Session, RecorderConfig, list[int]]:
+def prepare_session(root: Path, config: RecorderConfig, resume: bool, check_lock: bool = True) -> tuple[Session, RecorderConfig, list[int]]:
     """Check the target directory and return the session, its config and the episodes to record.
 
-    Refuses (SessionError, one line) a session another writer holds, an existing session
+    Refuses (SessionError, one line) a session another writer holds (unless ``check_lock`` is
+    False: the caller holds the lock), an existing session
     without ``resume``, a session of a newer schema or, with ``resume``, of an older one
     (``patchdata migrate`` it first) or of another task, obstacle or mode.
     """
     session = Session(root)
-    if session.root.exists():
+    if check_lock and session.root.exists():
         check_unlocked(session.root)
     if session.exists() and not resume:
         raise SessionError(f"{root} already holds a session; pass --resume to continue it or choose another --out")
@@ -147,35 +148,38 @@ def _existing_entries(session: Session, resume: bool) -> tuple[dict[int, dict], 
     return entries, good, manifest.get("derived") or {}
 
 
-def _space_needed(session: Session, config: RecorderConfig, partial_bytes: int) -> tuple[int, int, int, bool]:
-    """(bytes needed, episodes left, mean episode bytes, whether the mean is only a lower bound)."""
+def _prior_episode_bytes(config: RecorderConfig) -> int:
+    """A guess at one episode's MCAP size before any finished: PNGs dominate (measured at 48 px:
+    ~310 frames of 3 cameras at about half the raw RGB size)."""
+    from patchdata.tasks.base import CAMERAS
+
+    return int(310 * len(CAMERAS) * config.camera_size ** 2 * 3 * 0.5)
+
+
+def _space_needed(session: Session, config: RecorderConfig) -> tuple[int, int, int, bool]:
+    """(bytes needed, episodes left, bytes per episode, whether that is a guess: none finished)."""
     sizes = [p.stat().st_size for p in session.episode_paths()]
     left = max(0, config.episodes - len(sizes))
-    mean = int(sum(sizes) / len(sizes)) if sizes else partial_bytes
+    mean = int(sum(sizes) / len(sizes)) if sizes else _prior_episode_bytes(config)
     total_mcap = sum(sizes) + left * mean
     return int(left * mean + DERIVED_FRACTION * total_mcap), left, mean, not sizes
 
 
 def _disk_full(session: Session, config: RecorderConfig, code: int | None, filename: str | None) -> DiskFullError:
     """Clean up after a failed write and say how much space the rest needs, in one line."""
-    partial_bytes = 0
-    dropped = []
-    for partial in session.partial_files():
-        partial_bytes = max(partial_bytes, partial.stat().st_size)
-        dropped.append(partial.name.split(".")[0])
+    for partial in session.partial_files():  # of workers stopped mid-episode; ours is gone already
         partial.unlink(missing_ok=True)
     for tmp in session.root.glob("*.tmp"):
         tmp.unlink(missing_ok=True)
-    need, left, mean, lower_bound = _space_needed(session, config, partial_bytes)
+    need, left, mean, guess = _space_needed(session, config)
     free = shutil.disk_usage(session.root).free
     what = os.strerror(code) if code else "a write failed"
     where = f" ({filename})" if filename else ""
     kept = len(session.episode_paths())
-    dropped_text = f"{', '.join(sorted(dropped))} dropped" if dropped else "the episode in flight dropped"
-    about = "at least" if lower_bound else "about"
+    basis = "a guess from the camera size: no episode finished" if guess else "from the finished episodes' sizes"
     return DiskFullError(
-        f"{what} writing {session.root}{where}: {dropped_text}, {kept} finished episode{'s' if kept != 1 else ''} kept; "
-        f"{about} {need / 1e6:.1f} MB more are needed ({left} episode{'s' if left != 1 else ''} of ~{mean / 1e6:.1f} MB and the derived views), "
+        f"{what} writing {session.root}{where}: the episode in flight was dropped, {kept} finished episode{'s' if kept != 1 else ''} kept; "
+        f"about {need / 1e6:.1f} MB more are needed for {left} more episode{'s' if left != 1 else ''} of ~{mean / 1e6:.1f} MB and the derived views ({basis}), "
         f"{free / 1e6:.1f} MB are free; free space, then continue with `{resume_command(session.root, config.to_dict())}`"
     )
 
@@ -209,7 +213,7 @@ def record_session(
     prepare_session(root, config, resume)
     Path(root).mkdir(parents=True, exist_ok=True)
     with SessionLock(Path(root), command):
-        session, config, todo = prepare_session(root, config, resume)  # again, now that nobody else writes
+        session, config, todo = prepare_session(root, config, resume, check_lock=False)  # again, now that nobody else writes
         for partial in session.partial_files():
             partial.unlink()
         try:

@@ -39,6 +39,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 from patchdata.dataset import schema
+from patchdata.dataset.versions import check_readable
 
 BLOCK_SIZE = 1 << 20
 """Files are read and hashed in 1 MiB blocks."""
@@ -404,6 +405,8 @@ def _check_one(root: Path, rel: str, recorded: FileDigest | None, deep: bool) ->
             try:
                 if kind == EPISODE:
                     contents = check_mcap(data)
+                    if contents.schema_version is not None:
+                        check_readable(contents.schema_version, path)  # NewerSchemaError: the reader refuses
                 elif rel.endswith(".parquet"):
                     contents = check_parquet(data)  # every column: page checksums are checked on the pages read
                 elif rel.endswith(".json"):
@@ -493,8 +496,6 @@ def check_episode_files(session, recorded: dict[str, FileDigest]) -> tuple[dict[
     checks (CRCs, a summary, consistent channels). Returns ({relative path: digest} of the
     intact files, [(path, why)] of the damaged ones). NewerSchemaError if a file is too new.
     """
-    from patchdata.dataset.versions import check_readable
-
     good: dict[str, FileDigest] = {}
     damaged: list[tuple[Path, str]] = []
     for path in session.episode_paths():
@@ -504,17 +505,21 @@ def check_episode_files(session, recorded: dict[str, FileDigest]) -> tuple[dict[
         except OSError as exc:
             damaged.append((path, f"unreadable ({exc.strerror or exc})"))
             continue
-        expected = recorded.get(rel)
-        if expected is not None and digest != expected:
-            damaged.append((path, "SHA-256 differs from the manifest"))
-            continue
         try:
             contents = check_mcap(data)
         except IntegrityError as exc:
-            damaged.append((path, str(exc)))
+            contents, problem = None, str(exc)
+        else:
+            problem = None
+            if contents.schema_version is not None:
+                check_readable(contents.schema_version, path)  # a newer file is refused, not set aside
+        expected = recorded.get(rel)
+        if expected is not None and digest != expected:
+            damaged.append((path, "SHA-256 differs from the manifest" + (f" and {problem}" if problem else "")))
             continue
-        if contents.schema_version is not None:
-            check_readable(contents.schema_version, path)
+        if problem is not None:
+            damaged.append((path, problem))
+            continue
         if contents.summary is None:
             damaged.append((path, "no episode summary (the episode did not finish)"))
         elif not contents.frame_counts_agree():

@@ -34,8 +34,9 @@ def test_recover_sets_damaged_files_aside_and_rebuilds(session_copy, capsys):
     session = Session(session_copy)
     damaged = session.episode_paths()[1]
     damaged.write_bytes(damaged.read_bytes()[:5000])
-    assert main(["info", str(session_copy)]) == 2
-    assert "is damaged" in capsys.readouterr().err
+    assert main(["info", str(session_copy)]) == 1
+    out = capsys.readouterr().out
+    assert f"problem   episodes/{damaged.name}: " in out and f"patchdata recover {session_copy}" in out
     report = recover_session(session_copy)
     assert report["damaged"] == [damaged.name]
     assert (session.episode_dir / "damaged" / damaged.name).exists()
@@ -62,7 +63,7 @@ def _patchdata() -> str:
 
 
 @pytest.mark.slow
-def test_killed_recorder_keeps_finished_episodes_and_resume_fills_the_gap(tmp_path):
+def test_killed_recorder_keeps_finished_episodes_and_resume_fills_the_gap(tmp_path, capsys):
     out = tmp_path / "killed"
     args = [_patchdata(), "record", "--episodes", "3", "--camera-size", "48", "--out", str(out)]
     proc = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
@@ -71,6 +72,12 @@ def test_killed_recorder_keeps_finished_episodes_and_resume_fills_the_gap(tmp_pa
     while time.time() < deadline and not session.episode_paths():
         time.sleep(0.5)
     assert session.episode_paths(), "no episode finished in time"
+    # one writer at a time: recover refuses while the recorder runs, naming it
+    from patchdata.cli import main
+
+    assert main(["recover", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert f"is being written by `patchdata record --episodes 3" in err and f"pid {proc.pid} " in err, err
     time.sleep(random.uniform(0.5, 8.0))  # somewhere inside the next episode
     os.killpg(proc.pid, signal.SIGKILL)
     proc.wait(timeout=30)
@@ -78,7 +85,9 @@ def test_killed_recorder_keeps_finished_episodes_and_resume_fills_the_gap(tmp_pa
     assert finished and finished == list(range(len(finished)))
     for path in session.episode_paths():
         read_episode(path, with_images=False)  # every finished episode reads back
+    assert (out / "patchdata.lock").exists()  # left by the killed recorder: stale, taken over by recover
     recover_session(out)
+    assert not (out / "patchdata.lock").exists()
     info = session_info(out)
     assert info["valid"], info["problems"]
     assert info["lerobot_episodes"] == len(finished)
