@@ -7,8 +7,9 @@ every page), two files at a time. The baseline is `sha256sum` over the same file
 hashes. Both run in this process's run, alternately, `--repeat` times each on a warm page
 cache (no cache is dropped: the machine is shared); the best run of each is printed, with its
 CPU seconds, and the ratio of their MB/s. Also printed: the same pass with one file at a time,
-`info --quick`, and the `patchdata info` command end to end (Python start-up and imports
-included).
+`session_info` (the pass and the count checks, as `info` runs them), `info --quick`, and the
+`patchdata info` command end to end, with the Python start-up and imports it spends before
+reading a byte.
 
     uv run python benchmarks/verify_speed.py /work/sessions/patch-21 [--repeat 5]
 
@@ -85,7 +86,7 @@ def main() -> None:
         mb = total / 1e6
         print(f"session {args.dir}: {len(manifest['episodes'])} episodes, {len(files)} files, {mb:.1f} MB")
         runs = {"sha256sum": [], "info pass (2 files at a time)": [], "info pass (1 file at a time)": [], "session_info (verify + counts)": [],
-                "session_info --quick": [], "`patchdata info` command": []}
+                "session_info --quick": [], "`patchdata info` command": [], "  of which start-up and imports": []}
         patchdata = str(Path(sys.executable).parent / "patchdata")
         for _ in range(args.repeat):
             runs["sha256sum"].append(timed(lambda: subprocess.run(["sha256sum", *map(str, files)], check=True, capture_output=True))[:2])
@@ -96,6 +97,8 @@ def main() -> None:
             runs["session_info (verify + counts)"].append((wall, cpu))
             runs["session_info --quick"].append(timed(lambda: session_info(root, quick=True))[:2])
             runs["`patchdata info` command"].append(timed(lambda: subprocess.run([patchdata, "info", str(root)], check=True, capture_output=True))[:2])
+            imports = "import patchdata.cli, patchdata.commands.info, patchdata.dataset.validate"
+            runs["  of which start-up and imports"].append(timed(lambda: subprocess.run([sys.executable, "-c", imports], check=True, capture_output=True))[:2])
         base_wall = min(w for w, _ in runs["sha256sum"])
         print(f"{'':34s} {'wall s':>7s} {'CPU s':>7s} {'MB/s':>7s} {'vs sha256sum':>12s}")
         results = {}

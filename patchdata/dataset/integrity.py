@@ -191,40 +191,133 @@ def _check_summary_crc(data: bytes | bytearray, summary_start: int, crc: int) ->
         raise IntegrityError("summary CRC mismatch")
 
 
-def check_mcap(data: bytes | bytearray) -> McapContents:
-    """Verify an MCAP file's bytes (magic, data-section, chunk and summary CRCs) and count its messages."""
-    from mcap.exceptions import McapError
-    from mcap.records import Channel, Message, Metadata
-    from mcap.stream_reader import StreamReader
+_OP_CHANNEL, _OP_MESSAGE, _OP_CHUNK, _OP_METADATA, _OP_DATA_END = 0x04, 0x05, 0x06, 0x0C, 0x0F
+_RECORD = struct.Struct("<BQ")
+_CHUNK_HEAD = struct.Struct("<QQQI")
 
-    if bytes(data[:8]) != MCAP_MAGIC:
+
+def _string(buf, pos: int) -> tuple[str, int]:
+    """A length-prefixed UTF-8 string of an MCAP record, and the position after it."""
+    (n,) = struct.unpack_from("<I", buf, pos)
+    end = pos + 4 + n
+    if end > len(buf):
+        raise IntegrityError("a string runs past its record")
+    return str(buf[pos + 4:end], "utf-8"), end
+
+
+def _string_map(buf, pos: int) -> dict[str, str]:
+    (n,) = struct.unpack_from("<I", buf, pos)
+    pos, end, out = pos + 4, pos + 4 + n, {}
+    while pos < end:
+        key, pos = _string(buf, pos)
+        out[key], pos = _string(buf, pos)
+    return out
+
+
+def _decompress(compression: str, data, size: int) -> bytes:
+    if compression == "":
+        return bytes(data)
+    if compression == "zstd":
+        import zstandard
+
+        return zstandard.decompress(data, max_output_size=size)
+    if compression == "lz4":
+        import lz4.frame
+
+        return lz4.frame.decompress(data)
+    raise IntegrityError(f"unknown chunk compression {compression!r}")
+
+
+def check_mcap(data: bytes | bytearray) -> McapContents:
+    """Verify an MCAP file's bytes and count its messages.
+
+    The checks ``mcap``'s reader makes with ``validate_crcs=True`` (the data-section CRC over
+    every byte before the DataEnd record; each chunk's CRC over its decompressed records) plus
+    both magics, the footer and the summary-section CRC, so that every byte is covered. Records
+    are walked with ``struct`` over the buffer, not parsed into objects: the mcap reader's
+    per-record Python cost is ten times the hashing's. Raises IntegrityError saying what failed.
+    """
+    mv = memoryview(data)
+    size = len(mv)
+    if bytes(mv[:8]) != MCAP_MAGIC:
         raise IntegrityError("no MCAP magic at the start")
     summary_start, _, crc = _footer(data)
     _check_summary_crc(data, summary_start, crc)
     out = McapContents()
     topics: dict[int, str] = {}
+    wanted: dict[int, str] = {}
+
+    def channel(buf, body: int) -> None:
+        cid = struct.unpack_from("<H", buf, body)[0]
+        topic, _ = _string(buf, body + 4)
+        topics[cid] = topic
+        if topic in (schema.TOPIC_TRANSITION, schema.TOPIC_SUMMARY):
+            wanted[cid] = topic
+
+    def message(buf, body: int, end: int) -> None:
+        cid = struct.unpack_from("<H", buf, body)[0]
+        topic = topics.get(cid)
+        if topic is None:
+            raise IntegrityError(f"a message on unknown channel {cid}")
+        out.topics[topic] += 1
+        if cid in wanted:
+            payload = json.loads(bytes(buf[body + 22:end]))
+            if topic == schema.TOPIC_TRANSITION:
+                out.transitions += 1
+                out.unexpected += payload["transition"]["label"] == "unexpected"
+            else:
+                out.summary = payload
+
+    pos = 8
     try:
-        for record in StreamReader(io.BytesIO(data), validate_crcs=True, record_size_limit=len(data)).records:
-            if isinstance(record, Message):
-                topic = topics.get(record.channel_id)
-                if topic is None:
-                    raise IntegrityError(f"a message on unknown channel {record.channel_id}")
-                out.topics[topic] += 1
-                if topic == schema.TOPIC_TRANSITION:
-                    out.transitions += 1
-                    out.unexpected += json.loads(record.data)["transition"]["label"] == "unexpected"
-                elif topic == schema.TOPIC_SUMMARY:
-                    out.summary = json.loads(record.data)
-            elif isinstance(record, Channel):
-                topics[record.id] = record.topic
-            elif isinstance(record, Metadata) and record.name == "schema":
-                out.schema_version = record.metadata.get("version")
+        while True:
+            if pos + 9 > size:
+                raise IntegrityError("the data section ends without a DataEnd record (truncated)")
+            opcode, length = _RECORD.unpack_from(mv, pos)
+            body, end = pos + 9, pos + 9 + length
+            if end > size:
+                raise IntegrityError(f"a record at byte {pos} runs past the end of the file (truncated)")
+            if opcode == _OP_DATA_END:
+                (expected,) = struct.unpack_from("<I", mv, body)
+                if expected and zlib.crc32(mv[:pos]) != expected:
+                    raise IntegrityError("data section CRC mismatch")
+                break
+            if opcode == _OP_CHUNK:
+                _start, _end, usize, ucrc = _CHUNK_HEAD.unpack_from(mv, body)
+                compression, p = _string(mv, body + _CHUNK_HEAD.size)
+                (rlen,) = struct.unpack_from("<Q", mv, p)
+                if p + 8 + rlen > end:
+                    raise IntegrityError(f"the chunk at byte {pos} runs past its record")
+                inner = _decompress(compression, mv[p + 8:p + 8 + rlen], usize)
+                if len(inner) != usize:
+                    raise IntegrityError(f"the chunk at byte {pos} decompresses to {len(inner)} bytes, not {usize}")
+                if ucrc and zlib.crc32(inner) != ucrc:
+                    raise IntegrityError(f"chunk CRC mismatch in the chunk at byte {pos}")
+                q = 0
+                while q < usize:
+                    iop, ilen = _RECORD.unpack_from(inner, q)
+                    ibody, iend = q + 9, q + 9 + ilen
+                    if iend > usize:
+                        raise IntegrityError(f"a record runs past the chunk at byte {pos}")
+                    if iop == _OP_MESSAGE:
+                        message(inner, ibody, iend)
+                    elif iop == _OP_CHANNEL:
+                        channel(inner, ibody)
+                    q = iend
+            elif opcode == _OP_CHANNEL:
+                channel(mv, body)
+            elif opcode == _OP_MESSAGE:
+                message(mv, body, end)
+            elif opcode == _OP_METADATA:
+                name, p = _string(mv, body)
+                if name == "schema":
+                    out.schema_version = _string_map(mv, p).get("version")
+            pos = end
     except IntegrityError:
         raise
-    except (McapError, ValueError, KeyError, TypeError, struct.error, EOFError, MemoryError) as exc:
-        raise IntegrityError(f"{type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else 'unreadable'}") from None
-    except Exception as exc:  # zstandard raises its own error types for a damaged chunk
-        raise IntegrityError(f"{type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else 'unreadable'}") from None
+    except Exception as exc:  # struct.error, UnicodeDecodeError, JSON errors, zstandard.ZstdError...
+        first = str(exc).splitlines()[0] if str(exc) else "unreadable"
+        raise IntegrityError(f"{type(exc).__name__}: {first}") from None
     return out
 
 

@@ -85,7 +85,9 @@ class EpisodeWriter:
     def _start(self, metadata: dict[str, str], attachments: dict[str, bytes]) -> None:
         from mcap.writer import CompressionType, Writer
 
-        self._writer = Writer(self._file, compression=CompressionType.ZSTD)
+        # enable_data_crcs: a CRC over the whole data section (off by default in mcap), so that,
+        # with the chunk and summary CRCs, every byte of the file is covered
+        self._writer = Writer(self._file, compression=CompressionType.ZSTD, enable_data_crcs=True)
         self._writer.start(profile="", library="patchdata")
         self._channels: dict[str, int] = {}
         self._register_protobuf()

@@ -91,6 +91,33 @@ def test_the_transition_table_carries_page_checksums(recorded_session):
         pq.ParquetFile(pa.py_buffer(bytes(data)), page_checksum_verification=True).read()
 
 
+def test_every_byte_of_an_episode_file_is_under_a_crc(recorded_session):
+    import io
+    from collections import Counter
+
+    from mcap.reader import make_reader
+    from mcap.records import DataEnd
+    from mcap.stream_reader import StreamReader
+
+    from patchdata.dataset.integrity import IntegrityError, check_mcap
+
+    data = Session(recorded_session).episode_paths()[0].read_bytes()
+    contents = check_mcap(data)
+    reader = make_reader(io.BytesIO(data), validate_crcs=True)
+    assert contents.topics == Counter(channel.topic for _, channel, _ in reader.iter_messages())
+    assert contents.summary == read_episode(Session(recorded_session).episode_paths()[0], with_images=False).summary
+    data_end = next(r for r in StreamReader(io.BytesIO(data)).records if isinstance(r, DataEnd))
+    assert data_end.data_section_crc != 0, "the writer must enable the data-section CRC"
+    rng = random.Random()
+    for _ in range(40):  # without any checksum from the manifest, one flipped bit anywhere is found
+        damaged = bytearray(data)
+        pos = rng.randrange(len(damaged))
+        damaged[pos] ^= 1 << rng.randrange(8)
+        with pytest.raises(IntegrityError):
+            check_mcap(damaged)
+            pytest.fail(f"flipped bit at byte {pos} of {len(data)} not found")
+
+
 @pytest.mark.parametrize("how", sorted(DAMAGE))
 @pytest.mark.parametrize("rel", KINDS)
 def test_info_names_a_damaged_file_in_one_line(session_copy, rel, how, capsys):
