@@ -1,0 +1,247 @@
+"""One definition of the models' inputs, shared by fit and predict (pure numpy).
+
+**Failure-map feature sets** (:data:`FEATURE_SETS`), built from the state a transition starts
+from — end-effector position ``pos (n, 3)``, orientation ``quat (n, 4)`` as (x, y, z, w),
+binary ``contact (n,)`` — optionally the transition's action ``(n, 8)``
+(``[dx, dy, dz, qx, qy, qz, qw, gripper]``, see :mod:`patchdata.tasks.base`) and the target
+pose perceived at that time (slot position ``target_pos (n, 3)``, yaw ``target_yaw (n,)``):
+
+============================  =================================================================
+``"absolute"``                ``eef_x, eef_y, eef_z, yaw_c2, yaw_s2, tilt, contact`` (world frame)
+``"relative"``                ``rel_x, rel_y, rel_z, rel_yaw_c2, rel_yaw_s2, tilt, contact``
+``"absolute+action"``         ``"absolute"`` + ``act_dx, act_dy, act_dz, act_dyaw, act_gripper``
+``"relative+action"``         ``"relative"`` + the action with its translation in the target frame
+============================  =================================================================
+
+Definitions (the decisions):
+
+- **yaw** is the grip yaw: the rotation about world z that turns the pointing-down grip
+  orientation :data:`DOWN_MATRIX` (the same matrix as ``patchdata.tasks.base.DOWN_MATRIX``)
+  into ``quat``. The Panda's parallel gripper — and every piece (rectangle, circle, square) —
+  is unchanged by a half turn about the approach axis, so yaw enters as
+  ``(cos 2*yaw, sin 2*yaw)``: continuous (no jump at +-pi, which a GP would see as a cliff)
+  and pi-periodic. ``act_dyaw`` (the action's target yaw minus the current yaw) is wrapped to
+  [-pi/2, pi/2) for the same reason.
+- **tilt** is the angle (radians) between the grip's approach axis (site z) and world -z:
+  0 when pointing straight down. Yaw and tilt replace the raw quaternion, whose sign is
+  ambiguous (q and -q) and whose four numbers are not independent.
+- **relative** positions are ``R_z(-target_yaw) (pos - target_pos)``: the end effector in the
+  perceived target slot's frame (z stays vertical); relative yaw is ``yaw - target_yaw``.
+  The action's translation is rotated the same way.
+- **contact** is 0 or 1 as recorded.
+
+**Skill inputs** (:func:`skill_inputs`): ``[z, pose]`` with the pose columns
+``x, y, z, yaw_c2, yaw_s2, tilt`` either in the world (``frame="world"``) or relative to the
+perceived target (``frame="relative"``) — the same helper (:func:`pose_features`) as the
+failure map's.
+
+Usage::
+
+    from patchdata.models.features import FEATURE_SETS, failure_map_features
+    X = failure_map_features("relative", pos=pos, quat=quat, contact=contact,
+                             target_pos=slot_pos, target_yaw=slot_yaw)
+    FEATURE_SETS["relative"].columns   # ('rel_x', 'rel_y', ...)
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+DOWN_MATRIX = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
+"""Grip-site orientation pointing straight down with zero yaw (``patchdata.tasks.base``'s,
+repeated so that loading a model does not import the simulator)."""
+
+FRAMES = ("world", "relative")
+POSE_COLUMNS = {
+    "world": ("eef_x", "eef_y", "eef_z", "yaw_c2", "yaw_s2", "tilt"),
+    "relative": ("rel_x", "rel_y", "rel_z", "rel_yaw_c2", "rel_yaw_s2", "tilt"),
+}
+ACTION_COLUMNS = ("act_dx", "act_dy", "act_dz", "act_dyaw", "act_gripper")
+
+
+def _rows(name: str, arr: np.ndarray, width: int | None) -> np.ndarray:
+    """``arr`` as a float 2-D array of ``width`` columns (a single row is promoted)."""
+    out = np.asarray(arr, dtype=float)
+    if width is None:
+        out = out.reshape(-1)
+        return out
+    if out.ndim == 1:
+        out = out[None, :]
+    if out.ndim != 2 or out.shape[1] != width:
+        raise ValueError(f"{name} must have shape (n, {width}), got {np.shape(arr)}")
+    return out
+
+
+def wrap_half_turn(angle: np.ndarray) -> np.ndarray:
+    """Angles wrapped to [-pi/2, pi/2) (equal modulo a half turn)."""
+    return (np.asarray(angle, dtype=float) + np.pi / 2) % np.pi - np.pi / 2
+
+
+def grip_yaw(quat: np.ndarray) -> np.ndarray:
+    """Grip yaw (radians) of (x, y, z, w) quaternions, relative to :data:`DOWN_MATRIX`."""
+    q = _rows("quat", quat, 4)
+    rel = Rotation.from_quat(q) * Rotation.from_matrix(DOWN_MATRIX).inv()
+    return rel.as_euler("ZYX")[:, 0]
+
+
+def tilt(quat: np.ndarray) -> np.ndarray:
+    """Angle (radians) between the grip's approach axis and world -z (0: pointing down)."""
+    q = _rows("quat", quat, 4)
+    approach = Rotation.from_quat(q).apply([0.0, 0.0, 1.0])
+    return np.arccos(np.clip(-approach[:, 2], -1.0, 1.0))
+
+
+def half_turn_yaw_features(yaw: np.ndarray) -> np.ndarray:
+    """``(cos 2*yaw, sin 2*yaw)`` columns: a continuous, pi-periodic encoding of yaw."""
+    y = np.asarray(yaw, dtype=float).reshape(-1)
+    return np.column_stack([np.cos(2 * y), np.sin(2 * y)])
+
+
+def to_target_frame(vec: np.ndarray, target_yaw: np.ndarray) -> np.ndarray:
+    """World vectors ``(n, 3)`` rotated into frames turned by ``target_yaw`` about z."""
+    v = _rows("vector", vec, 3)
+    yaw = _rows("target_yaw", target_yaw, None)
+    if yaw.shape[0] != v.shape[0]:
+        raise ValueError(f"target_yaw has {yaw.shape[0]} rows, vectors have {v.shape[0]}")
+    c, s = np.cos(yaw), np.sin(yaw)
+    return np.column_stack([c * v[:, 0] + s * v[:, 1], -s * v[:, 0] + c * v[:, 1], v[:, 2]])
+
+
+def pose_features(
+    pos: np.ndarray,
+    quat: np.ndarray,
+    frame: str = "world",
+    target_pos: np.ndarray | None = None,
+    target_yaw: np.ndarray | None = None,
+) -> np.ndarray:
+    """End-effector pose columns :data:`POSE_COLUMNS` ``[frame]``: position, yaw (2), tilt."""
+    p = _rows("pos", pos, 3)
+    q = _rows("quat", quat, 4)
+    if q.shape[0] != p.shape[0]:
+        raise ValueError(f"quat has {q.shape[0]} rows, pos has {p.shape[0]}")
+    yaw = grip_yaw(q)
+    if frame == "world":
+        position = p
+    elif frame == "relative":
+        if target_pos is None or target_yaw is None:
+            raise ValueError("frame='relative' needs target_pos and target_yaw (the perceived target slot)")
+        tp = _rows("target_pos", target_pos, 3)
+        ty = _rows("target_yaw", target_yaw, None)
+        if tp.shape[0] != p.shape[0] or ty.shape[0] != p.shape[0]:
+            raise ValueError(f"target_pos/target_yaw need {p.shape[0]} rows, got {tp.shape[0]} and {ty.shape[0]}")
+        position = to_target_frame(p - tp, ty)
+        yaw = yaw - ty
+    else:
+        raise ValueError(f"unknown frame {frame!r}; use one of {FRAMES}")
+    return np.column_stack([position, half_turn_yaw_features(yaw), tilt(q)])
+
+
+def action_features(action: np.ndarray, quat: np.ndarray, frame: str = "world", target_yaw: np.ndarray | None = None) -> np.ndarray:
+    """Action columns :data:`ACTION_COLUMNS`: translation (in ``frame``), yaw change, gripper."""
+    a = _rows("action", action, 8)
+    q = _rows("quat", quat, 4)
+    if q.shape[0] != a.shape[0]:
+        raise ValueError(f"quat has {q.shape[0]} rows, action has {a.shape[0]}")
+    delta = a[:, :3]
+    if frame == "relative":
+        if target_yaw is None:
+            raise ValueError("frame='relative' needs target_yaw (the perceived target slot)")
+        delta = to_target_frame(delta, target_yaw)
+    elif frame != "world":
+        raise ValueError(f"unknown frame {frame!r}; use one of {FRAMES}")
+    dyaw = wrap_half_turn(grip_yaw(a[:, 3:7]) - grip_yaw(q))
+    return np.column_stack([delta, dyaw, a[:, 7]])
+
+
+@dataclass(frozen=True)
+class FeatureSet:
+    """A named failure-map input: which frame, whether the action enters, the column names."""
+
+    name: str
+    frame: str
+    with_action: bool
+
+    @property
+    def columns(self) -> tuple[str, ...]:
+        """Column names, in order."""
+        return POSE_COLUMNS[self.frame] + ("contact",) + (ACTION_COLUMNS if self.with_action else ())
+
+    @property
+    def needs_target(self) -> bool:
+        """Whether the perceived target pose is an input."""
+        return self.frame == "relative"
+
+    def build(
+        self,
+        *,
+        pos: np.ndarray,
+        quat: np.ndarray,
+        contact: np.ndarray,
+        action: np.ndarray | None = None,
+        target_pos: np.ndarray | None = None,
+        target_yaw: np.ndarray | None = None,
+    ) -> np.ndarray:
+        """The feature matrix ``(n, len(columns))`` of transition-start states."""
+        pose = pose_features(pos, quat, self.frame, target_pos, target_yaw)
+        c = _rows("contact", contact, None)
+        if c.shape[0] != pose.shape[0]:
+            raise ValueError(f"contact has {c.shape[0]} rows, pos has {pose.shape[0]}")
+        parts = [pose, c[:, None]]
+        if self.with_action:
+            if action is None:
+                raise ValueError(f"feature set {self.name!r} needs the action (n, 8)")
+            parts.append(action_features(action, quat, self.frame, target_yaw))
+        return np.column_stack(parts)
+
+
+FEATURE_SETS: dict[str, FeatureSet] = {
+    fs.name: fs
+    for fs in (
+        FeatureSet("absolute", "world", False),
+        FeatureSet("relative", "relative", False),
+        FeatureSet("absolute+action", "world", True),
+        FeatureSet("relative+action", "relative", True),
+    )
+}
+"""The failure map's feature sets by name."""
+
+
+def feature_set(name: str) -> FeatureSet:
+    """The registered feature set ``name`` (a clear error naming the known ones otherwise)."""
+    try:
+        return FEATURE_SETS[name]
+    except KeyError:
+        raise ValueError(f"unknown feature set {name!r}; known: {sorted(FEATURE_SETS)}") from None
+
+
+def failure_map_features(name: str, **arrays: np.ndarray) -> np.ndarray:
+    """Build feature set ``name`` from keyword arrays (see :meth:`FeatureSet.build`)."""
+    return feature_set(name).build(**arrays)
+
+
+def skill_input_columns(latent_dim: int, frame: str = "world") -> tuple[str, ...]:
+    """Column names of :func:`skill_inputs`: ``z0..z{latent_dim-1}`` then the pose."""
+    if frame not in FRAMES:
+        raise ValueError(f"unknown frame {frame!r}; use one of {FRAMES}")
+    return tuple(f"z{i}" for i in range(latent_dim)) + POSE_COLUMNS[frame]
+
+
+def skill_inputs(
+    z: np.ndarray,
+    pos: np.ndarray,
+    quat: np.ndarray,
+    frame: str = "world",
+    target_pos: np.ndarray | None = None,
+    target_yaw: np.ndarray | None = None,
+) -> np.ndarray:
+    """The skill's input rows ``[z, pose]`` (columns :func:`skill_input_columns`)."""
+    latent = np.asarray(z, dtype=float)
+    if latent.ndim == 1:
+        latent = latent[None, :]
+    pose = pose_features(pos, quat, frame, target_pos, target_yaw)
+    if latent.shape[0] != pose.shape[0]:
+        raise ValueError(f"z has {latent.shape[0]} rows, pos has {pose.shape[0]}")
+    return np.column_stack([latent, pose])
