@@ -42,10 +42,18 @@ def test_table_rows_join_lerobot_frames_by_patchdata_episode(obstacle_session):
     table = pd.read_parquet(session.transitions_path)
     dataset = LeRobotDataset(f"patchdata/{obstacle_session.name}", root=session.lerobot_root)
     frames = dataset.hf_dataset.to_pandas()
-    frames["episode"] = frames[schema.EPISODE_FEATURE].map(lambda v: int(np.asarray(v).ravel()[0]))
-    joined = table.merge(frames, on=["episode", "frame_index"], how="left", suffixes=("", "_frame"))
-    assert len(table) and joined["index"].notna().all()
-    assert (joined["waypoint_index"] == joined["waypoint_index_frame"].map(lambda v: int(np.asarray(v).ravel()[0]))).all()
+    scalar = lambda v: int(np.asarray(v).ravel()[0])  # noqa: E731
+    frames["episode"] = frames[schema.EPISODE_FEATURE].map(scalar)
+    frames["waypoint"] = frames["waypoint_index"].map(scalar)
+    frames["anomaly_flag"] = frames["anomaly"].map(scalar)
+    by_key = frames.set_index(["episode", "frame_index"])
+    assert len(table)
+    for row in table.itertuples():
+        # a transition's row points at the frame whose observation is the state it ended in;
+        # the frame before it drove to the transition's waypoint
+        assert by_key.loc[(row.episode, row.frame_index - 1), "waypoint"] == row.waypoint_index
+        if row.label == "unexpected" and (row.episode, row.frame_index) in by_key.index:
+            assert by_key.loc[(row.episode, row.frame_index), "anomaly_flag"] == 1
     mapping = lerobot_episode_map(session)
     assert mapping == {0: 0, 1: 1}
     assert len(read_transitions(session)) == len(table)
