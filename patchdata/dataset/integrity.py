@@ -194,6 +194,8 @@ def _check_summary_crc(data: bytes | bytearray, summary_start: int, crc: int) ->
 _OP_CHANNEL, _OP_MESSAGE, _OP_CHUNK, _OP_METADATA, _OP_DATA_END = 0x04, 0x05, 0x06, 0x0C, 0x0F
 _RECORD = struct.Struct("<BQ")
 _CHUNK_HEAD = struct.Struct("<QQQI")
+_MAX_CHUNK = 1 << 30
+"""No chunk is larger uncompressed (writers use about 1 MiB): a bigger claim is damage, not a size to allocate."""
 
 
 def _string(buf, pos: int) -> tuple[str, int]:
@@ -288,6 +290,8 @@ def check_mcap(data: bytes | bytearray) -> McapContents:
                 (rlen,) = struct.unpack_from("<Q", mv, p)
                 if p + 8 + rlen > end:
                     raise IntegrityError(f"the chunk at byte {pos} runs past its record")
+                if usize > _MAX_CHUNK:
+                    raise IntegrityError(f"the chunk at byte {pos} claims {usize} bytes uncompressed")
                 inner = _decompress(compression, mv[p + 8:p + 8 + rlen], usize)
                 if len(inner) != usize:
                     raise IntegrityError(f"the chunk at byte {pos} decompresses to {len(inner)} bytes, not {usize}")
@@ -441,7 +445,7 @@ class Finding:
 def repair_command(root: Path, kind: str, resume: str | None = None) -> str:
     """What repairs a damaged file of ``kind`` (``resume``: the session's --resume command)."""
     if kind == EPISODE:
-        again = f", then `{resume}` to record it again" if resume else ", then record it again with `patchdata record --out DIR ... --resume`"
+        again = f", then `{resume}` to record it again" if resume else ", which then prints the `--resume` command that records it again"
         return f"run `patchdata recover {root}` to set it aside{again}"
     if kind == MANIFEST:
         return f"run `patchdata recover {root}` to rebuild it from the episode files"
@@ -548,9 +552,10 @@ def verify_session(session, manifest: dict | None, deep: bool = True, resume: st
         out.files_checked += 1
         if problem is None and has_checksums and rel not in recorded and rel in present:
             if kind == EPISODE:
-                problem = "finished but not in the manifest (the recorder stopped before recording it there)"
-            else:
-                problem = "not in the manifest (it was not written by the last rebuild)"
+                fix = f"run `patchdata recover {root}` (it checks the file's CRCs and records it) or continue with --resume"
+                out.findings.append(Finding(rel, "finished but not in the manifest (the recorder stopped before recording it there)", fix))
+                continue
+            problem = "not in the manifest (it was not written by the last rebuild)"
         if problem is not None:
             out.findings.append(Finding(rel, problem, repair_command(root, kind, resume)))
             continue
