@@ -165,7 +165,7 @@ def _space_needed(session: Session, config: RecorderConfig) -> tuple[int, int, i
     return int(left * mean + DERIVED_FRACTION * total_mcap), left, mean, not sizes
 
 
-def _disk_full(session: Session, config: RecorderConfig, code: int | None, filename: str | None) -> DiskFullError:
+def _disk_full(session: Session, config: RecorderConfig, code: int | None, filename: str | None, building: bool = False) -> DiskFullError:
     """Clean up after a failed write and say how much space the rest needs, in one line."""
     for partial in session.partial_files():  # of workers stopped mid-episode; ours is gone already
         partial.unlink(missing_ok=True)
@@ -177,8 +177,9 @@ def _disk_full(session: Session, config: RecorderConfig, code: int | None, filen
     where = f" ({filename})" if filename else ""
     kept = len(session.episode_paths())
     basis = "a guess from the camera size: no episode finished" if guess else "from the finished episodes' sizes"
+    lost = "while building the derived views" if building else "the episode in flight was dropped"
     return DiskFullError(
-        f"{what} writing {session.root}{where}: the episode in flight was dropped, {kept} finished episode{'s' if kept != 1 else ''} kept; "
+        f"{what} writing {session.root}{where}: {lost}, {kept} finished episode{'s' if kept != 1 else ''} kept; "
         f"about {need / 1e6:.1f} MB more are needed for {left} more episode{'s' if left != 1 else ''} of ~{mean / 1e6:.1f} MB and the derived views ({basis}), "
         f"{free / 1e6:.1f} MB are free; free space, then continue with `{resume_command(session.root, config.to_dict())}`"
     )
@@ -187,9 +188,9 @@ def _disk_full(session: Session, config: RecorderConfig, code: int | None, filen
 class _WriteFailed(Exception):
     """A worker's write failed with one of WRITE_ERRNOS."""
 
-    def __init__(self, code: int | None, filename: str | None) -> None:
+    def __init__(self, code: int | None, filename: str | None, building: bool = False) -> None:
         super().__init__(code, filename)
-        self.code, self.filename = code, filename
+        self.code, self.filename, self.building = code, filename, building
 
 
 def record_session(
@@ -219,7 +220,7 @@ def record_session(
         try:
             return _record_locked(session, config, todo, resume, workers, on_episode, on_rebuild, viewer)
         except _WriteFailed as exc:
-            raise _disk_full(session, config, exc.code, exc.filename) from None
+            raise _disk_full(session, config, exc.code, exc.filename, exc.building) from None
         except OSError as exc:
             if exc.errno not in WRITE_ERRNOS:
                 raise
@@ -253,7 +254,12 @@ def _record_locked(session: Session, config: RecorderConfig, todo: list[int], re
         interrupted = True
     from patchdata.tasks.base import TaskConfig
 
-    rebuild_derived(session, config.to_dict(), TaskConfig().control_freq, on_episode=on_rebuild, digests=digests)
+    try:
+        rebuild_derived(session, config.to_dict(), TaskConfig().control_freq, on_episode=on_rebuild, digests=digests)
+    except OSError as exc:
+        if exc.errno not in WRITE_ERRNOS:
+            raise
+        raise _WriteFailed(exc.errno, exc.filename, building=True) from None
     if interrupted:
         raise KeyboardInterrupt
     return progress

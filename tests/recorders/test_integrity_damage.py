@@ -212,3 +212,21 @@ def test_resume_records_a_set_aside_episode_again_identically(session_copy):
     np.testing.assert_array_equal(again.intended, original.intended)
     assert again.images == original.images
     assert json.dumps(again.transitions) == json.dumps(original.transitions)
+
+
+def test_a_finished_episode_missing_from_the_manifest_is_adopted_not_set_aside(session_copy, capsys):
+    from patchdata.dataset.integrity import seal_manifest
+
+    # the recorder was killed after renaming episode 1 into place, before recording it
+    manifest = json.loads((session_copy / MANIFEST).read_text())
+    manifest["episodes"] = [e for e in manifest["episodes"] if e["file"] != EPISODE]
+    (session_copy / MANIFEST).write_text(seal_manifest(manifest))
+    kept = sha256(session_copy / EPISODE)
+    assert main(["info", str(session_copy)]) == 1
+    lines = problem_lines(capsys.readouterr().out)
+    assert len(lines) == 1 and lines[0].startswith(f"problem   {EPISODE}: finished but not in the manifest"), lines
+    report = recover_session(session_copy)
+    assert report["damaged"] == []
+    info = session_info(session_copy)
+    assert info["valid"] and info["episodes"] == 2, info["problems"]
+    assert sha256(session_copy / EPISODE) == kept

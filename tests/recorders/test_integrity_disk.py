@@ -108,3 +108,31 @@ def test_a_real_full_disk_stops_parallel_workers_cleanly(recorded_session, tmp_p
         assert info["valid"] and info["episodes"] == 2, info["problems"]
     finally:
         subprocess.run(["umount", "-l", str(disk)], check=False)
+
+
+def test_a_disk_filling_while_the_derived_views_are_built_keeps_every_episode(session_copy, monkeypatch):
+    from patchdata.dataset import session as session_module
+    from patchdata.dataset.errors import DiskFullError
+    from recorders.config import RecorderConfig
+    from recorders.record import record_session
+    from recorders.recover import recover_session
+
+    real_build = session_module.build_transitions
+
+    def build_then_fill(*args, **kwargs):
+        real_build(*args, **kwargs)
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(session_copy / "transitions.parquet"))
+
+    monkeypatch.setattr(session_module, "build_transitions", build_then_fill)
+    kept = _hashes(session_copy)
+    config = RecorderConfig.from_dict(Session(session_copy).config())
+    with pytest.raises(DiskFullError) as exc:
+        record_session(session_copy, config, resume=True)  # nothing left to record: only the rebuild writes
+    message = str(exc.value)
+    assert "while building the derived views, 2 finished episodes kept" in message and "--resume" in message, message
+    assert len(message.splitlines()) == 1
+    monkeypatch.undo()
+    assert _hashes(session_copy) == kept
+    recover_session(session_copy)
+    info = session_info(session_copy)
+    assert info["valid"] and info["episodes"] == 2, info["problems"]
