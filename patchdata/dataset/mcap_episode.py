@@ -31,7 +31,7 @@ import numpy as np
 
 from patchdata.dataset import schema
 from patchdata.dataset.versions import EPISODE_SCHEMA_METADATA, check_readable, require_readable_session
-from patchdata.tasks.base import ACTION_NAMES, STATE_NAMES
+from patchdata.spaces import ACTION_NAMES, STATE_NAMES
 
 PARTIAL_SUFFIX = ".partial"
 
@@ -111,7 +111,7 @@ class EpisodeWriter:
 
         image_sid = register(CompressedImage)
         tf_sid = register(FrameTransforms)
-        from patchdata.tasks.base import CAMERAS
+        from patchdata.spaces import CAMERAS
 
         for camera in CAMERAS:
             topic = schema.TOPIC_IMAGE.format(camera=camera)

@@ -11,7 +11,7 @@ One session is one directory (docs/data-format.md)::
 
 from __future__ import annotations
 
-from patchdata.tasks.base import ACTION_NAMES, CAMERAS, STATE_NAMES
+from patchdata.spaces import ACTION_NAMES, CAMERAS, STATE_NAMES
 
 SCHEMA_VERSION = "2.0"
 """Major.minor. 2.0: the executed action is the LeRobot feature ``executed_action`` (1.0

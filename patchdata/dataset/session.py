@@ -216,7 +216,7 @@ class _QuietStderr:
 
 def recorded_cameras(episodes: list[EpisodeData]) -> tuple[str, ...]:
     """The cameras the episodes hold images of, in :data:`~patchdata.tasks.base.CAMERAS` order."""
-    from patchdata.tasks.base import CAMERAS
+    from patchdata.spaces import CAMERAS
 
     names: set[str] = set()
     for ep in episodes:

@@ -38,6 +38,7 @@ from patchdata._runtime import import_robosuite
 from patchdata.geometry import Pose, quat_xyzw
 from patchdata.perception import ContactSensor, PerceptionConfig, TagPoseEstimator
 from patchdata.rendering import CameraRig
+from patchdata.spaces import ACTION_NAMES, CAMERA_SOURCES, CAMERAS, STATE_NAMES  # noqa: F401  (re-exported)
 from patchdata.tasks.outcome import Outcome
 from patchdata.config import DictConfig
 
@@ -46,14 +47,6 @@ TABLE_TOP_Z = 0.8
 TABLE_HALF_SIZE = (0.4, 0.5, 0.025)
 """Half size of the table (robosuite's ``TableArena`` takes the full size)."""
 
-ACTION_NAMES = ("dx", "dy", "dz", "qx", "qy", "qz", "qw", "gripper")
-STATE_NAMES = ("eef_x", "eef_y", "eef_z", "eef_qx", "eef_qy", "eef_qz", "eef_qw", "gripper_width", "contact")
-CAMERAS = ("overhead", "angled", "wrist")
-"""Cameras every task records: two fixed ones aimed at the scene and the Panda's
-eye-in-hand camera."""
-CAMERA_SOURCES = {"wrist": "robot0_eye_in_hand"}
-"""MuJoCo camera behind a patchdata camera name, where the two differ (robosuite's own
-eye-in-hand camera on the Panda's hand)."""
 DOWN_MATRIX = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
 """Panda grip-site orientation pointing straight down with zero yaw: the fingers close
 along world y (site x), the approach axis (site z) points down."""

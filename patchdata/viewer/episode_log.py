@@ -305,7 +305,7 @@ def log_outcome(rec: rr.RecordingStream, summary: dict) -> None:
 
 def camera_order(cameras) -> list[str]:
     """The task cameras first, in their usual order (overhead, angled), then any others."""
-    from patchdata.tasks.base import CAMERAS
+    from patchdata.spaces import CAMERAS
 
     names = list(cameras)
     return [c for c in CAMERAS if c in names or not names] + [c for c in names if c not in CAMERAS]
