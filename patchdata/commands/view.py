@@ -1,12 +1,17 @@
 """Look at recorded episodes in Rerun: cameras, 3D scene, actions, transitions, outcome.
 
 Each episode's MCAP file becomes one Rerun recording (timelines `frame_index` and
-`timestamp`, Z-up world) with a default layout: both cameras, the 3D scene (table, board,
-true and perceived slots, obstacle, the held piece, the end-effector trail, the plan's
-waypoints with expected against observed states), time series of intended against executed
-actions, contact and phase, a marker with its reason at every unexpected transition, and the
-episode's metadata and outcome. Whole episodes are logged as columns: one of 345 frames
-takes about 0.1 s after Python's start-up. See docs/viewer.md.
+`timestamp`, Z-up world) with a default layout: the three cameras, the 3D scene (table,
+board, true and perceived slots, obstacle, the held piece, the end-effector trail, the
+plan's waypoints with expected against observed states), the robot itself (the Panda's
+meshes moved by forward kinematics of the recorded state; a translucent "ghost" of the
+planner's model at the current waypoint; the expected and the observed arm side by side at
+an unexpected transition; a layer that can be hidden), time series of intended against
+executed actions, contact and phase, a marker with its reason at every unexpected
+transition, an evaluated episode's decisions (predicted failure, initiation sample,
+hand-over), and the episode's metadata and outcome. Whole episodes are logged as columns: an
+episode of about 300 frames with the robot takes about 0.2 s after Python's start-up. See
+docs/viewer.md.
 
 Where it goes: --save FILE.rrd writes a file (open it later with `rerun FILE.rrd`; with
 several episodes one file each, FILE_episode_NNNNNN.rrd); --spawn opens a viewer (needs a
