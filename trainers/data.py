@@ -1,0 +1,261 @@
+"""Session(s) -> typed training tables, offline (the simulator never runs).
+
+Two tables come out of the recorded sessions:
+
+- :class:`FailureTable` — one row per plan transition, keyed by its start state s_t: the
+  start pose and contact, the waypoint's action, the label g(s_t) = 1 for an unexpected
+  transition (Algorithm 1 adds s_t to D~_s), the episode and trial, and the *perceived*
+  target pose at the start frame, joined from the MCAP ``/tf`` topic.
+- :class:`Demonstrations` — every frame of the expert's segments (``expert_reset`` and
+  ``expert_skill``; with ``whole_episode`` every frame of the episode): the intended action
+  (the training label), the executed one, the end-effector pose, contact, gripper, the
+  perceived target, and where the frame sits in the session's LeRobot dataset so camera
+  frames can be looked up in the decoded-video cache (:mod:`trainers.frames`).
+
+Usage::
+
+    refs = open_sessions([Path("/work/sessions/patch-21")])
+    table = failure_table(refs)                     # X/y for the failure map
+    demos = demonstrations(refs, n_demos=5)         # the first 5 demonstrations
+    starts = demos.skill_starts()                   # first expert_skill frame of each demo
+    images = demos.images(refs, "wrist")            # uint8 (n, H, W, 3), decoded once
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+from pathlib import Path
+
+import numpy as np
+
+from patchdata.dataset import schema
+from patchdata.dataset.mcap_episode import DamagedEpisodeError, EpisodeData, read_episode
+from trainers.sessions import DataError, SessionRef, first_demos, open_sessions
+
+EXPERT_PHASES = ("expert_reset", "expert_skill")
+RESET_CODE = schema.PHASES.index("expert_reset")
+SKILL_CODE = schema.PHASES.index("expert_skill")
+
+
+def target_frame(task: str, trial: int) -> str:
+    """The /tf child frame of the trial's target: the goal slot, or the door's handle."""
+    if task.startswith("shape-insertion"):
+        from patchdata.tasks.board import trials
+
+        return f"slot/{trials()[trial].shape}"
+    if task.startswith("door-opening"):
+        return "handle/door"
+    raise DataError(f"no target object is known for task {task!r}; train on shape-insertion or door-opening sessions")
+
+
+def _episode(ref: SessionRef, episode: int) -> EpisodeData:
+    path = ref.root / schema.EPISODE_DIR / f"episode_{episode:06d}.mcap"
+    try:
+        return read_episode(path, with_images=False)
+    except DamagedEpisodeError as exc:
+        raise DataError(str(exc)) from None
+    except FileNotFoundError:
+        raise DataError(f"{path} is listed in the manifest but missing; run `patchdata recover {ref.root}`") from None
+
+
+def _poses(ep: EpisodeData, name: str, frames: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Positions (n, 3) and quaternions xyzw (n, 4) of /tf frame ``name`` at ``frames``."""
+    key = f"perceived/{name}"
+    if not ep.transforms or key not in ep.transforms[0]:
+        raise DataError(f"{ep.path} has no /tf frame {key!r}; record the session with a patchdata that logs perceived poses")
+    last = len(ep.transforms) - 1
+    pos = np.array([ep.transforms[min(int(f), last)][key][0] for f in frames], dtype=np.float64).reshape(-1, 3)
+    quat = np.array([ep.transforms[min(int(f), last)][key][1] for f in frames], dtype=np.float64).reshape(-1, 4)
+    return pos, quat
+
+
+class _Table:
+    """Columns of equal length with row selection and concatenation."""
+
+    def __len__(self) -> int:
+        return int(len(getattr(self, fields(self)[0].name)))
+
+    def take(self, rows: np.ndarray):
+        """The rows ``rows`` (indices or a boolean mask) as a new table."""
+        return type(self)(**{f.name: getattr(self, f.name)[rows] for f in fields(self)})
+
+    @classmethod
+    def concat(cls, tables: list):
+        """One table holding the rows of ``tables`` in order."""
+        return cls(**{f.name: np.concatenate([getattr(t, f.name) for t in tables]) for f in fields(cls)})
+
+    @property
+    def groups(self) -> np.ndarray:
+        """One id per (session, episode): the grouping of cross-validation folds."""
+        return self.session.astype(np.int64) * 1_000_000 + self.episode.astype(np.int64)
+
+
+@dataclass
+class FailureTable(_Table):
+    """One row per plan transition: start state s_t, action, perceived target, label g(s_t)."""
+
+    session: np.ndarray
+    episode: np.ndarray
+    trial: np.ndarray
+    frame_index: np.ndarray
+    """Frame whose observation is the start state s_t."""
+    waypoint_index: np.ndarray
+    phase: np.ndarray
+    """The plan phase of the waypoint (approach, descend, grasp, lift, transfer, ...)."""
+    start_pos: np.ndarray
+    start_quat: np.ndarray
+    start_contact: np.ndarray
+    action: np.ndarray
+    target_pos: np.ndarray
+    target_quat: np.ndarray
+    label: np.ndarray
+    """1 where the transition was unexpected (s_t in D~_s), 0 where it was expected."""
+
+
+@dataclass
+class Demonstrations(_Table):
+    """Frames of the expert's demonstrations (or of whole episodes), one row per frame."""
+
+    session: np.ndarray
+    episode: np.ndarray
+    trial: np.ndarray
+    frame_index: np.ndarray
+    phase: np.ndarray
+    """Phase code, an index into :data:`patchdata.dataset.schema.PHASES`."""
+    eef_pos: np.ndarray
+    eef_quat: np.ndarray
+    gripper: np.ndarray
+    contact: np.ndarray
+    action: np.ndarray
+    """The intended action: the training label."""
+    executed: np.ndarray
+    """The executed action (with DART noise)."""
+    target_pos: np.ndarray
+    target_quat: np.ndarray
+
+    def skill_starts(self) -> np.ndarray:
+        """Row index of the first ``expert_skill`` frame of each episode (its initiation state)."""
+        out = []
+        for g in np.unique(self.groups):
+            rows = np.flatnonzero((self.groups == g) & (self.phase == SKILL_CODE))
+            if rows.size:
+                out.append(rows[np.argmin(self.frame_index[rows])])
+        return np.array(sorted(out), dtype=np.int64)
+
+    def n_episodes(self) -> int:
+        """Number of distinct (session, episode) pairs."""
+        return int(np.unique(self.groups).size)
+
+    def images(self, refs: list[SessionRef], camera: str, size: int | None = None, progress: bool = True) -> np.ndarray:
+        """Camera frames of every row, uint8 (n, H, W, 3), from the decoded-video cache."""
+        from trainers.frames import session_frames
+
+        out = None
+        for s in np.unique(self.session):
+            rows = np.flatnonzero(self.session == s)
+            cache = session_frames(refs[int(s)], camera, size, progress=progress)
+            picked = cache.lookup(self.episode[rows], self.frame_index[rows])
+            if out is None:
+                out = np.zeros((len(self),) + picked.shape[1:], dtype=np.uint8)
+            out[rows] = picked
+        return out if out is not None else np.zeros((0, 0, 0, 3), dtype=np.uint8)
+
+
+def failure_table(refs: list[SessionRef], episodes: list[tuple[int, int]] | None = None) -> FailureTable:
+    """The failure-map table of ``refs`` (optionally only the (session, episode) pairs given)."""
+    import pandas as pd
+
+    wanted = set(episodes) if episodes is not None else None
+    tables = []
+    for s, ref in enumerate(refs):
+        t = pd.read_parquet(ref.root / schema.TRANSITIONS_FILE)
+        if wanted is not None:
+            t = t[[(s, int(e)) in wanted for e in t["episode"]]]
+        if t.empty:
+            continue
+        t = t.sort_values(["episode", "frame_index"], kind="stable")
+        # a transition starts where the previous one of its episode ended (frame 0 for the first)
+        start = t.groupby("episode")["frame_index"].shift(1).fillna(0).astype(np.int64).to_numpy()
+        target_pos = np.zeros((len(t), 3))
+        target_quat = np.zeros((len(t), 4))
+        for e in np.unique(t["episode"]):
+            rows = np.flatnonzero(t["episode"].to_numpy() == e)
+            ep = _episode(ref, int(e))
+            name = target_frame(ref.task, int(t["trial"].iloc[rows[0]]))
+            target_pos[rows], target_quat[rows] = _poses(ep, name, start[rows])
+        tables.append(FailureTable(
+            session=np.full(len(t), s, dtype=np.int64),
+            episode=t["episode"].to_numpy(np.int64),
+            trial=t["trial"].to_numpy(np.int64),
+            frame_index=start,
+            waypoint_index=t["waypoint_index"].to_numpy(np.int64),
+            phase=t["phase"].to_numpy(str),
+            start_pos=np.stack(t["start_pos"].to_numpy()).astype(np.float64),
+            start_quat=np.stack(t["start_quat"].to_numpy()).astype(np.float64),
+            start_contact=t["start_contact"].to_numpy(np.float64),
+            action=np.stack(t["action"].to_numpy()).astype(np.float64),
+            target_pos=target_pos,
+            target_quat=target_quat,
+            label=(t["label"].to_numpy(str) == "unexpected").astype(np.int64),
+        ))
+    if not tables:
+        raise DataError(f"the sessions hold no plan transitions ({', '.join(str(r.root) for r in refs)}); record a patch session with `patchdata record`")
+    return FailureTable.concat(tables)
+
+
+def _episode_frames(s: int, ref: SessionRef, e: int, whole_episode: bool) -> Demonstrations | None:
+    ep = _episode(ref, e)
+    rows = np.arange(ep.n_frames) if whole_episode else np.flatnonzero([p in EXPERT_PHASES for p in ep.phase])
+    if rows.size == 0:
+        return None
+    trial = int(ep.summary.get("trial", ref.trials.get(e, -1)))
+    target_pos, target_quat = _poses(ep, target_frame(ref.task, trial), rows)
+    state = ep.state[rows].astype(np.float64)
+    return Demonstrations(
+        session=np.full(rows.size, s, dtype=np.int64),
+        episode=np.full(rows.size, e, dtype=np.int64),
+        trial=np.full(rows.size, trial, dtype=np.int64),
+        frame_index=rows.astype(np.int64),
+        phase=np.array([schema.PHASES.index(ep.phase[i]) for i in rows], dtype=np.int64),
+        eef_pos=state[:, 0:3],
+        eef_quat=state[:, 3:7],
+        gripper=state[:, 7],
+        contact=ep.contact[rows].astype(np.float64),
+        action=ep.intended[rows].astype(np.float64),
+        executed=ep.executed[rows].astype(np.float64),
+        target_pos=target_pos,
+        target_quat=target_quat,
+    )
+
+
+def demonstrations(refs: list[SessionRef], n_demos: int | None = None, whole_episode: bool = False, what: str = "this model") -> Demonstrations:
+    """Frames of the first ``n_demos`` demonstrations (all when None), in episode order.
+
+    With ``whole_episode`` every frame of each demonstrated episode is kept (the planner's
+    grasp included): the data of a whole-task imitation policy.
+    """
+    picked = first_demos(refs, None)
+    if not picked:
+        raise DataError(f"{what} needs demonstrations but {', '.join(str(r.root) for r in refs)} hold none; record episodes that reach a model failure (patch mode) or use --mode full-demo")
+    picked = first_demos(refs, n_demos)
+    parts = [d for s, e in picked if (d := _episode_frames(s, refs[s], e, whole_episode)) is not None]
+    if not parts:
+        raise DataError(f"the demonstrations of {', '.join(str(r.root) for r in refs)} hold no expert frames; re-record the session")
+    return Demonstrations.concat(parts)
+
+
+def episodes_through_demo(refs: list[SessionRef], n_demos: int | None) -> list[tuple[int, int]] | None:
+    """(session, episode) pairs Algorithm 1 had recorded when its ``n_demos``-th demo ended.
+
+    The failure map trained for a ``--demos N`` run sees the transitions of those episodes
+    only (None: every episode).
+    """
+    if n_demos is None:
+        return None
+    last_s, last_e = first_demos(refs, n_demos)[-1]
+    return [(s, e) for s, ref in enumerate(refs) for e in ref.episodes if (s, e) <= (last_s, last_e)]
+
+
+def load(roots: list[Path]) -> list[SessionRef]:
+    """Shorthand for :func:`trainers.sessions.open_sessions`."""
+    return open_sessions([Path(r) for r in roots])
