@@ -48,6 +48,14 @@ def target_frame(task: str, trial: int) -> str:
     raise DataError(f"no target object is known for task {task!r}; train on shape-insertion or door-opening sessions")
 
 
+def target_yaw(quat: np.ndarray) -> np.ndarray:
+    """Heading about world z of (n, 4) quaternions xyzw (as :func:`patchdata.geometry.quat_yaw`)."""
+    from scipy.spatial.transform import Rotation
+
+    q = np.asarray(quat, dtype=float).reshape(-1, 4)
+    return Rotation.from_quat(q).as_euler("ZYX")[:, 0] if len(q) else np.zeros(0)
+
+
 def _episode(ref: SessionRef, episode: int) -> EpisodeData:
     path = ref.root / schema.EPISODE_DIR / f"episode_{episode:06d}.mcap"
     try:
@@ -83,6 +91,11 @@ class _Table:
     def concat(cls, tables: list):
         """One table holding the rows of ``tables`` in order."""
         return cls(**{f.name: np.concatenate([getattr(t, f.name) for t in tables]) for f in fields(cls)})
+
+    @property
+    def target_yaw(self) -> np.ndarray:
+        """Heading (radians about world z) of the perceived target, per row."""
+        return target_yaw(self.target_quat)
 
     @property
     def groups(self) -> np.ndarray:

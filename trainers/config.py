@@ -1,0 +1,124 @@
+"""Typed, frozen configurations of the training jobs; each is saved in its bundle's config.json.
+
+The defaults are the decisions documented in docs/training.md (made from the data: the
+failure map's feature set, the skill's camera, the frame of reference of the skill's pose
+input and of the initiation set).
+
+Usage::
+
+    job = SkillJob(camera="wrist", frame="relative")
+    job.to_dict()                        # JSON-ready
+    SkillJob.from_dict(job.to_dict()) == job
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field, fields
+
+DEFAULT_CAMERA = "wrist"
+"""The skill's camera (docs/training.md, decision b)."""
+DEFAULT_FRAME = "relative"
+"""Frame of the skill's pose input and of the initiation set (docs/training.md, decision c)."""
+DEFAULT_FEATURES = "relative"
+"""The failure map's feature set (docs/training.md, decision a)."""
+
+
+class _Config:
+    def to_dict(self) -> dict:
+        """JSON-ready form."""
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict):
+        """Inverse of :meth:`to_dict` (unknown keys are ignored; lists become tuples)."""
+        names = {f.name: f for f in fields(cls)}
+        return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in data.items() if k in names})
+
+
+@dataclass(frozen=True)
+class FailureMapJob(_Config):
+    """GP failure map on g(s_t) (paper IV-C)."""
+
+    features: str = DEFAULT_FEATURES
+    method: str = "auto"
+    """``exact`` (scikit-learn GP regression), ``sparse`` (GPyTorch SVGP) or ``auto`` (by size)."""
+    threshold: float = 0.75
+    cv_folds: int = 5
+    """Folds grouped by episode for the held-out AUC."""
+    seed: int = 0
+
+
+@dataclass(frozen=True)
+class VAEJob(_Config):
+    """The paper's VAE on camera frames of the demonstrations (IV-D)."""
+
+    camera: str = DEFAULT_CAMERA
+    image_size: int = 0
+    """Pixels (square); 0 keeps the recorded size."""
+    latent_dim: int = 5
+    epochs: int = 30
+    batch_size: int = 64
+    augment: int = 50
+    """Augmented copies per frame (rotation, shear, colour, noise), drawn per sample."""
+    max_frames: int = 0
+    """Cap on the frames the VAE trains on (evenly subsampled; 0: all)."""
+    seed: int = 0
+
+
+@dataclass(frozen=True)
+class SkillJob(_Config):
+    """Random-forest skill from [z, eef pose] to the intended action (IV-E)."""
+
+    camera: str = DEFAULT_CAMERA
+    frame: str = DEFAULT_FRAME
+    phases: tuple[str, ...] = ("expert_skill",)
+    """Demonstration segments the skill learns from (it acts from its initiation set on)."""
+    cv_folds: int = 3
+    param_grid: dict | None = None
+    """None: the ForestSkill default grid."""
+    seed: int = 0
+
+
+@dataclass(frozen=True)
+class InitiationJob(_Config):
+    """Gaussian initiation set of the first skill-phase state of each demonstration."""
+
+    frame: str = DEFAULT_FRAME
+    chi2_quantile: float = 0.99
+    shrinkage: str = "ledoit-wolf"
+    min_std: tuple[float, ...] = (0.004, 0.004, 0.004, 0.02, 0.02, 0.02, 0.02, 0.1)
+    """Variance floor per column (x, y, z m; qx, qy, qz, qw; contact)."""
+    seed: int = 0
+
+
+@dataclass(frozen=True)
+class DMPJob(_Config):
+    """The DMP baseline from one full-demo demonstration (paper V-A)."""
+
+    episode: int = -1
+    """Episode of the full-demo session to learn from; -1: the paper's (rectangle piece from
+    the oval cell), the first such episode."""
+    n_basis: int = 25
+    ridge: float = 1e-6
+    amplitude_scale: tuple[float, float, float] = (1.0, 1.0, 0.5)
+    seed: int = 0
+
+
+@dataclass(frozen=True)
+class ImitationJob(_Config):
+    """A whole-task imitation policy from full-demo sessions."""
+
+    policy: str = "forest"
+    """``forest`` (VAE z + eef pose -> random forest), or lerobot's ``act`` / ``diffusion``."""
+    camera: str = DEFAULT_CAMERA
+    frame: str = DEFAULT_FRAME
+    cv_folds: int = 3
+    steps: int = 200
+    """lerobot policies: optimisation steps."""
+    batch_size: int = 8
+    cameras: tuple[str, ...] = ()
+    """lerobot policies: cameras the policy sees (empty: every camera of the dataset)."""
+    policy_overrides: dict = field(default_factory=dict)
+    """lerobot policies: extra ``--policy.KEY=VALUE`` settings (e.g. small model dims)."""
+    log_freq: int = 10
+    seed: int = 0

@@ -1,0 +1,128 @@
+"""The failure-map job: transitions -> features -> GP on g(s_t) -> held-out AUC and a plot.
+
+The held-out AUC comes from folds grouped by episode: every transition of an episode is
+predicted by a map fit without that episode, and the out-of-fold predictions of all
+episodes are scored together (an episode has at most one unexpected transition in patch
+mode, so one fold alone often holds too few to score).
+
+Usage::
+
+    table = failure_table(refs)
+    X = table_features(table, "relative")
+    auc = grouped_auc(table, "relative", FailureMapJob())
+    result = fit_failure_map(refs, FailureMapJob(), n_demos=None, progress=True)
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from trainers.config import FailureMapJob
+from trainers.data import FailureTable, episodes_through_demo, failure_table
+from trainers.progress import working
+from trainers.result import Trained
+from trainers.sessions import DataError, SessionRef
+
+
+def table_features(table: FailureTable, name: str) -> np.ndarray:
+    """Feature set ``name`` of :mod:`patchdata.models.features` for every transition start."""
+    from patchdata.models.features import feature_set
+
+    return feature_set(name).build(pos=table.start_pos, quat=table.start_quat, contact=table.start_contact,
+                                   action=table.action, target_pos=table.target_pos, target_yaw=table.target_yaw)
+
+
+def make_failure_map(job: FailureMapJob):
+    """An unfitted :class:`patchdata.models.FailureMap` configured by ``job``."""
+    from patchdata.models import FailureMap
+
+    return FailureMap(method=job.method, threshold=job.threshold, random_state=job.seed)
+
+
+def grouped_auc(table: FailureTable, features: str, job: FailureMapJob, progress: bool = False) -> dict:
+    """Held-out ROC AUC of the failure map with folds grouped by episode (pooled out-of-fold)."""
+    from sklearn.metrics import roc_auc_score
+    from sklearn.model_selection import GroupKFold
+
+    X, y, groups = table_features(table, features), table.label, table.groups
+    n_groups = len(np.unique(groups))
+    if n_groups < 2 or y.min() == y.max():
+        return {"auc": float("nan"), "folds": 0, "reason": "needs two episodes and both labels"}
+    folds = GroupKFold(n_splits=min(job.cv_folds, n_groups), shuffle=True, random_state=job.seed)
+    oof = np.full(len(y), np.nan)
+    fold_auc = []
+    with working(f"failure map CV ({features}, {min(job.cv_folds, n_groups)} grouped folds)", enabled=progress):
+        for train, test in folds.split(X, y, groups):
+            if y[train].min() == y[train].max():
+                oof[test] = float(y[train][0])  # a fold without failures predicts none
+                continue
+            model = make_failure_map(job).fit(X[train], y[train])
+            oof[test] = np.asarray(model.predict(X[test]), dtype=float).reshape(-1)
+            if y[test].min() != y[test].max():
+                fold_auc.append(float(roc_auc_score(y[test], oof[test])))
+    return {
+        "auc": float(roc_auc_score(y, oof)),
+        "fold_auc_mean": float(np.mean(fold_auc)) if fold_auc else float("nan"),
+        "folds": int(min(job.cv_folds, n_groups)),
+        "episodes": int(n_groups),
+        "transitions": int(len(y)),
+        "unexpected": int(y.sum()),
+    }
+
+
+def plane_plot(model, table: FailureTable, X: np.ndarray, features: str, threshold: float):
+    """Failure probability over the board plane (x, y of the feature set), the points on it.
+
+    The other inputs are held at the median of the unexpected transitions (their height,
+    orientation and contact): the slice of the map through the recorded failures.
+    """
+    from trainers.plots import failure_map_plane
+
+    y = table.label
+    ref_rows = X[y == 1] if y.any() else X
+    base = np.median(ref_rows, axis=0)
+    lo, hi = X[:, :2].min(axis=0), X[:, :2].max(axis=0)
+    pad = 0.1 * np.maximum(hi - lo, 1e-3)
+    gx, gy = np.meshgrid(np.linspace(lo[0] - pad[0], hi[0] + pad[0], 60), np.linspace(lo[1] - pad[1], hi[1] + pad[1], 60))
+    grid = np.tile(base, (gx.size, 1))
+    grid[:, 0], grid[:, 1] = gx.ravel(), gy.ravel()
+    prob = np.asarray(model.predict(grid), dtype=float).reshape(gx.shape)
+    relative = features.startswith("relative")
+    axis = ("x relative to the perceived target (m)", "y relative to the perceived target (m)") if relative else ("world x (m)", "world y (m)")
+    title = f"failure map ({features}): mean of the GP on g(s), slice at the failures' height; τ={threshold}"
+    return failure_map_plane(gx, gy, prob, X[:, :2], y, threshold, title, *axis)
+
+
+def fit_failure_map(refs: list[SessionRef], job: FailureMapJob, n_demos: int | None = None, progress: bool = True) -> Trained:
+    """Fit the failure map on every transition (of the episodes up to the ``n_demos``-th demo)."""
+    table = failure_table(refs, episodes_through_demo(refs, n_demos))
+    if table.label.sum() == 0:
+        raise DataError(f"the sessions hold {len(table)} transitions but none unexpected; the failure map needs model failures (record in patch mode)")
+    X = table_features(table, job.features)
+    cv = grouped_auc(table, job.features, job, progress)
+    started = time.perf_counter()
+    cpu = time.process_time()
+    with working(f"fit failure map ({job.features}, {len(X)} transitions)", enabled=progress):
+        model = make_failure_map(job).fit(X, table.label)
+    fit_s, fit_cpu = time.perf_counter() - started, time.process_time() - cpu
+    mean = np.asarray(model.predict(X), dtype=float).reshape(-1)
+    from patchdata.models.features import feature_set
+
+    metrics = {
+        "heldout_auc": cv["auc"],
+        "heldout": cv,
+        "train_predicted_failures": int((mean > job.threshold).sum()),
+        "train_unexpected": int(table.label.sum()),
+        "transitions": int(len(X)),
+        "episodes": int(len(np.unique(table.groups))),
+        "fit_wall_s": fit_s,
+        "fit_cpu_s": fit_cpu,
+    }
+    config = {**job.to_dict(), "columns": list(feature_set(job.features).columns), "inputs": "transition start state s_t"}
+    for attr in ("method_", "kernel_"):
+        if hasattr(model, attr):
+            config[attr.rstrip("_") + "_fitted"] = str(getattr(model, attr))
+    plots = {"failure_map.png": plane_plot(model, table, X, job.features, job.threshold)}
+    return Trained("failure-map", model=model, config=config, metrics=metrics, plots=plots)

@@ -1,0 +1,56 @@
+"""Progress bars for fits: counted where the work is counted, a running clock otherwise.
+
+Library fits (a GP's L-BFGS-B, a grid search) do not report progress; :func:`working`
+shows a tqdm bar of elapsed seconds, refreshed from a thread, until the block ends, so
+every fit longer than a second shows that it is alive and how long it has taken.
+
+Usage::
+
+    with working("fit failure map (exact GP)", enabled=True):
+        model.fit(X, y)
+    for batch in counted(batches, "ACT steps", total=200, enabled=True):
+        ...
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Iterable, Iterator
+from contextlib import contextmanager
+
+
+@contextmanager
+def working(desc: str, enabled: bool = True, interval: float = 0.5) -> Iterator[None]:
+    """A bar of elapsed seconds while the block runs (nothing when not ``enabled``)."""
+    if not enabled:
+        yield
+        return
+    from tqdm import tqdm
+
+    bar = tqdm(desc=desc, unit="s", bar_format="{desc}: {elapsed} elapsed{postfix}", leave=True)
+    stop = threading.Event()
+
+    def tick() -> None:
+        while not stop.wait(interval):
+            bar.refresh()
+
+    thread = threading.Thread(target=tick, daemon=True)
+    thread.start()
+    started = time.perf_counter()
+    try:
+        yield
+    finally:
+        stop.set()
+        thread.join()
+        bar.set_postfix_str(f"done in {time.perf_counter() - started:.1f} s")
+        bar.close()
+
+
+def counted(items: Iterable, desc: str, total: int | None = None, enabled: bool = True, unit: str = "it") -> Iterable:
+    """``items`` wrapped in a tqdm bar (the items themselves when not ``enabled``)."""
+    if not enabled:
+        return items
+    from tqdm import tqdm
+
+    return tqdm(items, desc=desc, total=total, unit=unit)

@@ -1,0 +1,193 @@
+"""The skill and initiation-set jobs (paper IV-E).
+
+- Skill: frames of the demonstrations' ``expert_skill`` segment -> VAE z of the camera frame
+  and the end-effector pose (world, or relative to the perceived target slot) -> random
+  forest to the intended action, grid search with folds grouped by episode.
+- Initiation set: the first ``expert_skill`` state of each demonstration -> N(mean, Σ) with
+  shrinkage; its columns are the end-effector position, orientation and contact in the
+  chosen frame (:func:`initiation_states`, inverse :func:`initiation_to_world`).
+
+Usage::
+
+    skill = fit_skill(refs, demos, SkillJob(), vae_result, progress=True)
+    iset = fit_initiation(refs, demos, InitiationJob())
+    heldout_initiation(initiation_states(demos, "relative"), InitiationJob())
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from patchdata.dataset import schema
+from trainers.config import InitiationJob, SkillJob
+from trainers.data import Demonstrations
+from trainers.progress import working
+from trainers.result import Trained
+from trainers.sessions import DataError, SessionRef
+
+INITIATION_COLUMNS = {
+    "world": ("eef_x", "eef_y", "eef_z", "eef_qx", "eef_qy", "eef_qz", "eef_qw", "contact"),
+    "relative": ("rel_x", "rel_y", "rel_z", "rel_qx", "rel_qy", "rel_qz", "rel_qw", "contact"),
+}
+
+
+def skill_rows(demos: Demonstrations, phases: tuple[str, ...]) -> np.ndarray:
+    """Rows of ``demos`` in the given segments."""
+    codes = [schema.PHASES.index(p) for p in phases]
+    return np.flatnonzero(np.isin(demos.phase, codes))
+
+
+def skill_inputs_of(demos: Demonstrations, z: np.ndarray, frame: str) -> np.ndarray:
+    """``[z, pose]`` rows (:func:`patchdata.models.features.skill_inputs`) of ``demos``."""
+    from patchdata.models.features import skill_inputs
+
+    return skill_inputs(z, demos.eef_pos, demos.eef_quat, frame, demos.target_pos, demos.target_yaw)
+
+
+def latents(refs: list[SessionRef], demos: Demonstrations, vae, camera: str, size: int | None, progress: bool = False) -> np.ndarray:
+    """VAE z of every row's ``camera`` frame."""
+    return np.asarray(vae.transform(demos.images(refs, camera, size, progress=progress)))
+
+
+def fit_forest(X: np.ndarray, y: np.ndarray, groups: np.ndarray, job, progress: bool, what: str):
+    """A :class:`patchdata.models.ForestSkill` grid-searched with folds grouped by episode."""
+    from patchdata.models import ForestSkill
+
+    model = ForestSkill(param_grid=job.param_grid if hasattr(job, "param_grid") else None, cv_folds=job.cv_folds, random_state=job.seed)
+    with working(f"fit {what} (grid search, {len(np.unique(groups))} episodes, {len(X)} frames)", enabled=progress):
+        model.fit(X, y, groups=groups)
+    return model
+
+
+def cv_plot(model, title: str):
+    """The grid search's grouped CV scores (mean ± std over folds), best highlighted."""
+    from trainers.plots import cv_results
+
+    results = getattr(model, "cv_results_", []) or []
+    if not results:
+        return None
+    mean = [r["mean_test_score"] for r in results]
+    std = [r["std_test_score"] for r in results]
+    labels = [", ".join(f"{k.replace('n_estimators', 'trees').replace('min_samples_', 'min_')}={v}" for k, v in r["params"].items()) for r in results]
+    best = int(np.argmax(mean))
+    return cv_results(np.array(mean), np.array(std), labels, title, best)
+
+
+def fit_skill(refs: list[SessionRef], demos: Demonstrations, job: SkillJob, vae: Trained, progress: bool = True) -> Trained:
+    """Fit the skill on the demonstrations' ``job.phases`` frames; the VAE becomes its part."""
+    if vae.config.get("camera") != job.camera:
+        raise DataError(f"the skill reads camera {job.camera!r} but its VAE was trained on {vae.config.get('camera')!r}; train them on one camera")
+    rows = skill_rows(demos, job.phases)
+    if len(np.unique(demos.groups[rows])) < 1 or rows.size == 0:
+        raise DataError(f"the demonstrations hold no {'/'.join(job.phases)} frames; the skill needs demonstrations that reach the skill segment")
+    sub = demos.take(rows)
+    z = latents(refs, sub, vae.model, job.camera, vae.config.get("image_size"), progress)
+    X = skill_inputs_of(sub, z, job.frame)
+    started, cpu = time.perf_counter(), time.process_time()
+    model = fit_forest(X, sub.action, sub.groups, job, progress, "skill")
+    from patchdata.models.features import skill_input_columns
+
+    metrics = {
+        "cv_score": float(model.cv_score_),
+        "cv_scoring": "R² per varying action dimension, averaged; folds grouped by episode",
+        "best_params": model.best_params_,
+        "cv_test_groups": model.cv_test_groups_,
+        "demonstrations": int(sub.n_episodes()),
+        "frames": int(len(X)),
+        "fit_wall_s": time.perf_counter() - started,
+        "fit_cpu_s": time.process_time() - cpu,
+    }
+    config = {**job.to_dict(), "columns": list(skill_input_columns(z.shape[1], job.frame)), "outputs": list(schema_action_names()),
+              "image_size": vae.config.get("image_size"), "vae": "vae"}
+    fig = cv_plot(model, f"skill grid search ({job.camera}, {job.frame} pose), folds grouped by episode")
+    return Trained("skill", model=model, config=config, metrics=metrics, plots={"skill_cv.png": fig} if fig else {}, parts={"vae": vae})
+
+
+def schema_action_names() -> tuple[str, ...]:
+    """Names of the action's dimensions (the skill's outputs)."""
+    from patchdata.tasks.base import ACTION_NAMES
+
+    return ACTION_NAMES
+
+
+def initiation_states(demos: Demonstrations, frame: str) -> np.ndarray:
+    """The first ``expert_skill`` state of each demonstration: position, quaternion, contact.
+
+    ``relative``: position ``R_z(-yaw_t)(p - p_t)`` and orientation ``R_z(-yaw_t) q`` in the
+    perceived target's frame (its heading ``yaw_t``); ``world``: as recorded.
+    """
+    rows = demos.skill_starts()
+    if rows.size == 0:
+        raise DataError("the demonstrations hold no expert_skill frame; the initiation set needs the skill's start states")
+    d = demos.take(rows)
+    pos, quat = d.eef_pos, d.eef_quat
+    if frame == "relative":
+        turn = Rotation.from_euler("z", -d.target_yaw)
+        pos = turn.apply(pos - d.target_pos)
+        quat = (turn * Rotation.from_quat(quat)).as_quat()
+    elif frame != "world":
+        raise DataError(f"unknown frame {frame!r}; use world or relative")
+    return np.column_stack([pos, quat, d.contact])
+
+
+def initiation_to_world(states: np.ndarray, target_pos: np.ndarray, target_yaw: float) -> np.ndarray:
+    """Relative initiation states (e.g. samples) back in the world, for a target at
+    ``target_pos`` with heading ``target_yaw``: position, quaternion, contact."""
+    s = np.atleast_2d(states)
+    turn = Rotation.from_euler("z", target_yaw)
+    pos = turn.apply(s[:, :3]) + np.asarray(target_pos)
+    quat = (turn * Rotation.from_quat(s[:, 3:7])).as_quat()
+    return np.column_stack([pos, quat, s[:, 7:]])
+
+
+def make_initiation(job: InitiationJob):
+    """An unfitted :class:`patchdata.models.InitiationSet` configured by ``job``."""
+    from patchdata.models import InitiationSet
+
+    return InitiationSet(shrinkage=job.shrinkage, chi2_quantile=job.chi2_quantile, min_std=tuple(job.min_std),
+                         quaternion_columns=(3, 4, 5, 6), random_state=job.seed)
+
+
+def gaussian_loglik(model, X: np.ndarray) -> np.ndarray:
+    """Log-density of rows of ``X`` under the fitted N(mean, Σ) (quaternion signs canonicalised)."""
+    d2 = model.mahalanobis(X)
+    _, logdet = np.linalg.slogdet(model.covariance_)
+    return -0.5 * (d2 + logdet + model.covariance_.shape[0] * np.log(2 * np.pi))
+
+
+def heldout_initiation(states: np.ndarray, job: InitiationJob) -> dict:
+    """Leave-one-demonstration-out: log-density and membership of each held-out start state.
+
+    The log-density (not the Mahalanobis distance alone) is the score: a set made wide
+    enough to contain everything pays for its volume through log det Σ.
+    """
+    n = len(states)
+    if n < 3:
+        return {"heldout_loglik": float("nan"), "heldout_inside": float("nan"), "demonstrations": n}
+    loglik, inside = [], []
+    for i in range(n):
+        keep = np.arange(n) != i
+        model = make_initiation(job).fit(states[keep])
+        loglik.append(float(gaussian_loglik(model, states[i:i + 1])[0]))
+        inside.append(bool(model.contains(states[i:i + 1])[0]))
+    return {"heldout_loglik": float(np.mean(loglik)), "heldout_loglik_median": float(np.median(loglik)),
+            "heldout_inside": float(np.mean(inside)), "demonstrations": n}
+
+
+def fit_initiation(refs: list[SessionRef], demos: Demonstrations, job: InitiationJob, progress: bool = True) -> Trained:
+    """Fit the initiation set on the skill's start states."""
+    states = initiation_states(demos, job.frame)
+    with working(f"fit initiation set ({len(states)} demonstrations)", enabled=progress and len(states) > 50):
+        model = make_initiation(job).fit(states)
+    metrics = {
+        **heldout_initiation(states, job),
+        "train_inside": float(np.mean(model.contains(states))),
+        "start_mean": states.mean(axis=0).tolist(),
+        "start_std": states.std(axis=0).tolist(),
+    }
+    config = {**job.to_dict(), "columns": list(INITIATION_COLUMNS[job.frame]),
+              "target": "perceived target slot at the skill's start" if job.frame == "relative" else None}
+    return Trained("initiation", model=model, config=config, metrics=metrics)
