@@ -27,6 +27,8 @@ COMMANDS: dict[str, str] = {
     "recover": "Rebuild a session's LeRobot dataset, table and manifest from its MCAP files.",
     "view": "Show recorded episodes in Rerun (cameras, 3D scene, actions, transitions).",
     "fit-k0": "Fit the transition model's k_0 to a recorded session's transitions.",
+    "train": "Train models offline from recorded sessions into bundles (failure map, VAE, skill, ...).",
+    "models": "Inspect trained model bundles: what, trained on what, metrics.",
 }
 """Subcommand name -> one-line help; the module is patchdata.commands.<name>."""
 

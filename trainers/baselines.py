@@ -26,31 +26,49 @@ PAPER_DMP_TRIAL = ("rectangle", "oval")
 """The paper's DMP demonstration: the rectangle piece from the oval start cell."""
 
 
-def dmp_episode(refs: list[SessionRef], job: DMPJob) -> tuple[int, int]:
-    """(session, episode) of the demonstration the DMP learns from."""
+def dmp_episode(refs: list[SessionRef], job: DMPJob) -> tuple[int, int, str]:
+    """(session, episode, why) of the demonstration the DMP learns from.
+
+    The paper's: the rectangle piece from the oval cell, with the obstacle. Only a
+    successful demonstration is a template; when the paper's trial has none, the first
+    successful rectangle demonstration (obstacle sessions first) stands in, and ``why``
+    says so.
+    """
     if job.episode >= 0:
         for s, ref in enumerate(refs):
             if job.episode in ref.demo_episodes:
-                return s, job.episode
+                return s, job.episode, "chosen with --episode"
         raise DataError(f"episode {job.episode} is not a demonstration of {', '.join(str(r.root) for r in refs)}; pass one of {sorted({e for r in refs for e in r.demo_episodes})[:10]}")
     from patchdata.tasks.board import trials
 
     table = trials()
     ordered = sorted(range(len(refs)), key=lambda s: not refs[s].obstacle)  # the paper's demo had the obstacle
-    for s in ordered:
-        for e in refs[s].demo_episodes:
+    candidates = [(s, e) for s in ordered for e in refs[s].demo_episodes if refs[s].outcomes.get(e) == "success"]
+    for s, e in candidates:
+        t = table[refs[s].trials[e]]
+        if (t.shape, t.start_cell) == PAPER_DMP_TRIAL:
+            return s, e, "the paper's trial (rectangle from the oval cell)" + (", with the obstacle" if refs[s].obstacle else "")
+    for s, e in candidates:
+        if table[refs[s].trials[e]].shape == PAPER_DMP_TRIAL[0]:
             t = table[refs[s].trials[e]]
-            if (t.shape, t.start_cell) == PAPER_DMP_TRIAL:
-                return s, e
-    raise DataError("no full-demo episode moves the rectangle piece from the oval cell (the paper's DMP demonstration); record trial 0 or pass --episode E")
+            return s, e, f"stand-in: no successful demonstration of the paper's trial; rectangle from the {t.start_cell} cell" + (", with the obstacle" if refs[s].obstacle else "")
+    raise DataError("no successful full-demo demonstration with the rectangle piece (the paper's DMP demonstration); record trial 0 with --mode full-demo or pass --episode E")
 
 
 def transport_and_insert(demo: Demonstrations) -> np.ndarray:
-    """Rows of one episode's expert frames up to the release of the piece."""
-    holding = np.flatnonzero(demo.action[:, 7] > 0)
+    """Rows of one episode's expert frames from the grasp to the release of the piece.
+
+    After the planner's grasp and lift every expert frame holds the piece until the
+    release; where the expert grasped itself (no plan), the motion starts at its grasp.
+    """
+    closed = demo.action[:, 7] > 0
+    holding = np.flatnonzero(closed)
     if holding.size < 3:
         raise DataError("the demonstration does not carry the piece (fewer than 3 frames with the gripper closed)")
-    return np.arange(holding[-1] + 1)
+    release = holding[-1]
+    opened = np.flatnonzero(~closed[: release + 1])
+    start = opened[-1] + 1 if opened.size else 0
+    return np.arange(start, release + 1)
 
 
 def fit_dmp(refs: list[SessionRef], job: DMPJob, progress: bool = True) -> Trained:
@@ -59,7 +77,7 @@ def fit_dmp(refs: list[SessionRef], job: DMPJob, progress: bool = True) -> Train
     from trainers.plots import trajectory
 
     require_mode(refs, "full-demo", "the DMP")
-    s, e = dmp_episode(refs, job)
+    s, e, why = dmp_episode(refs, job)
     demo = _episode_frames(s, refs[s], e, whole_episode=False)
     if demo is None:
         raise DataError(f"episode {e} of {refs[s].root} has no expert frames; pick another with --episode")
@@ -78,6 +96,7 @@ def fit_dmp(refs: list[SessionRef], job: DMPJob, progress: bool = True) -> Train
         **job.to_dict(),
         "session": str(refs[s].root),
         "episode": int(e),
+        "why_this_episode": why,
         "trial": int(d.trial[0]),
         "frames": int(len(traj)),
         "dt": dt,
@@ -87,7 +106,7 @@ def fit_dmp(refs: list[SessionRef], job: DMPJob, progress: bool = True) -> Train
         "goal_in_target_frame": turn.apply(traj[-1] - d.target_pos[-1]).tolist(),
         "quat_start": d.eef_quat[0].tolist(),
         "quat_goal_in_target_frame": (turn * Rotation.from_quat(d.eef_quat[-1])).as_quat().tolist(),
-        "segment": "expert frames after the planner's grasp and lift, up to the release",
+        "segment": "expert frames from the grasp (the planner's, then its lift) to the release",
     }
     metrics = {
         "rmse_same_goal_m": np.sqrt(np.mean((same - traj) ** 2, axis=0)).tolist(),

@@ -30,6 +30,8 @@ class Trained:
     """A directory to copy as the bundle's ``model/`` (a lerobot ``pretrained_model``)."""
     sessions: list[dict] | None = None
     """Sessions this part was trained on, when they differ from the bundle's."""
+    scratch: Path | None = None
+    """A temporary directory holding ``model_dir``, removed once the bundle is written."""
 
     def save(self, out: Path, sessions: list[dict]) -> Path:
         """Write this result (and its parts, as sub-bundles) to the new directory ``out``."""
@@ -41,7 +43,10 @@ class Trained:
         staging = Path(tempfile.mkdtemp(prefix=f".{out.name}.parts.", dir=out.parent))
         try:
             part_dirs = {name: part.save(staging / name, part.sessions or sessions) for name, part in self.parts.items()}
-            return write_bundle(out, self.model_type, model=self.model, model_dir=self.model_dir, config=self.config,
-                                metrics=self.metrics, sessions=self.sessions or sessions, plots=self.plots, parts=part_dirs)
+            written = write_bundle(out, self.model_type, model=self.model, model_dir=self.model_dir, config=self.config,
+                                   metrics=self.metrics, sessions=self.sessions or sessions, plots=self.plots, parts=part_dirs)
         finally:
             shutil.rmtree(staging, ignore_errors=True)
+        if self.scratch is not None:
+            shutil.rmtree(self.scratch, ignore_errors=True)
+        return written

@@ -42,6 +42,8 @@ class SessionRef:
     """Episodes with an expert demonstration, in episode order."""
     trials: dict[int, int]
     """Episode -> trial."""
+    outcomes: dict[int, str]
+    """Episode -> outcome (success, partial, failure)."""
     fingerprint: str
 
     @property
@@ -54,6 +56,7 @@ class SessionRef:
         out = asdict(self)
         out["root"] = str(self.root)
         out["trials"] = {str(k): v for k, v in self.trials.items()}
+        out["outcomes"] = {str(k): v for k, v in self.outcomes.items()}
         return out
 
 
@@ -113,6 +116,7 @@ def open_session(root: Path) -> SessionRef:
         episodes=tuple(int(e["episode"]) for e in entries),
         demo_episodes=tuple(int(e["episode"]) for e in entries if e.get("demo")),
         trials={int(e["episode"]): int(e.get("trial", -1)) for e in entries},
+        outcomes={int(e["episode"]): str(e.get("outcome", "")) for e in entries},
         fingerprint=session_fingerprint(root, manifest),
     )
 

@@ -125,7 +125,7 @@ def initiation_states(demos: Demonstrations, frame: str) -> np.ndarray:
     d = demos.take(rows)
     pos, quat = d.eef_pos, d.eef_quat
     if frame == "relative":
-        turn = Rotation.from_euler("z", -d.target_yaw)
+        turn = Rotation.from_euler("z", -np.asarray(d.target_yaw)[:, None])
         pos = turn.apply(pos - d.target_pos)
         quat = (turn * Rotation.from_quat(quat)).as_quat()
     elif frame != "world":
@@ -137,17 +137,28 @@ def initiation_to_world(states: np.ndarray, target_pos: np.ndarray, target_yaw: 
     """Relative initiation states (e.g. samples) back in the world, for a target at
     ``target_pos`` with heading ``target_yaw``: position, quaternion, contact."""
     s = np.atleast_2d(states)
-    turn = Rotation.from_euler("z", target_yaw)
+    turn = Rotation.from_euler("z", float(target_yaw))
     pos = turn.apply(s[:, :3]) + np.asarray(target_pos)
     quat = (turn * Rotation.from_quat(s[:, 3:7])).as_quat()
     return np.column_stack([pos, quat, s[:, 7:]])
 
 
-def make_initiation(job: InitiationJob):
+def shrinkage_for(job: InitiationJob, n_demos: int) -> str | float:
+    """The shrinkage used with ``n_demos`` start states.
+
+    Ledoit-Wolf estimates an intensity of 0 from two rows (a rank-one, singular Σ), so
+    with fewer than three demonstrations OAS (0.76 for two rows of white noise) is used.
+    """
+    if job.shrinkage == "ledoit-wolf" and n_demos < 3:
+        return "oas"
+    return job.shrinkage
+
+
+def make_initiation(job: InitiationJob, n_demos: int = 3):
     """An unfitted :class:`patchdata.models.InitiationSet` configured by ``job``."""
     from patchdata.models import InitiationSet
 
-    return InitiationSet(shrinkage=job.shrinkage, chi2_quantile=job.chi2_quantile, min_std=tuple(job.min_std),
+    return InitiationSet(shrinkage=shrinkage_for(job, n_demos), chi2_quantile=job.chi2_quantile, min_std=tuple(job.min_std),
                          quaternion_columns=(3, 4, 5, 6), random_state=job.seed)
 
 
@@ -170,7 +181,7 @@ def heldout_initiation(states: np.ndarray, job: InitiationJob) -> dict:
     loglik, inside = [], []
     for i in range(n):
         keep = np.arange(n) != i
-        model = make_initiation(job).fit(states[keep])
+        model = make_initiation(job, int(keep.sum())).fit(states[keep])
         loglik.append(float(gaussian_loglik(model, states[i:i + 1])[0]))
         inside.append(bool(model.contains(states[i:i + 1])[0]))
     return {"heldout_loglik": float(np.mean(loglik)), "heldout_loglik_median": float(np.median(loglik)),
@@ -181,13 +192,13 @@ def fit_initiation(refs: list[SessionRef], demos: Demonstrations, job: Initiatio
     """Fit the initiation set on the skill's start states."""
     states = initiation_states(demos, job.frame)
     with working(f"fit initiation set ({len(states)} demonstrations)", enabled=progress and len(states) > 50):
-        model = make_initiation(job).fit(states)
+        model = make_initiation(job, len(states)).fit(states)
     metrics = {
         **heldout_initiation(states, job),
         "train_inside": float(np.mean(model.contains(states))),
         "start_mean": states.mean(axis=0).tolist(),
         "start_std": states.std(axis=0).tolist(),
     }
-    config = {**job.to_dict(), "columns": list(INITIATION_COLUMNS[job.frame]),
+    config = {**job.to_dict(), "columns": list(INITIATION_COLUMNS[job.frame]), "shrinkage_used": shrinkage_for(job, len(states)),
               "target": "perceived target slot at the skill's start" if job.frame == "relative" else None}
     return Trained("initiation", model=model, config=config, metrics=metrics)

@@ -1,0 +1,160 @@
+"""Train models offline from recorded sessions (the simulator never runs) into bundles.
+
+Jobs:
+    failure-map   GP on g(s_t) over every plan transition (patch sessions)
+    vae           the paper's VAE on the demonstrations' camera frames
+    skill         random forest [z, eef pose] -> action on the expert_skill frames (+ its VAE)
+    initiation    Gaussian initiation set of the skill's start states
+    dmp           goal-scaled DMP from one full-demo demonstration (needs --mode full-demo data)
+    imitation     whole-task policy from full-demo sessions: --policy forest | act | diffusion
+    all           failure map, VAE, skill and initiation set (the hybrid), plus the DMP and
+                  the imitation policy from --full-demo-session: one bundle of sub-bundles
+
+Examples:
+    patchdata train failure-map --session datasets/patch-21 --out models/fm
+    patchdata train skill --session datasets/patch-21 --demos 5 --camera wrist --out models/skill-5
+    patchdata train dmp --session datasets/full-21-obstacle --out models/dmp
+    patchdata train imitation --policy act --steps 300 --session datasets/full-21-obstacle --out models/act
+    patchdata train all --session datasets/patch-21 --full-demo-session datasets/full-21-obstacle --out models/hybrid
+    patchdata models info models/hybrid
+
+A bundle (docs/training.md) is a directory with config.json (every hyper-parameter, the
+sessions with their fingerprints, library versions), the weights (safetensors / skops /
+npz), metrics.json and plots. --out must not exist: bundles are never overwritten.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+from pathlib import Path
+
+from patchdata.cli import CliError
+
+JOBS = ("failure-map", "vae", "skill", "initiation", "dmp", "imitation", "all")
+
+
+def _key_value(text: str) -> tuple[str, str]:
+    if "=" not in text:
+        raise argparse.ArgumentTypeError(f"expected KEY=VALUE, got {text!r}")
+    key, value = text.split("=", 1)
+    return key, value
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    """Options of ``patchdata train``."""
+    parser.add_argument("job", choices=JOBS, help="what to train")
+    parser.add_argument("--session", type=Path, action="append", default=[], metavar="DIR", help="a recorded session (repeat to combine sessions)")
+    parser.add_argument("--full-demo-session", type=Path, action="append", default=[], metavar="DIR", help="all: full-demo session(s) for the DMP and the imitation policy")
+    parser.add_argument("--out", type=Path, required=True, metavar="DIR", help="the new bundle directory, e.g. models/NAME (must not exist)")
+    parser.add_argument("--demos", type=int, default=None, metavar="N", help="use only the first N demonstrations in episode order (the failure map: the episodes up to the N-th demo)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of every fit (default: 0)")
+    parser.add_argument("--camera", default=None, help="camera of the VAE / skill / forest policy (default: wrist, see docs/training.md)")
+    parser.add_argument("--frame", choices=("world", "relative"), default=None, help="frame of the skill's pose input and the initiation set (default: relative)")
+    parser.add_argument("--features", default=None, help="failure-map feature set: absolute, relative, absolute+action, relative+action (default: relative)")
+    parser.add_argument("--method", choices=("auto", "exact", "sparse"), default="auto", help="failure map: exact GP, sparse GP or by size (default: auto)")
+    parser.add_argument("--epochs", type=int, default=None, help="VAE epochs")
+    parser.add_argument("--image-size", type=int, default=None, metavar="PX", help="VAE input size (default: as recorded)")
+    parser.add_argument("--max-frames", type=int, default=None, metavar="N", help="VAE: train on at most N frames (evenly subsampled)")
+    parser.add_argument("--policy", choices=("forest", "act", "diffusion"), default="forest", help="imitation policy (default: forest)")
+    parser.add_argument("--steps", type=int, default=None, help="lerobot policy: training steps (default: 200)")
+    parser.add_argument("--batch-size", type=int, default=None, help="lerobot policy: batch size (default: 8)")
+    parser.add_argument("--policy-cameras", default=None, metavar="A,B", help="lerobot policy: cameras it sees (default: every camera)")
+    parser.add_argument("--policy-set", type=_key_value, action="append", default=[], metavar="KEY=VALUE", help="lerobot policy: a --policy.KEY=VALUE setting (repeatable)")
+    parser.add_argument("--episode", type=int, default=None, help="dmp: the full-demo episode to learn from (default: the paper's, rectangle from the oval cell)")
+    parser.add_argument("--no-imitation", action="store_true", help="all: skip the imitation policy")
+    parser.add_argument("--threads", type=int, default=None, help="torch threads (default: the cores this process may use, at most 2)")
+    parser.add_argument("--quiet", action="store_true", help="no progress bars")
+
+
+def _jobs(args: argparse.Namespace):
+    from dataclasses import replace
+
+    from trainers.train import Jobs
+
+    jobs = Jobs().with_seed(args.seed)
+    if args.camera:
+        jobs = jobs.with_camera(args.camera)
+    if args.frame:
+        jobs = replace(jobs, skill=replace(jobs.skill, frame=args.frame), initiation=replace(jobs.initiation, frame=args.frame),
+                       imitation=replace(jobs.imitation, frame=args.frame))
+    fm = jobs.failure_map
+    if args.features:
+        from patchdata.models.features import FEATURE_SETS
+
+        if args.features not in FEATURE_SETS:
+            raise CliError(f"unknown feature set {args.features!r}; one of {', '.join(FEATURE_SETS)}")
+        fm = replace(fm, features=args.features)
+    jobs = replace(jobs, failure_map=replace(fm, method=args.method))
+    vae = jobs.vae
+    if args.epochs is not None:
+        vae = replace(vae, epochs=args.epochs)
+    if args.image_size is not None:
+        vae = replace(vae, image_size=args.image_size)
+    if args.max_frames is not None:
+        vae = replace(vae, max_frames=args.max_frames)
+    imitation = replace(jobs.imitation, policy=args.policy)
+    if args.steps is not None:
+        imitation = replace(imitation, steps=args.steps)
+    if args.batch_size is not None:
+        imitation = replace(imitation, batch_size=args.batch_size)
+    if args.policy_cameras:
+        imitation = replace(imitation, cameras=tuple(c.strip() for c in args.policy_cameras.split(",") if c.strip()))
+    if args.policy_set:
+        imitation = replace(imitation, policy_overrides=dict(args.policy_set))
+    dmp = jobs.dmp if args.episode is None else replace(jobs.dmp, episode=args.episode)
+    return replace(jobs, vae=vae, imitation=imitation, dmp=dmp)
+
+
+def _threads(requested: int | None) -> int:
+    if requested:
+        return max(1, requested)
+    try:
+        return max(1, min(2, len(os.sched_getaffinity(0))))
+    except AttributeError:
+        return max(1, min(2, os.cpu_count() or 1))
+
+
+def run(args: argparse.Namespace) -> int:
+    """Check the inputs, run the job, write the bundle."""
+    if args.out.exists():
+        raise CliError(f"{args.out} exists already; pass a new --out directory (bundles are never overwritten)")
+    if not args.session:
+        raise CliError("no session given; pass --session DIR (a directory `patchdata record` wrote)")
+    if args.full_demo_session and args.job != "all":
+        raise CliError(f"--full-demo-session is an option of `train all`; for `train {args.job}` pass the session with --session")
+    if args.demos is not None and args.demos < 1:
+        raise CliError(f"--demos must be at least 1, got {args.demos}")
+    threads = _threads(args.threads)
+    os.environ.setdefault("OMP_NUM_THREADS", str(threads))
+    os.environ.setdefault("MKL_NUM_THREADS", str(threads))
+
+    from patchdata.models.bundle import BundleError
+    from trainers.sessions import DataError, open_sessions
+
+    try:
+        jobs = _jobs(args)
+        refs = open_sessions(args.session)
+        full_refs = open_sessions(args.full_demo_session) if args.full_demo_session else []
+        import torch
+
+        torch.set_num_threads(threads)
+        progress = not args.quiet
+        if args.job == "all":
+            from trainers.train import train_all
+
+            path, timings = train_all(refs, full_refs, jobs, args.out, args.demos, progress, imitation=not args.no_imitation)
+            total = timings["total"]
+            print(f"wrote {path}  ({', '.join(f'{k} {v['wall_s']:.1f} s' for k, v in timings.items() if k != 'total')}; total {total['wall_s']:.1f} s wall, {total['cpu_s']:.1f} s CPU)")
+        else:
+            from trainers.train import run_job
+
+            result = run_job(args.job, refs, jobs, args.demos, progress)
+            path = result.save(args.out, sessions=[r.to_dict() for r in refs])
+            print(f"wrote {path}")
+    except (DataError, BundleError) as exc:
+        raise CliError(str(exc)) from None
+    from patchdata.models.bundle import describe
+
+    print(describe(path))
+    return 0
