@@ -56,12 +56,19 @@ class VAEJob(_Config):
     image_size: int = 0
     """Pixels (square); 0 keeps the recorded size."""
     latent_dim: int = 5
-    epochs: int = 30
+    epochs: int = 10
     batch_size: int = 64
-    augment: int = 50
-    """Augmented copies per frame (rotation, shear, colour, noise), drawn per sample."""
-    max_frames: int = 0
-    """Cap on the frames the VAE trains on (evenly subsampled; 0: all)."""
+    augment: int = 5
+    """Views of each frame per epoch (one as recorded, the others augmented: rotation, shear,
+    colour, noise, drawn per sample); ``augment * epochs`` = 50 views of every frame over
+    the training, the paper's x50."""
+    max_steps: int = 0
+    """Cap on the optimiser steps (0: epochs x batches)."""
+    max_frames: int = 400
+    """Cap on the frames the VAE trains on, evenly subsampled (0: all). Consecutive frames
+    at 20 Hz are near duplicates; 400 of a 21-demonstration session's ~2000 keeps every
+    ~5th frame and the training inside the time budget (docs/training.md)."""
+    lr: float = 1e-3
     seed: int = 0
 
 

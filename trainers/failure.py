@@ -34,11 +34,11 @@ def table_features(table: FailureTable, name: str) -> np.ndarray:
                                    action=table.action, target_pos=table.target_pos, target_yaw=table.target_yaw)
 
 
-def make_failure_map(job: FailureMapJob):
+def make_failure_map(job: FailureMapJob, progress: bool = False):
     """An unfitted :class:`patchdata.models.FailureMap` configured by ``job``."""
     from patchdata.models import FailureMap
 
-    return FailureMap(method=job.method, threshold=job.threshold, random_state=job.seed)
+    return FailureMap(method=job.method, threshold=job.threshold, random_state=job.seed, progress=progress)
 
 
 def grouped_auc(table: FailureTable, features: str, job: FailureMapJob, progress: bool = False) -> dict:
@@ -72,27 +72,36 @@ def grouped_auc(table: FailureTable, features: str, job: FailureMapJob, progress
     }
 
 
-def plane_plot(model, table: FailureTable, X: np.ndarray, features: str, threshold: float):
-    """Failure probability over the board plane (x, y of the feature set), the points on it.
+def _panel(model, X: np.ndarray, base: np.ndarray, axes: tuple[int, int], labels: tuple[str, str], title: str) -> dict:
+    a, b = axes
+    lo, hi = X[:, [a, b]].min(axis=0), X[:, [a, b]].max(axis=0)
+    pad = 0.1 * np.maximum(hi - lo, 1e-3)
+    gx, gy = np.meshgrid(np.linspace(lo[0] - pad[0], hi[0] + pad[0], 80), np.linspace(lo[1] - pad[1], hi[1] + pad[1], 80))
+    grid = np.tile(base, (gx.size, 1))
+    grid[:, a], grid[:, b] = gx.ravel(), gy.ravel()
+    prob = np.asarray(model.predict(grid), dtype=float).reshape(gx.shape)
+    return {"gx": gx, "gy": gy, "prob": prob, "points": X[:, [a, b]], "xlabel": labels[0], "ylabel": labels[1], "title": title}
 
-    The other inputs are held at the median of the unexpected transitions (their height,
-    orientation and contact): the slice of the map through the recorded failures.
+
+def plane_plot(model, table: FailureTable, X: np.ndarray, features: str, threshold: float):
+    """Failure probability over the board plane (x, y) and over the vertical plane (y, z).
+
+    The feature set's first three columns are the position (world, or relative to the
+    perceived target); the other inputs are held at the median of the unexpected
+    transitions (their orientation, contact, action): the slices of the map through the
+    recorded failures, with every training point projected on them.
     """
-    from trainers.plots import failure_map_plane
+    from trainers.plots import failure_map_planes
 
     y = table.label
-    ref_rows = X[y == 1] if y.any() else X
-    base = np.median(ref_rows, axis=0)
-    lo, hi = X[:, :2].min(axis=0), X[:, :2].max(axis=0)
-    pad = 0.1 * np.maximum(hi - lo, 1e-3)
-    gx, gy = np.meshgrid(np.linspace(lo[0] - pad[0], hi[0] + pad[0], 60), np.linspace(lo[1] - pad[1], hi[1] + pad[1], 60))
-    grid = np.tile(base, (gx.size, 1))
-    grid[:, 0], grid[:, 1] = gx.ravel(), gy.ravel()
-    prob = np.asarray(model.predict(grid), dtype=float).reshape(gx.shape)
-    relative = features.startswith("relative")
-    axis = ("x relative to the perceived target (m)", "y relative to the perceived target (m)") if relative else ("world x (m)", "world y (m)")
-    title = f"failure map ({features}): mean of the GP on g(s), slice at the failures' height; τ={threshold}"
-    return failure_map_plane(gx, gy, prob, X[:, :2], y, threshold, title, *axis)
+    base = np.median(X[y == 1] if y.any() else X, axis=0)
+    frame = "relative to the perceived target" if features.startswith("relative") else "world"
+    names = [f"{c} {frame} (m)" for c in ("x", "y", "z")]
+    panels = [
+        _panel(model, X, base, (0, 1), (names[0], names[1]), f"board plane, at the failures' height z = {base[2]:.3f} m"),
+        _panel(model, X, base, (1, 2), (names[1], names[2]), f"vertical plane, at the failures' x = {base[0]:.3f} m"),
+    ]
+    return failure_map_planes(panels, y, threshold, f"failure map ({features}): GP mean of g(s) over the transitions' start states")
 
 
 def fit_failure_map(refs: list[SessionRef], job: FailureMapJob, n_demos: int | None = None, progress: bool = True) -> Trained:

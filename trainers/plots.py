@@ -2,7 +2,7 @@
 
 Usage::
 
-    fig = failure_map_plane(grid_x, grid_y, prob, points_xy, labels, threshold=0.75)
+    fig = failure_map_planes([{"gx": gx, "gy": gy, "prob": p, "points": xy, ...}], labels, 0.75, "title")
     fig = vae_reconstructions(originals, reconstructions)
     fig = loss_curve(vae.loss_curve_, "VAE loss (MSE + KL)")
     fig = latent_projection(z, phases)
@@ -21,21 +21,28 @@ import numpy as np  # noqa: E402
 from patchdata.dataset import schema  # noqa: E402
 
 
-def failure_map_plane(gx: np.ndarray, gy: np.ndarray, prob: np.ndarray, points: np.ndarray, labels: np.ndarray,
-                      threshold: float, title: str, xlabel: str = "x (m)", ylabel: str = "y (m)"):
-    """Predicted failure probability over a plane, the training points on it (x = unexpected)."""
-    fig, ax = plt.subplots(figsize=(6.2, 5))
-    mesh = ax.pcolormesh(gx, gy, np.clip(prob, 0, 1), cmap="magma", vmin=0, vmax=1, shading="auto")
-    ax.contour(gx, gy, prob, levels=[threshold], colors="cyan", linewidths=1.2)
+def failure_map_planes(panels: list[dict], labels: np.ndarray, threshold: float, title: str):
+    """Predicted failure probability over planes, the training points on each (x = unexpected).
+
+    Each panel: ``gx, gy, prob`` (the grid and the map's mean on it), ``points`` (n, 2),
+    ``xlabel``, ``ylabel``, ``title``.
+    """
+    fig, axes = plt.subplots(1, len(panels), figsize=(5.6 * len(panels), 4.8), squeeze=False)
     ok = labels == 0
-    ax.scatter(points[ok, 0], points[ok, 1], s=9, c="white", edgecolors="k", linewidths=0.3, label="expected")
-    ax.scatter(points[~ok, 0], points[~ok, 1], s=40, c="lime", marker="x", linewidths=1.5, label="unexpected")
-    fig.colorbar(mesh, ax=ax, label="predicted failure probability")
-    ax.set_xlabel(xlabel)
-    ax.set_ylabel(ylabel)
-    ax.set_title(title, fontsize=10)
-    ax.set_aspect("equal")
-    ax.legend(loc="upper right", fontsize=8, framealpha=0.7)
+    mesh = None
+    for ax, panel in zip(axes[0], panels):
+        gx, gy, prob, points = panel["gx"], panel["gy"], panel["prob"], panel["points"]
+        mesh = ax.pcolormesh(gx, gy, np.clip(prob, 0, 1), cmap="magma", vmin=0, vmax=1, shading="auto")
+        if prob.min() < threshold < prob.max():
+            ax.contour(gx, gy, prob, levels=[threshold], colors="cyan", linewidths=1.2)
+        ax.scatter(points[ok, 0], points[ok, 1], s=9, c="white", edgecolors="k", linewidths=0.3, label="expected")
+        ax.scatter(points[~ok, 0], points[~ok, 1], s=45, c="lime", marker="x", linewidths=1.6, label="unexpected")
+        ax.set_xlabel(panel["xlabel"])
+        ax.set_ylabel(panel["ylabel"])
+        ax.set_title(panel["title"], fontsize=9)
+    axes[0, 0].legend(loc="upper right", fontsize=8, framealpha=0.7)
+    fig.colorbar(mesh, ax=axes[0].tolist(), label=f"predicted failure probability (cyan: τ = {threshold})")
+    fig.suptitle(title, fontsize=10)
     return fig
 
 

@@ -121,7 +121,10 @@ def train_all(refs: list[SessionRef], full_refs: list[SessionRef], jobs: Jobs, o
     demos = _timed(timings, "tables", lambda: _patch_demos(refs, n_demos, "the skill"))
     vae_job = replace(jobs.vae, camera=jobs.skill.camera)
     from trainers.skill import fit_initiation, fit_skill
-    from trainers.vision import fit_vae
+    from trainers.vision import fit_vae, image_size
+
+    # decoded once here (or read from the session's cache); the VAE and the skill reuse it
+    _timed(timings, "frames", lambda: demos.images(refs, vae_job.camera, image_size(refs, vae_job), progress=progress))
 
     parts["vae"] = _timed(timings, "vae", lambda: fit_vae(refs, demos, vae_job, progress))
     parts["skill"] = _timed(timings, "skill", lambda: fit_skill(refs, demos, jobs.skill, parts["vae"], progress))

@@ -15,7 +15,6 @@ import numpy as np
 
 from trainers.config import VAEJob
 from trainers.data import Demonstrations
-from trainers.progress import working
 from trainers.result import Trained
 from trainers.sessions import DataError, SessionRef
 
@@ -30,11 +29,12 @@ def image_size(refs: list[SessionRef], job: VAEJob) -> int:
     return int(sizes.pop())
 
 
-def make_vae(job: VAEJob):
-    """An unfitted :class:`patchdata.models.ImageVAE` configured by ``job``."""
+def make_vae(job: VAEJob, size: int, progress: bool = False):
+    """An unfitted :class:`patchdata.models.ImageVAE` configured by ``job`` for ``size`` px."""
     from patchdata.models import ImageVAE
 
-    return ImageVAE(latent_dim=job.latent_dim, epochs=job.epochs, batch_size=job.batch_size, augment=job.augment, random_state=job.seed)
+    return ImageVAE(latent_dim=job.latent_dim, image_size=size, epochs=job.epochs, batch_size=job.batch_size, lr=job.lr,
+                    augment_factor=job.augment, max_steps=job.max_steps or None, progress=progress, random_state=job.seed)
 
 
 def subsample(n: int, cap: int) -> np.ndarray:
@@ -52,8 +52,7 @@ def fit_vae(refs: list[SessionRef], demos: Demonstrations, job: VAEJob, progress
     images = demos.images(refs, job.camera, size, progress=progress)
     rows = subsample(len(images), job.max_frames)
     started, cpu = time.perf_counter(), time.process_time()
-    with working(f"fit VAE ({job.camera}, {len(rows)} frames x{job.augment} augmented, {job.epochs} epochs)", enabled=progress):
-        model = make_vae(job).fit(images[rows])
+    model = make_vae(job, size, progress).fit(images[rows])
     fit_s, fit_cpu = time.perf_counter() - started, time.process_time() - cpu
     z = np.asarray(model.transform(images))
     rng = np.random.default_rng(job.seed)
@@ -63,6 +62,7 @@ def fit_vae(refs: list[SessionRef], demos: Demonstrations, job: VAEJob, progress
     losses = list(np.asarray(getattr(model, "loss_curve_", []), dtype=float))
     metrics = {
         "frames": int(len(rows)),
+        "steps": int(getattr(model, "n_steps_", 0)),
         "final_loss": float(losses[-1]) if losses else float("nan"),
         "reconstruction_mse_uint8": float(np.mean(err**2)),
         "latent_std": np.asarray(z).std(axis=0).tolist(),

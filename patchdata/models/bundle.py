@@ -241,6 +241,7 @@ def describe(path: Path, indent: str = "") -> str:
 def _short(value: Any) -> str:
     if isinstance(value, float):
         return f"{value:.4g}"
-    if isinstance(value, list) and len(value) > 6:
+    if isinstance(value, list) and len(value) > 4:
         return f"[{len(value)} values]"
-    return str(value)
+    text = str(value)
+    return text if len(text) <= 100 else text[:97] + "..."

@@ -102,7 +102,7 @@ def test_initiation_states_convert_back_to_the_world(refs):
     for i in range(len(rel)):
         back = initiation_to_world(rel[i], starts.target_pos[i], starts.target_yaw[i])[0]
         assert np.allclose(back[:3], world[i, :3], atol=1e-9)
-        assert abs(abs(np.dot(back[3:7], world[i, 3:7])) - 1) < 1e-9
+        assert abs(abs(np.dot(back[3:7], world[i, 3:7])) - 1) < 1e-6  # float32 recordings
 
 
 def test_dmp_reproduces_its_demonstration(full_refs, tmp_path):

@@ -1,0 +1,152 @@
+"""The data decisions behind the trainers' defaults, measured on recorded sessions.
+
+(a) Failure-map feature set: held-out ROC AUC of every feature set of
+    :mod:`patchdata.models.features`, folds grouped by episode.
+(b) The skill's camera: the skill's grouped CV score (R²) with the VAE z of each camera
+    (and with the pose alone, as the floor that an image has to beat).
+(c) Frames of reference: the skill's grouped CV score with its pose input in world
+    coordinates vs relative to the perceived target slot; the initiation set's
+    leave-one-demonstration-out log-density and coverage in both frames.
+
+Prints a Markdown report, writes figures (``--figures DIR``) and the numbers (``--json``).
+
+    uv run python -m trainers.decisions --session /work/sessions/patch-21 \\
+        --figures docs/images --json docs/training-decisions.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+from trainers.config import FailureMapJob, InitiationJob, SkillJob, VAEJob
+from trainers.data import demonstrations, failure_table
+from trainers.sessions import SessionRef, open_sessions
+
+
+def feature_sets(refs: list[SessionRef], job: FailureMapJob, progress: bool) -> dict:
+    """(a) Held-out AUC of each failure-map feature set."""
+    from patchdata.models.features import FEATURE_SETS
+    from trainers.failure import grouped_auc
+
+    table = failure_table(refs)
+    out = {}
+    for name in FEATURE_SETS:
+        started = time.perf_counter()
+        out[name] = {**grouped_auc(table, name, job, progress), "wall_s": time.perf_counter() - started}
+    return out
+
+
+def _skill_score(X, y, groups, job: SkillJob) -> dict:
+    from patchdata.models import ForestSkill
+
+    started = time.perf_counter()
+    model = ForestSkill(param_grid=job.param_grid, cv_folds=job.cv_folds, random_state=job.seed).fit(X, y, groups=groups)
+    return {"cv_score": float(model.cv_score_), "best_params": model.best_params_, "wall_s": time.perf_counter() - started,
+            "std_at_best": float(max(model.cv_results_, key=lambda r: r["mean_test_score"])["std_test_score"]) if model.cv_results_ else float("nan")}
+
+
+def cameras(refs: list[SessionRef], vae_job: VAEJob, skill_job: SkillJob, progress: bool) -> dict:
+    """(b) The skill's grouped CV score with each camera's z, and with the pose alone."""
+    from patchdata.models.features import pose_features
+    from trainers.frames import session_cameras
+    from trainers.skill import skill_inputs_of, skill_rows
+    from trainers.vision import fit_vae
+
+    demos = demonstrations(refs)
+    sub = demos.take(skill_rows(demos, skill_job.phases))
+    out = {}
+    pose = pose_features(sub.eef_pos, sub.eef_quat, skill_job.frame, sub.target_pos, sub.target_yaw)
+    out["pose only"] = _skill_score(pose, sub.action, sub.groups, skill_job)
+    names = sorted(set.intersection(*(set(session_cameras(r)) for r in refs)))
+    for camera in names:
+        vae = fit_vae(refs, demos, replace(vae_job, camera=camera), progress)
+        z = np.asarray(vae.model.transform(sub.images(refs, camera, vae.config["image_size"], progress=False)))
+        out[camera] = {**_skill_score(skill_inputs_of(sub, z, skill_job.frame), sub.action, sub.groups, skill_job),
+                       "vae_final_loss": vae.metrics["final_loss"], "vae_fit_s": vae.metrics["fit_wall_s"]}
+        out[camera]["_z"] = z
+    return out
+
+
+def frames(refs: list[SessionRef], z: np.ndarray, skill_job: SkillJob, init_job: InitiationJob) -> dict:
+    """(c) World vs relative: the skill's CV score with ``z`` and the initiation set held out."""
+    from trainers.skill import heldout_initiation, initiation_states, skill_inputs_of, skill_rows
+
+    demos = demonstrations(refs)
+    sub = demos.take(skill_rows(demos, skill_job.phases))
+    out = {}
+    for frame in ("world", "relative"):
+        skill = _skill_score(skill_inputs_of(sub, z, frame), sub.action, sub.groups, replace(skill_job, frame=frame))
+        states = initiation_states(demos, frame)
+        out[frame] = {"skill": skill, "initiation": heldout_initiation(states, replace(init_job, frame=frame)),
+                      "start_spread_m": float(np.linalg.norm(states[:, :3].std(axis=0)))}
+    return out
+
+
+def report(a: dict, b: dict, c: dict, camera: str) -> str:
+    """The three decisions as Markdown tables."""
+    lines = ["### (a) failure-map feature set (held-out AUC, folds grouped by episode)", "",
+             "| feature set | held-out AUC | mean per-fold AUC | transitions | unexpected | episodes |", "|---|---|---|---|---|---|"]
+    for name, r in a.items():
+        lines.append(f"| {name} | {r['auc']:.3f} | {r.get('fold_auc_mean', float('nan')):.3f} | {r.get('transitions')} | {r.get('unexpected')} | {r.get('episodes')} |")
+    lines += ["", "### (b) the skill's camera (grouped CV R² of the skill, relative pose)", "",
+              "| input | CV R² | std over folds | best parameters |", "|---|---|---|---|"]
+    for name, r in b.items():
+        label = name if name == "pose only" else f"z({name}) + pose"
+        lines.append(f"| {label} | {r['cv_score']:.3f} | {r['std_at_best']:.3f} | {r['best_params']} |")
+    lines += ["", f"### (c) frame of reference (skill with z({camera}); initiation set leave-one-demo-out)", "",
+              "| frame | skill CV R² | initiation held-out log-density | held-out starts inside | spread of starts (m) |", "|---|---|---|---|---|"]
+    for frame, r in c.items():
+        lines.append(f"| {frame} | {r['skill']['cv_score']:.3f} | {r['initiation']['heldout_loglik']:.1f} | {r['initiation']['heldout_inside']:.2f} | {r['start_spread_m']:.3f} |")
+    return "\n".join(lines)
+
+
+def figures(a: dict, b: dict, c: dict, directory: Path) -> None:
+    """One bar chart per decision, as docs/images/training-decision-*.png."""
+    from trainers.plots import bars
+
+    directory.mkdir(parents=True, exist_ok=True)
+    fig = bars({k: v["auc"] for k, v in a.items()}, "(a) failure-map feature sets", "held-out ROC AUC (folds grouped by episode)")
+    fig.savefig(directory / "training-decision-features.png", dpi=110, bbox_inches="tight")
+    fig = bars({(k if k == "pose only" else f"z({k}) + pose"): v["cv_score"] for k, v in b.items()}, "(b) the skill's camera",
+               "skill CV R² (folds grouped by episode)", {(k if k == "pose only" else f"z({k}) + pose"): v["std_at_best"] for k, v in b.items()})
+    fig.savefig(directory / "training-decision-camera.png", dpi=110, bbox_inches="tight")
+    fig = bars({f"skill, {k}": v["skill"]["cv_score"] for k, v in c.items()} | {f"initiation inside, {k}": v["initiation"]["heldout_inside"] for k, v in c.items()},
+               "(c) world vs relative to the perceived target", "skill CV R² / fraction of held-out starts inside the set")
+    fig.savefig(directory / "training-decision-frame.png", dpi=110, bbox_inches="tight")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description="Measure the trainers' data decisions on recorded sessions.")
+    parser.add_argument("--session", type=Path, action="append", required=True)
+    parser.add_argument("--figures", type=Path, default=None)
+    parser.add_argument("--json", type=Path, default=None)
+    parser.add_argument("--threads", type=int, default=2)
+    parser.add_argument("--quiet", action="store_true")
+    args = parser.parse_args()
+    import torch
+
+    torch.set_num_threads(args.threads)
+    refs = open_sessions(args.session)
+    progress = not args.quiet
+    a = feature_sets(refs, FailureMapJob(), progress)
+    b = cameras(refs, VAEJob(), SkillJob(), progress)
+    best = max((k for k in b if k != "pose only"), key=lambda k: b[k]["cv_score"])
+    c = frames(refs, b[best]["_z"], SkillJob(camera=best), InitiationJob())
+    for v in b.values():
+        v.pop("_z", None)
+    print(report(a, b, c, best))
+    if args.figures:
+        figures(a, b, c, args.figures)
+    if args.json:
+        args.json.write_text(json.dumps({"features": a, "cameras": b, "frames": c, "best_camera": best,
+                                         "sessions": [r.to_dict() for r in refs]}, indent=2, default=str))
+
+
+if __name__ == "__main__":
+    main()
