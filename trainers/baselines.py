@@ -126,7 +126,7 @@ def fit_imitation_forest(refs: list[SessionRef], job: ImitationJob, vae_job: VAE
     from trainers.vision import fit_vae
 
     require_mode(refs, "full-demo", "the imitation policy")
-    demos = demonstrations(refs, n_demos, whole_episode=True, what="the imitation policy")
+    demos = demonstrations(refs, n_demos, whole_episode=True, what="the imitation policy", progress=progress)
     vae = fit_vae(refs, demos, vae_job, progress)
     skill_job = SkillJob(camera=job.camera, frame=job.frame, phases=tuple(_phase_names(demos)), cv_folds=job.cv_folds, seed=job.seed)
     result = fit_skill(refs, demos, skill_job, vae, progress)

@@ -24,6 +24,7 @@ Usage::
 from __future__ import annotations
 
 from dataclasses import dataclass, fields
+from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
@@ -57,13 +58,19 @@ def target_yaw(quat: np.ndarray) -> np.ndarray:
 
 
 def _episode(ref: SessionRef, episode: int) -> EpisodeData:
-    path = ref.root / schema.EPISODE_DIR / f"episode_{episode:06d}.mcap"
+    """One episode's columns (no images), read once per process and session fingerprint."""
+    return _read_cached(str(ref.root), episode, ref.fingerprint)
+
+
+@lru_cache(maxsize=128)
+def _read_cached(root: str, episode: int, fingerprint: str) -> EpisodeData:
+    path = Path(root) / schema.EPISODE_DIR / f"episode_{episode:06d}.mcap"
     try:
         return read_episode(path, with_images=False)
     except DamagedEpisodeError as exc:
         raise DataError(str(exc)) from None
     except FileNotFoundError:
-        raise DataError(f"{path} is listed in the manifest but missing; run `patchdata recover {ref.root}`") from None
+        raise DataError(f"{path} is listed in the manifest but missing; run `patchdata recover {root}`") from None
 
 
 def _poses(ep: EpisodeData, name: str, frames: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -174,7 +181,13 @@ class Demonstrations(_Table):
         return out if out is not None else np.zeros((0, 0, 0, 3), dtype=np.uint8)
 
 
-def failure_table(refs: list[SessionRef], episodes: list[tuple[int, int]] | None = None) -> FailureTable:
+def _bar(total: int, desc: str, progress: bool):
+    from tqdm import tqdm
+
+    return tqdm(total=total, desc=desc, unit="episode", disable=not progress, leave=False, delay=1.0)
+
+
+def failure_table(refs: list[SessionRef], episodes: list[tuple[int, int]] | None = None, progress: bool = False) -> FailureTable:
     """The failure-map table of ``refs`` (optionally only the (session, episode) pairs given)."""
     import pandas as pd
 
@@ -191,11 +204,13 @@ def failure_table(refs: list[SessionRef], episodes: list[tuple[int, int]] | None
         start = t.groupby("episode")["frame_index"].shift(1).fillna(0).astype(np.int64).to_numpy()
         target_pos = np.zeros((len(t), 3))
         target_quat = np.zeros((len(t), 4))
-        for e in np.unique(t["episode"]):
-            rows = np.flatnonzero(t["episode"].to_numpy() == e)
-            ep = _episode(ref, int(e))
-            name = target_frame(ref.task, int(t["trial"].iloc[rows[0]]))
-            target_pos[rows], target_quat[rows] = _poses(ep, name, start[rows])
+        with _bar(len(np.unique(t["episode"])), f"read transitions of {ref.name}", progress) as bar:
+            for e in np.unique(t["episode"]):
+                rows = np.flatnonzero(t["episode"].to_numpy() == e)
+                ep = _episode(ref, int(e))
+                name = target_frame(ref.task, int(t["trial"].iloc[rows[0]]))
+                target_pos[rows], target_quat[rows] = _poses(ep, name, start[rows])
+                bar.update()
         tables.append(FailureTable(
             session=np.full(len(t), s, dtype=np.int64),
             episode=t["episode"].to_numpy(np.int64),
@@ -241,7 +256,8 @@ def _episode_frames(s: int, ref: SessionRef, e: int, whole_episode: bool) -> Dem
     )
 
 
-def demonstrations(refs: list[SessionRef], n_demos: int | None = None, whole_episode: bool = False, what: str = "this model") -> Demonstrations:
+def demonstrations(refs: list[SessionRef], n_demos: int | None = None, whole_episode: bool = False, what: str = "this model",
+                   progress: bool = False) -> Demonstrations:
     """Frames of the first ``n_demos`` demonstrations (all when None), in episode order.
 
     With ``whole_episode`` every frame of each demonstrated episode is kept (the planner's
@@ -251,7 +267,12 @@ def demonstrations(refs: list[SessionRef], n_demos: int | None = None, whole_epi
     if not picked:
         raise DataError(f"{what} needs demonstrations but {', '.join(str(r.root) for r in refs)} hold none; record episodes that reach a model failure (patch mode) or use --mode full-demo")
     picked = first_demos(refs, n_demos)
-    parts = [d for s, e in picked if (d := _episode_frames(s, refs[s], e, whole_episode)) is not None]
+    parts = []
+    with _bar(len(picked), "read demonstrations", progress) as bar:
+        for s, e in picked:
+            if (d := _episode_frames(s, refs[s], e, whole_episode)) is not None:
+                parts.append(d)
+            bar.update()
     if not parts:
         raise DataError(f"the demonstrations of {', '.join(str(r.root) for r in refs)} hold no expert frames; re-record the session")
     return Demonstrations.concat(parts)

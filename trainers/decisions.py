@@ -121,6 +121,43 @@ def figures(a: dict, b: dict, c: dict, directory: Path) -> None:
     fig.savefig(directory / "training-decision-frame.png", dpi=110, bbox_inches="tight")
 
 
+def anomaly_frames(refs: list[SessionRef], path: Path, n: int = 3) -> None:
+    """Every camera at the first unexpected transition of the first ``n`` demonstrations
+    (the frames a skill sees when it takes over), from the decoded LeRobot videos."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from trainers.frames import session_cameras, session_frames
+
+    from trainers.data import _episode
+
+    ref = refs[0]
+    firsts = []
+    for e in ref.demo_episodes:
+        flagged = np.flatnonzero(_episode(ref, e).anomaly)
+        if flagged.size:
+            firsts.append((e, int(flagged[0])))  # the frame whose observation is the unexpected state
+        if len(firsts) == n:
+            break
+    cams = session_cameras(ref)
+    fig, axes = plt.subplots(len(firsts), len(cams), figsize=(2.6 * len(cams), 2.6 * len(firsts)), squeeze=False)
+    for i, (e, f) in enumerate(firsts):
+        for j, cam in enumerate(cams):
+            img = session_frames(ref, cam, progress=False).lookup(np.array([e]), np.array([f]))[0]
+            axes[i, j].imshow(img)
+            axes[i, j].set_xticks([])
+            axes[i, j].set_yticks([])
+            if i == 0:
+                axes[i, j].set_title(cam, fontsize=10)
+        axes[i, 0].set_ylabel(f"episode {e}, frame {f}", fontsize=8)
+    fig.suptitle("the first unexpected state of each demonstration", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120, bbox_inches="tight")
+    plt.close(fig)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description="Measure the trainers' data decisions on recorded sessions.")
     parser.add_argument("--session", type=Path, action="append", required=True)
@@ -143,6 +180,7 @@ def main() -> None:
     print(report(a, b, c, best))
     if args.figures:
         figures(a, b, c, args.figures)
+        anomaly_frames(refs, args.figures / "training-frames-first-failure.png")
     if args.json:
         args.json.write_text(json.dumps({"features": a, "cameras": b, "frames": c, "best_camera": best,
                                          "sessions": [r.to_dict() for r in refs]}, indent=2, default=str))

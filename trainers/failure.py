@@ -106,7 +106,7 @@ def plane_plot(model, table: FailureTable, X: np.ndarray, features: str, thresho
 
 def fit_failure_map(refs: list[SessionRef], job: FailureMapJob, n_demos: int | None = None, progress: bool = True) -> Trained:
     """Fit the failure map on every transition (of the episodes up to the ``n_demos``-th demo)."""
-    table = failure_table(refs, episodes_through_demo(refs, n_demos))
+    table = failure_table(refs, episodes_through_demo(refs, n_demos), progress=progress)
     if table.label.sum() == 0:
         raise DataError(f"the sessions hold {len(table)} transitions but none unexpected; the failure map needs model failures (record in patch mode)")
     X = table_features(table, job.features)

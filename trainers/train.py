@@ -57,9 +57,9 @@ class Jobs:
         return replace(self, vae=replace(self.vae, camera=camera), skill=replace(self.skill, camera=camera), imitation=replace(self.imitation, camera=camera))
 
 
-def _patch_demos(refs: list[SessionRef], n_demos: int | None, what: str):
+def _patch_demos(refs: list[SessionRef], n_demos: int | None, what: str, progress: bool = False):
     require_mode(refs, "patch", what)
-    return demonstrations(refs, n_demos, what=what)
+    return demonstrations(refs, n_demos, what=what, progress=progress)
 
 
 def run_job(name: str, refs: list[SessionRef], jobs: Jobs, n_demos: int | None = None, progress: bool = True, vae: Trained | None = None) -> Trained:
@@ -73,14 +73,14 @@ def run_job(name: str, refs: list[SessionRef], jobs: Jobs, n_demos: int | None =
         require_mode(refs, "patch", "the failure map")
         return fit_failure_map(refs, jobs.failure_map, n_demos, progress)
     if name == "vae":
-        return fit_vae(refs, demonstrations(refs, n_demos, what="the VAE"), jobs.vae, progress)
+        return fit_vae(refs, demonstrations(refs, n_demos, what="the VAE", progress=progress), jobs.vae, progress)
     if name == "skill":
-        demos = _patch_demos(refs, n_demos, "the skill")
+        demos = _patch_demos(refs, n_demos, "the skill", progress)
         if vae is None:
             vae = fit_vae(refs, demos, replace(jobs.vae, camera=jobs.skill.camera), progress)
         return fit_skill(refs, demos, jobs.skill, vae, progress)
     if name == "initiation":
-        return fit_initiation(refs, _patch_demos(refs, n_demos, "the initiation set"), jobs.initiation, progress)
+        return fit_initiation(refs, _patch_demos(refs, n_demos, "the initiation set", progress), jobs.initiation, progress)
     if name == "dmp":
         return fit_dmp(refs, jobs.dmp, progress)
     if name == "imitation":
@@ -118,7 +118,7 @@ def train_all(refs: list[SessionRef], full_refs: list[SessionRef], jobs: Jobs, o
     timings: dict[str, dict] = {}
     parts: dict[str, Trained] = {}
     parts["failure_map"] = _timed(timings, "failure_map", lambda: run_job("failure-map", refs, jobs, n_demos, progress))
-    demos = _timed(timings, "tables", lambda: _patch_demos(refs, n_demos, "the skill"))
+    demos = _timed(timings, "tables", lambda: _patch_demos(refs, n_demos, "the skill", progress))
     vae_job = replace(jobs.vae, camera=jobs.skill.camera)
     from trainers.skill import fit_initiation, fit_skill
     from trainers.vision import fit_vae, image_size

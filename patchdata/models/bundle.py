@@ -21,6 +21,8 @@ Usage::
                  sessions=[ref.to_dict()], plots={"failure_map.png": fig})
     fmap = load_model(Path("models/fm"))
     parts = load_parts(Path("models/hybrid"))     # {"failure_map": FailureMap, ...}
+    policy = load_model(Path("models/act"))       # a lerobot policy (from_pretrained)
+    pre, post = load_lerobot_processors(Path("models/act"))
     print(describe(Path("models/hybrid")))
 """
 
@@ -210,6 +212,14 @@ def load_lerobot_policy(path: Path):
     model_dir = Path(path) / MODEL_DIR
     policy_cls = get_policy_class(doc["config"]["policy"])
     return policy_cls.from_pretrained(str(model_dir))
+
+
+def load_lerobot_processors(path: Path):
+    """The (preprocessor, postprocessor) pair saved with a lerobot policy's bundle."""
+    from lerobot.policies.factory import make_pre_post_processors
+
+    policy_config = load_lerobot_policy(path).config
+    return make_pre_post_processors(policy_config, pretrained_path=str(Path(path) / MODEL_DIR))
 
 
 def describe(path: Path, indent: str = "") -> str:

@@ -37,5 +37,21 @@ def test_act_trains_a_few_steps_on_a_patchdata_dataset(refs, tmp_path):
     assert config["input_features"] == ["observation.images.overhead", "observation.images.wrist", "observation.state"]
     policy = load_model(path)
     assert policy.config.chunk_size == SMALL_ACT["chunk_size"]
+    # the trained policy acts on a recorded frame, the same way each time it is loaded
+    import torch
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    from patchdata.models.bundle import load_lerobot_processors
+
+    frame = LeRobotDataset(f"patchdata/{refs[0].name}", root=refs[0].root / "lerobot")[10]
+    obs = {k: v for k, v in frame.items() if k.startswith("observation.")}
+    actions = []
+    for _ in range(2):
+        policy = load_model(path).eval()
+        pre, post = load_lerobot_processors(path)
+        with torch.no_grad():
+            actions.append(post(policy.select_action(pre(obs))))
+    assert actions[0].shape == (1, 8) and torch.isfinite(actions[0]).all()
+    assert torch.equal(actions[0], actions[1])
     assert (path / "model" / "model.safetensors").exists() and (path / "loss.png").exists()
     assert not any(p.name.startswith("lerobot-train-") for p in tmp_path.iterdir())  # the scratch run is gone
