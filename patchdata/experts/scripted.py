@@ -46,6 +46,10 @@ class ExpertConfig(DictConfig):
     safe_clearance_m: float = 0.05
     """Height of the piece's bottom above the board or obstacle while transferring."""
     grasp_depth_m: float = 0.014
+    obstacle_margin_m: float = 0.015
+    """Before lifting or turning a piece that stands lower than the obstacle's top, the
+    expert slides it this far clear of the obstacle: DART noise of 5 mm on a lift could
+    otherwise swing it into a box a few millimetres away."""
     max_steps: int = 600
 
 
@@ -146,9 +150,33 @@ class ScriptedInsertionExpert:
             q = self.task.eef_pose().quat if quat is None else quat
             yield self._toward(self.task.commanded_position(), np.array(q), gripper, self.config.step_m)
 
+    FINGER_REACH_M = 0.05
+    """Half span of the open fingers along their closing axis, pads included."""
+
+    def regrasp_yaw(self) -> float:
+        """Hand yaw for grasping the knob: the piece's own yaw unless the open fingers would
+        come down on the obstacle; then the nearest yaw (15 degree steps) that clears it."""
+        knob = self.task.knob_pose(self.shape)
+        placement = self.task.placement if self.task.obstacle_pose() is not None else None
+        if placement is None:
+            return knob.yaw
+        centre = knob.position[:2] - self.task.board_pose().position[:2]
+        reach = np.linspace(-self.FINGER_REACH_M, self.FINGER_REACH_M, 11)
+        best, best_gap = knob.yaw, -1.0
+        for k in sorted(range(-6, 6), key=abs):
+            yaw = knob.yaw + k * math.pi / 12
+            axis = np.array([-math.sin(yaw), math.cos(yaw)])  # site x (the fingers) is world y at yaw 0
+            points = centre + reach[:, None] * axis
+            if not placement.footprint_contains(points, tol=0.015).any():
+                return yaw
+            gap = float(np.min(np.abs(reach[placement.footprint_contains(points, tol=0.015)])))
+            if gap > best_gap:
+                best, best_gap = yaw, gap
+        return best
+
     def _regrasp(self):
         knob = self.task.knob_pose(self.shape)
-        quat = down_quat(knob.yaw)
+        quat = down_quat(self.regrasp_yaw())
         grasp = knob.position - np.array([0.0, 0.0, self.config.grasp_depth_m])
         lift_z = self._safe_z_offset() + board.KNOB_HEIGHT
         here = self.task.eef_pose().position
@@ -158,9 +186,47 @@ class ScriptedInsertionExpert:
         yield from self._reach(grasp, quat, -1.0, step=0.006, tol=0.003)
         yield from self._hold(1.0, 12, quat)
 
+    def obstacle_gap(self) -> tuple[float, np.ndarray]:
+        """Horizontal gap (m) between the piece's footprint and the obstacle's, and the unit
+        world direction that leads away from the obstacle (its nearest face's normal)."""
+        placement = self.task.placement if self.task.obstacle_pose() is not None else None
+        if placement is None:
+            return float("inf"), np.zeros(2)
+        piece = self.task.piece_pose(self.shape)
+        c, s = math.cos(piece.yaw), math.sin(piece.yaw)
+        local = board.PIECES[self.shape].sample_points(7)[:, :2] @ np.array([[c, s], [-s, c]])
+        pts = local + piece.position[:2] - self.task.board_pose().position[:2]
+        d = pts - np.array(placement.center_xy)
+        co, so = math.cos(placement.yaw), math.sin(placement.yaw)
+        lx, ly = d[:, 0] * co + d[:, 1] * so, -d[:, 0] * so + d[:, 1] * co
+        ox, oy = np.abs(lx) - placement.size[0] / 2, np.abs(ly) - placement.size[1] / 2
+        gap = float(np.min(np.hypot(np.maximum(ox, 0.0), np.maximum(oy, 0.0))))
+        centre = piece.position[:2] - self.task.board_pose().position[:2] - np.array(placement.center_xy)
+        cx, cy = centre[0] * co + centre[1] * so, -centre[0] * so + centre[1] * co
+        if abs(cx) - placement.size[0] / 2 > abs(cy) - placement.size[1] / 2:
+            away = np.sign(cx) * np.array([co, so])
+        else:
+            away = np.sign(cy) * np.array([-so, co])
+        return gap, away
+
+    def _clear_obstacle(self):
+        """Slide the held piece along the board until it is ``obstacle_margin_m`` clear of the obstacle."""
+        obstacle = self.task.obstacle_pose()
+        if obstacle is None or self.task.piece_pose(self.shape).position[2] > obstacle.position[2] + board.OBSTACLE_SIZE[2] / 2:
+            return
+        quat = np.array(self.task.eef_pose().quat)
+        for _ in range(40):
+            gap, away = self.obstacle_gap()
+            if gap >= self.config.obstacle_margin_m:
+                return
+            step = min(self.config.step_m, self.config.obstacle_margin_m - gap + 0.002)
+            target = self.task.commanded_position() + np.concatenate([away * max(step, 0.006), [0.0]])
+            yield self._toward(target, quat, 1.0, self.config.step_m)
+
     def _segment_reset(self):
         if not self._holding():
             yield from self._regrasp()
+        yield from self._clear_obstacle()
         offset, _ = self._piece_in_hand()
         quat = down_quat(self._target_yaw())
         here = self.task.eef_pose().position
@@ -202,9 +268,42 @@ class ScriptedInsertionExpert:
                 delta *= self.config.step_m / norm
             yield np.concatenate([delta, quat, [1.0]])
         yield from self._hold(1.0, 4, quat)
-        yield from self._hold(-1.0, 10, quat)
+        yield from self._release(quat)
+
+    RELEASE_WIDTH_M = 0.02
+    """Finger opening that frees the knob (12 mm across) with 4 mm to spare on each side."""
+
+    def release_half_width(self) -> float:
+        """How far each finger may open from the knob without reaching into the obstacle
+        (12 mm allowed for the finger's own thickness and half width); 4 cm (fully open) when nothing is near."""
+        full = 0.04
+        placement = self.task.placement if self.task.obstacle_pose() is not None else None
+        if placement is None:
+            return full
+        knob = self.task.knob_pose(self.shape).position[:2] - self.task.board_pose().position[:2]
+        axis = self.task.eef_pose().rotation.apply([1.0, 0.0, 0.0])[:2]
+        axis /= np.linalg.norm(axis)
+        for d in np.arange(0.006, full + 0.0125, 0.001):
+            if placement.footprint_contains(np.array([knob + d * axis, knob - d * axis]), tol=0.012).any():
+                return max(0.0, d - 0.012)
+        return full
+
+    def _release(self, quat):
+        """Open the gripper and lift away; beside the obstacle, open only as far as it allows
+        (the gripper holds a partial opening with command 0) and lift before opening fully."""
+        allowed = self.release_half_width()
+        if allowed >= 0.04:
+            yield from self._hold(-1.0, 10, quat)
+            here = self.task.eef_pose().position
+            yield from self._reach(here + [0, 0, 0.06], quat, -1.0, limit=40)
+            return
+        for _ in range(10):
+            if self.task.gripper_width() >= min(self.RELEASE_WIDTH_M, 2 * allowed):
+                break
+            yield from self._hold(-1.0, 1, quat)
+        yield from self._hold(0.0, 4, quat)
         here = self.task.eef_pose().position
-        yield from self._reach(here + [0, 0, 0.06], quat, -1.0, limit=40)
+        yield from self._reach(here + [0, 0, 0.06], quat, 0.0, limit=40)
 
     def actions(self) -> Iterator[tuple[np.ndarray, str]]:
         """Yield (intended action, segment) until the demonstration is done.
