@@ -125,9 +125,10 @@ def run(args: argparse.Namespace) -> int:
         raise CliError(f"--full-demo-session is an option of `train all`; for `train {args.job}` pass the session with --session")
     if args.demos is not None and args.demos < 1:
         raise CliError(f"--demos must be at least 1, got {args.demos}")
+    from patchdata._runtime import limit_threads
+
     threads = _threads(args.threads)
-    os.environ.setdefault("OMP_NUM_THREADS", str(threads))
-    os.environ.setdefault("MKL_NUM_THREADS", str(threads))
+    limit_threads(threads)
 
     from patchdata.models.bundle import BundleError
     from trainers.sessions import DataError, open_sessions
@@ -136,9 +137,6 @@ def run(args: argparse.Namespace) -> int:
         jobs = _jobs(args)
         refs = open_sessions(args.session)
         full_refs = open_sessions(args.full_demo_session) if args.full_demo_session else []
-        import torch
-
-        torch.set_num_threads(threads)
         progress = not args.quiet
         if args.job == "all":
             from trainers.train import train_all
