@@ -199,6 +199,7 @@ class Evaluator:
             summary = episode_summary(item.episode, result)
             summary.update({
                 "condition": cell.condition.name,
+                "demo": False,
                 "eval_seed": item.seed,
                 "time_s": round(time.perf_counter() - t0, 3),
                 "finisher": result.finisher,
