@@ -208,7 +208,6 @@ class Rollout:
     def _write_frame(self, snap: _Snapshot, command: Command, executed: np.ndarray) -> None:
         from patchdata.dataset.mcap_episode import Frame
 
-        snap.capture()
         obs = snap.obs
         self.writer.write_frame(Frame(
             index=self.frames,
@@ -253,6 +252,11 @@ class Rollout:
                 continue
             executed = self._noise.apply(out.action) if controller.noisy and self._noise is not None else np.asarray(out.action, dtype=float)
             self._enter_phase(out.phase)
+            if self.writer is not None:
+                # the frame is the state before the action: its images, poses and simulator
+                # state are taken now, not after the step
+                snap.capture()
+                snap.images(self.cameras)
             obs = task.step(executed)
             self.forces.append(float(np.linalg.norm(snap.obs.force)))
             if self.writer is not None:

@@ -107,6 +107,10 @@ def test_guard_redirects_and_handover_stops_the_plan_mid_way(insertion_task):
     assert len(sink.frames) == result.frames == sink.frames[-1].index + 1
     assert [f.phase for f in sink.frames[-5:]] == ["policy"] * 5
     assert all(f.images == {} for f in sink.frames)  # no camera asked for, none rendered
+    # each frame is the state before its action: simulator state, poses and joints agree
+    for f in sink.frames:
+        np.testing.assert_allclose(f.sim_state[1:8], f.joint_pos, atol=1e-12)
+        np.testing.assert_allclose(f.poses["eef"][0], f.eef_pos, atol=1e-12)
 
 
 def test_without_a_planner_the_finisher_acts_from_the_start(insertion_task):
