@@ -25,6 +25,19 @@ this one function with different hooks:
    end), ``"redirected"`` (the guard's other plan ran to its end) or ``"no_planner"``;
 5. the outcome is judged on the true state.
 
+**Reviewed takes.** A controller whose ``review`` attribute is true (a person
+demonstrating, :mod:`patchdata.experts.teleop`) runs as a *take*: the loop checkpoints the
+task (:class:`TaskCheckpoint`) and buffers everything the take logs instead of writing it.
+The controller gives its verdict as a :class:`~patchdata.control.Decision` of kind
+:data:`REVIEW` with ``{"verdict": "accept" | "discard" | "redo"}``: *accept* writes the
+buffered frames and ends the take; *discard* drops them, puts the task back into the state
+the take started from and ends it (the episode keeps what came before, e.g. the plan part);
+*redo* drops them, puts the task back and starts the controller again from that state. A
+take the controller ends without a verdict is accepted. The review decision itself is
+logged, outside the buffer, at the frame the take started from, so an episode file says how
+its demonstration was judged. :attr:`SegmentResult.review` and :attr:`SegmentResult.redos`
+report it.
+
 Usage::
 
     rollout = Rollout(task, AnomalyDetector(), writer=None)
@@ -57,6 +70,11 @@ GuardHook = Callable[["Plan | None", "Observation", "Rollout"], "Plan | Redirect
 FinisherHook = Callable[[str], "Controller | None"]
 DART_STREAM = 7
 """Random stream of an episode's DART noise: ``default_rng([seed, DART_STREAM])``."""
+REVIEW = "review"
+"""Decision kind carrying a reviewed controller's verdict on its take (module docstring)."""
+VERDICTS = ("accept", "discard", "redo")
+REVIEW_OUTCOMES = {"accept": "accepted", "discard": "discarded"}
+"""How :attr:`SegmentResult.review` names a take's end."""
 
 
 class Planner(Protocol):
@@ -95,6 +113,10 @@ class SegmentResult:
     """The labelled transition after which the ``handover`` hook stopped the controller."""
     finished: bool = False
     """The controller said it was done (rather than being stopped or running out of steps)."""
+    review: str | None = None
+    """For a reviewed controller: ``accepted`` or ``discarded`` (None for any other)."""
+    redos: int = 0
+    """How many takes of a reviewed controller were redone before the last one."""
 
 
 class _Snapshot:
@@ -126,6 +148,134 @@ class _Snapshot:
         self.sim = task.simulator_state()
 
 
+_MJDATA_ARRAYS = ("qpos", "qvel", "act", "ctrl", "qacc", "qacc_warmstart", "qfrc_applied", "xfrc_applied", "mocap_pos", "mocap_quat", "userdata", "plugin_state")
+"""The MjData fields that, with ``time``, determine what the next ``mj_step`` does."""
+
+
+class TaskCheckpoint:
+    """A task's state at one moment, to put it back there exactly (redoing a take).
+
+    It holds the MuJoCo state, the task's own scalar and array attributes (the setpoint, the
+    perception step counter, flags such as ``hit_obstacle``), robosuite's gripper command
+    state and its step counters; restoring it makes the following steps identical to the
+    ones that followed the capture.
+
+    Usage::
+
+        checkpoint = TaskCheckpoint.capture(task)
+        ...                                   # step the task
+        checkpoint.restore(task)              # back where it was
+    """
+
+    def __init__(self, data: dict[str, np.ndarray], time_s: float, attributes: dict[str, Any], grippers: list[np.ndarray | None], env_counters: dict[str, Any]) -> None:
+        self.data = data
+        self.time_s = time_s
+        self.attributes = attributes
+        self.grippers = grippers
+        self.env_counters = env_counters
+
+    @staticmethod
+    def _grippers(task: "Task") -> list:
+        return [robot.gripper[arm] for robot in task.env.robots for arm in robot.arms]
+
+    @classmethod
+    def capture(cls, task: "Task") -> "TaskCheckpoint":
+        """The task's state now."""
+        data = task.sim.data._data
+        arrays = {name: np.array(getattr(data, name), copy=True) for name in _MJDATA_ARRAYS}
+        attributes = {k: (v.copy() if isinstance(v, np.ndarray) else v) for k, v in vars(task).items() if isinstance(v, (bool, int, float, np.ndarray, np.generic))}
+        grippers = [None if getattr(g, "current_action", None) is None else np.array(g.current_action, copy=True) for g in cls._grippers(task)]
+        env_counters = {k: getattr(task.env, k) for k in ("timestep", "cur_time") if hasattr(task.env, k)}
+        return cls(arrays, float(data.time), attributes, grippers, env_counters)
+
+    def restore(self, task: "Task") -> None:
+        """Put ``task`` back into the captured state."""
+        import mujoco
+
+        data = task.sim.data._data
+        for name, value in self.data.items():
+            getattr(data, name)[...] = value
+        data.time = self.time_s
+        mujoco.mj_forward(task.sim.model._model, data)
+        for key, value in self.attributes.items():
+            setattr(task, key, value.copy() if isinstance(value, np.ndarray) else value)
+        for gripper, action in zip(self._grippers(task), self.grippers):
+            if action is not None:
+                gripper.current_action = action.copy()
+        for key, value in self.env_counters.items():
+            setattr(task.env, key, value)
+
+
+class _BufferedSink:
+    """An episode sink that keeps every write until it is replayed into the real one."""
+
+    def __init__(self) -> None:
+        self.calls: list[tuple[str, tuple, dict]] = []
+
+    def __getattr__(self, name: str):
+        if not name.startswith("write_"):
+            raise AttributeError(name)
+
+        def record(*args, **kwargs) -> None:
+            self.calls.append((name, args, kwargs))
+
+        return record
+
+    def replay(self, sink: EpisodeSink) -> None:
+        """Write everything kept into ``sink``, in order."""
+        for name, args, kwargs in self.calls:
+            getattr(sink, name)(*args, **kwargs)
+        self.calls = []
+
+
+class _Take:
+    """One reviewed take: the checkpoint it starts from and the buffer of what it logs."""
+
+    def __init__(self, rollout: "Rollout") -> None:
+        self.rollout = rollout
+        self.checkpoint = TaskCheckpoint.capture(rollout.task)
+        self.snapshot = rollout._require()
+        self.frames = rollout.frames
+        self.phase = rollout.phase
+        self.n_transitions = len(rollout.transitions)
+        self.n_forces = len(rollout.forces)
+        self.state = rollout._state
+        self.last_action = rollout.last_action
+        self.sink = rollout.writer
+        self._buffer()
+
+    def _buffer(self) -> None:
+        self.rollout.writer = _BufferedSink() if self.sink is not None else None
+
+    def _rewind(self) -> None:
+        r = self.rollout
+        self.checkpoint.restore(r.task)
+        r._snapshot = self.snapshot
+        r.frames = self.frames
+        r.phase = self.phase
+        del r.transitions[self.n_transitions:]
+        del r.forces[self.n_forces:]
+        r._state = self.state
+        r.last_action = self.last_action
+
+    def redo(self) -> None:
+        """Drop what the take logged and start it again from its first state."""
+        self._rewind()
+        self._buffer()
+
+    def discard(self) -> None:
+        """Drop what the take logged and put the task back into its first state."""
+        self._rewind()
+        self.rollout.writer = self.sink
+
+    def accept(self) -> None:
+        """Write what the take logged."""
+        buffer = self.rollout.writer
+        self.rollout.writer = self.sink
+        if isinstance(buffer, _BufferedSink):
+            buffer.replay(self.sink)
+
+
 class Rollout:
     """Runs controllers on one task and logs what happens (see the module docstring).
 
@@ -148,6 +298,8 @@ class Rollout:
         """Norm of the external wrist force at every logged step (newtons)."""
         self.planner: Planner | None = None
         """The episode's planner (set by :func:`run_episode`; guards and finishers may replan)."""
+        self.last_action: np.ndarray | None = None
+        """The last executed action (a finisher can continue the gripper command it left)."""
         self._snapshot: _Snapshot | None = None
         self._noise: DartNoise | None = None
         self._state: RobotState | None = None
@@ -160,6 +312,7 @@ class Rollout:
         self.phase = None
         self.transitions = []
         self.forces = []
+        self.last_action = None
         self._noise = DartNoise(self.noise_beta, np.random.default_rng([seed, DART_STREAM]))
         self._snapshot = _Snapshot(self.task, obs)
         self._state = RobotState.of(obs)
@@ -231,16 +384,29 @@ class Rollout:
 
     # -- the loop -------------------------------------------------------------------------
     def run(self, controller: Controller, max_steps: int | None = None, handover: HandoverHook | None = None) -> SegmentResult:
-        """Run ``controller`` from the current state (see the module docstring)."""
+        """Run ``controller`` from the current state (see the module docstring).
+
+        ``max_steps`` bounds the steps of one take of a reviewed controller.
+        """
         snap = self._require()
         task = self.task
         result = SegmentResult()
+        take = _Take(self) if getattr(controller, "review", False) else None
         controller.start(task, snap.obs)
         self._state = RobotState.of(snap.obs)
         while max_steps is None or result.steps < max_steps:
             out = controller.act(snap.obs, snap.images(controller.cameras))
-            for decision in controller.decisions():
-                self.log_decision(decision)
+            verdict = self._log_decisions(controller, take)
+            if verdict == "redo":
+                take.redo()
+                result.redos += 1
+                result.steps = 0
+                snap = self._snapshot
+                controller.start(task, snap.obs)
+                continue
+            if verdict is not None:
+                result.finished = True
+                break
             if out is None:
                 result.finished = True
                 break
@@ -254,15 +420,42 @@ class Rollout:
             executed = self._noise.apply(out.action) if controller.noisy and self._noise is not None else np.asarray(out.action, dtype=float)
             self._enter_phase(out.phase)
             obs = task.step(executed)
+            self.last_action = np.asarray(executed, dtype=float)
             self.forces.append(float(np.linalg.norm(snap.obs.force)))
             if self.writer is not None:
                 self._write_frame(snap, out, executed)
             self.frames += 1
             result.steps += 1
             snap = self._snapshot = _Snapshot(task, obs)
-        for decision in controller.decisions():
-            self.log_decision(decision)
+        else:
+            verdict = None
+        last = self._log_decisions(controller, take)
+        verdict = last if last in ("accept", "discard") else verdict
+        if take is not None:
+            if verdict == "discard":
+                take.discard()
+                result.steps = 0
+                result.review = REVIEW_OUTCOMES["discard"]
+            else:
+                take.accept()
+                result.review = REVIEW_OUTCOMES["accept"]
         return result
+
+    def _log_decisions(self, controller: Controller, take: _Take | None) -> str | None:
+        """Log the controller's new decisions; return the verdict among them, if any.
+
+        A review decision is logged outside the take's buffer, at the frame the take
+        started from (after the take is rewound or written).
+        """
+        verdict, review = None, None
+        for decision in controller.decisions():
+            if take is not None and decision.kind == REVIEW and decision.details.get("verdict") in VERDICTS:
+                verdict, review = decision.details["verdict"], decision
+            else:
+                self.log_decision(decision)
+        if review is not None and take is not None and take.sink is not None:
+            take.sink.write_decision(take.frames, review.kind, _jsonable({**review.details, "take_frames": self.frames - take.frames}))
+        return verdict
 
     def _label(self, checkpoint: Checkpoint, snap: _Snapshot) -> Transition:
         wp = checkpoint.waypoint
@@ -314,6 +507,11 @@ class EpisodeResult:
     finisher: str | None = None
     """Why a finishing controller ran (``handover``, ``no_plan``, ``plan_done``, ``no_planner``), or None."""
     finisher_steps: int = 0
+    """Steps of the finishing controller that the episode keeps (0 for a discarded take)."""
+    review: str | None = None
+    """How a reviewed finisher's demonstration ended: ``accepted`` or ``discarded``."""
+    redos: int = 0
+    """Takes of a reviewed finisher that were redone."""
     frames: int = 0
     planning_time_s: float = 0.0
     execution_time_s: float = 0.0
@@ -403,6 +601,8 @@ def run_episode(
         result.finisher = reason
         segment = rollout.run(controller, max_steps=finisher_max_steps)
         result.finisher_steps = segment.steps
+        result.review = segment.review
+        result.redos = segment.redos
         result.controller_summary = controller.summary()
     result.execution_time_s = time.perf_counter() - t1
     result.transitions = list(rollout.transitions)

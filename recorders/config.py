@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+
 from patchdata.config import DictConfig
+from patchdata.experts.teleop import TeleopConfig
 
 MODES = ("patch", "full-demo")
 EXPERTS = ("scripted", "keyboard", "spacemouse")
@@ -24,6 +26,9 @@ class RecorderConfig(DictConfig):
     camera_size: int = 128
     use_videos: bool = True
     max_expert_steps: int = 600
+    """Step limit of the scripted expert (a person's limit is ``teleop.budget_s``)."""
+    teleop: TeleopConfig = field(default_factory=TeleopConfig)
+    """How keyboard and SpaceMouse input becomes actions."""
 
     def __post_init__(self) -> None:
         if self.mode not in MODES:

@@ -12,6 +12,13 @@ on every executed action. Every control step is logged (:mod:`patchdata.rollout`
   ``pick_phases``) and the expert carries and inserts it the whole way -- the data the DMP and
   imitation baselines learn from. Without a plan the expert grasps too.
 
+A human expert (``keyboard``, ``spacemouse``: :class:`patchdata.experts.teleop.TeleopExpert`)
+is told why it takes over (:class:`~patchdata.experts.teleop.Handover`: the unexpected
+transition, the missing plan, or the end of the grasp in full-demo mode) and continues the
+gripper command the plan left. Its demonstration is reviewed: the rollout keeps it only when
+the person accepts it, and the episode summary says ``review: accepted`` or ``discarded``
+(with ``redos``); a discarded episode keeps its plan part and ends in the hand-over state.
+
 Usage::
 
     runner = EpisodeRunner(task, RecorderConfig())
@@ -28,6 +35,7 @@ from typing import TYPE_CHECKING
 from patchdata.anomaly import AnomalyDetector, Transition
 from patchdata.control import Controller, GeneratorController
 from patchdata.dataset.mcap_episode import EpisodeWriter
+from patchdata.experts.teleop import Handover
 from patchdata.planning.executor import ExecutorConfig
 from patchdata.planning.plan import Plan
 from patchdata.rollout import EpisodeResult, Rollout, run_episode
@@ -38,23 +46,33 @@ if TYPE_CHECKING:
     from patchdata.viewer.live import LiveViewer
 
 
-def make_expert(task: Task, config: RecorderConfig) -> Controller:
-    """The expert that finishes an episode after a model failure, as a controller."""
+def make_expert(task: Task, config: RecorderConfig, handover: Handover | None = None, device=None) -> Controller:
+    """The expert that finishes an episode after a model failure, as a controller.
+
+    A human expert opens ``config.expert``'s device and the viewer window, unless ``device``
+    is given: then that device object (e.g. a :class:`~patchdata.experts.teleop_keys.KeyboardDevice`
+    fed by a script) drives it without a window.
+    """
     if config.expert == "scripted":
         expert = task.spec.make_expert(task)
         return GeneratorController(expert.actions)
     from patchdata.experts.teleop import TeleopExpert
 
-    teleop = TeleopExpert(task, device=config.expert, max_steps=config.max_expert_steps)
-    return GeneratorController(teleop.actions)
+    return TeleopExpert(task, device=device or config.expert, config=config.teleop, handover=handover, viewer=device is None)
 
 
 @dataclasses.dataclass(frozen=True)
 class Algorithm1:
-    """The hooks of Algorithm 1 on :func:`patchdata.rollout.run_episode` (module docstring)."""
+    """The hooks of Algorithm 1 on :func:`patchdata.rollout.run_episode` (module docstring).
+
+    ``rollout`` (when given) tells a human expert why it takes over and which gripper
+    command the plan left; ``device`` replaces the configured teleoperation device.
+    """
 
     task: Task
     config: RecorderConfig
+    rollout: Rollout | None = None
+    device: object | None = None
 
     def guard(self, plan: Plan | None, obs: Observation, rollout: Rollout) -> Plan | None:
         """Full-demo mode keeps only the grasp of the plan."""
@@ -70,16 +88,28 @@ class Algorithm1:
     def finisher(self, reason: str) -> Controller | None:
         """The expert, where Algorithm 1 asks for a demonstration."""
         wanted = ("handover", "no_plan") if self.config.mode == "patch" else ("plan_done", "no_plan")
-        return make_expert(self.task, self.config) if reason in wanted else None
+        if reason not in wanted:
+            return None
+        return make_expert(self.task, self.config, self.handover_info(reason), self.device)
+
+    def handover_info(self, reason: str) -> Handover:
+        """Why the expert takes over, from what the rollout saw."""
+        rollout = self.rollout
+        transition = rollout.transitions[-1] if rollout is not None and reason == "handover" and rollout.transitions else None
+        last_action = rollout.last_action if rollout is not None else None
+        return Handover.after(reason, self.task, transition, last_action)
 
 
-def record_episode(rollout: Rollout, trial: int, seed: int, config: RecorderConfig, executor: ExecutorConfig | None = None) -> EpisodeResult:
-    """Run one Algorithm 1 episode of ``trial`` with ``seed`` on ``rollout``."""
-    hooks = Algorithm1(rollout.task, config)
+def record_episode(rollout: Rollout, trial: int, seed: int, config: RecorderConfig, executor: ExecutorConfig | None = None, device=None) -> EpisodeResult:
+    """Run one Algorithm 1 episode of ``trial`` with ``seed`` on ``rollout``.
+
+    ``device`` drives a human expert instead of the configured device (see :func:`make_expert`).
+    """
+    hooks = Algorithm1(rollout.task, config, rollout, device)
     return run_episode(
         rollout, trial, seed, rollout.task.spec.make_planner, executor,
         guard=hooks.guard, handover=hooks.handover, finisher=hooks.finisher,
-        finisher_max_steps=config.max_expert_steps,
+        finisher_max_steps=config.max_expert_steps if config.expert == "scripted" else None,
     )
 
 
@@ -98,6 +128,9 @@ def episode_summary(episode: int, result: EpisodeResult) -> dict:
         "demo": result.finisher is not None and result.finisher_steps > 0,
         "status": "complete",
     }
+    if result.review is not None:
+        summary["review"] = result.review
+        summary["redos"] = result.redos
     if result.no_plan is not None:
         summary["no_plan"] = result.no_plan["reason"]
         summary["no_plan_message"] = result.no_plan["message"]
@@ -111,8 +144,10 @@ class EpisodeRunner:
     streamed live to a Rerun viewer: the MCAP writer is wrapped so each write goes to both.
     """
 
-    def __init__(self, task: Task, config: RecorderConfig, detector: AnomalyDetector | None = None, executor: ExecutorConfig | None = None, viewer: LiveViewer | None = None) -> None:
+    def __init__(self, task: Task, config: RecorderConfig, detector: AnomalyDetector | None = None, executor: ExecutorConfig | None = None, viewer: LiveViewer | None = None, device=None) -> None:
         self.task = task
+        self.device = device
+        """A teleoperation device object to use instead of the configured one (see :func:`make_expert`)."""
         self.viewer = viewer
         self.config = config
         self.detector = detector or AnomalyDetector()
@@ -127,7 +162,7 @@ class EpisodeRunner:
         with EpisodeWriter(path, fps=task.config.control_freq, metadata=metadata, attachments=attachments) as writer:
             sink = self.viewer.tee(writer, metadata) if self.viewer is not None else writer
             rollout = Rollout(task, self.detector, writer=sink, noise=cfg.noise)
-            result = record_episode(rollout, trial, seed, cfg, self.executor)
+            result = record_episode(rollout, trial, seed, cfg, self.executor, self.device)
             summary = episode_summary(episode, result)
             sink.write_phase(result.frames, "done", result.outcome.outcome)
             sink.write_summary(result.frames, summary)

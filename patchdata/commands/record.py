@@ -18,6 +18,11 @@ Examples:
     patchdata record --episodes 3 --out datasets/live --viz          # watch it in a Rerun viewer
     patchdata record --episodes 3 --out datasets/live --viz rerun+http://127.0.0.1:9876/proxy
 
+A human session (--expert keyboard or spacemouse) opens MuJoCo's viewer at each hand-over
+and prints the keys (docs/recording.md, "Giving a demonstration"):
+    patchdata record --expert keyboard --episodes 3 --out datasets/human-3
+    patchdata record --expert keyboard --mode full-demo --obstacle --episodes 1 --teleop-step 0.005 --out datasets/human-dmp
+
 --viz streams every episode live to a Rerun viewer while it records (one recording per
 episode, the layout of `patchdata view`): with no URL it spawns a viewer, which needs a
 display; with a URL it streams to a viewer already running there. With --workers K every
@@ -36,6 +41,8 @@ from patchdata.commands.common import add_task_argument, check_obstacle, resolve
 if TYPE_CHECKING:
     from patchdata.viewer.live import LiveViewer
 
+CAMERAS = ("goal", "wrist", "overhead", "angled")
+"""The teleoperation cameras (patchdata.experts.teleop_viewer.CAMERAS, kept light to import)."""
 VIZ_SPAWN = "spawn"
 """The value of a bare --viz: spawn a viewer."""
 
@@ -54,6 +61,11 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--images", action="store_true", help="store LeRobot camera frames as images instead of video")
     parser.add_argument("--resume", action="store_true", help="continue the session in --out, recording only the missing episodes")
     parser.add_argument("--workers", type=int, default=1, metavar="K", help="episodes in K parallel processes (default: 1)")
+    teleop = parser.add_argument_group("human expert (--expert keyboard or spacemouse)")
+    teleop.add_argument("--teleop-step", type=float, default=0.01, metavar="M", help="hand translation of one key tap or of a full SpaceMouse deflection per step, metres (default: 0.01)")
+    teleop.add_argument("--teleop-fine-step", type=float, default=0.001, metavar="M", help="the same with Ctrl held (default: 0.001)")
+    teleop.add_argument("--teleop-time", type=float, default=120.0, metavar="S", help="seconds for one demonstration; + in the viewer adds 30 s (default: 120)")
+    teleop.add_argument("--teleop-camera", default="goal", choices=CAMERAS, help="first camera of the viewer; Shift+C switches (default: goal, close to the goal)")
     parser.add_argument(
         "--viz", nargs="?", const=VIZ_SPAWN, default=None, metavar="URL",
         help="stream the session live to a Rerun viewer: spawn one (needs a display), or stream to the viewer at URL (rerun+http://HOST:PORT/proxy)",
@@ -80,12 +92,14 @@ def run(args: argparse.Namespace) -> int:
         raise CliError(f"--workers {args.workers} is invalid; use 1 or more")
     if args.expert == "scripted" and spec.expert is None:
         raise CliError(f"{spec.id} has no scripted expert; record it with --expert keyboard or spacemouse")
+    from patchdata.experts.teleop import TeleopConfig
     from recorders.config import RecorderConfig
 
     try:
+        teleop = TeleopConfig(step_m=args.teleop_step, fine_step_m=args.teleop_fine_step, budget_s=args.teleop_time, camera=args.teleop_camera)
         config = RecorderConfig(
             task=spec.id, episodes=args.episodes, obstacle=args.obstacle, expert=args.expert, noise=args.noise,
-            seed=args.seed, mode=args.mode, camera_size=args.camera_size, use_videos=not args.images,
+            seed=args.seed, mode=args.mode, camera_size=args.camera_size, use_videos=not args.images, teleop=teleop,
         )
     except ValueError as exc:
         raise CliError(str(exc)) from None

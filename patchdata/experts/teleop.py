@@ -1,38 +1,140 @@
-"""Human demonstrations through robosuite's keyboard and SpaceMouse devices.
+"""Human demonstrations: a person at the keyboard or a SpaceMouse, watching MuJoCo's viewer.
 
-The operator sees the scene in MuJoCo's passive viewer and drives the end effector; each
-device reading becomes an ordinary task action (translation of at most 1 cm per step, the
-current downward orientation turned by the device's yaw, the gripper toggle). Keys: the
-robosuite keyboard layout (arrows and . ; move, o p yaw, space toggles the gripper),
-plus ``m`` to mark the start of the skill segment and ``q`` to end the demonstration.
+:class:`TeleopExpert` is a reviewed controller (:mod:`patchdata.rollout`): it takes over
+where the plan stopped and continues the robot's state -- the gripper as the plan left it,
+the setpoint moved to where the hand is -- then turns the person's input into ordinary task
+actions (translation relative to the view, a downward orientation turned about the vertical,
+the gripper command). Each input that moves the hand is one operator action, and only those
+get DART noise (:attr:`TeleopExpert.noisy`): an idle hand stays where it is.
+
+At the hand-over it prints, and draws in the viewer window, what a person needs: the keys
+(:mod:`patchdata.experts.teleop_keys`), why the plan was stopped (:class:`Handover`, filled in
+by the recorder), the phase (``reset`` until Shift+M marks the start of the skill, then
+``skill``), and the time left, which ``+`` extends. When the time is up the robot holds and
+waits. The person ends the take: Enter keeps the demonstration, Delete (twice) discards it,
+Shift+R (twice) starts it again from the hand-over state; the rollout loop buffers the take
+and writes it only when it is kept. Closing the window discards it; the viewer's own reset
+(Backspace) restarts the take from the hand-over.
 
 Needs a display (and, for the SpaceMouse, the ``hidapi`` package and the device);
-:func:`check_device` says plainly what is missing.
+:func:`check_device` says plainly what is missing. Without a window (``viewer=False``) and
+with a device object fed by a script, the same controller runs headless (the tests).
 
 Usage::
 
-    problem = check_device("keyboard")
-    if problem is None:
-        for intended, segment in TeleopExpert(task, "keyboard").actions():
-            task.step(noise.apply(intended))
+    expert = TeleopExpert(task, "keyboard", TeleopConfig(step_m=0.005), Handover.plan_done(task))
+    result = rollout.run(expert)          # result.review: "accepted" or "discarded"
 """
 
 from __future__ import annotations
 
+import math
 import os
-from collections.abc import Iterator
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
-from patchdata.tasks.base import Task, down_quat, grip_yaw
+from patchdata.config import DictConfig
+from patchdata.control import Command, Controller, Decision
+from patchdata.experts.teleop_keys import BINDINGS, KEY_HELP, KeyboardDevice, Reading
+from patchdata.experts.teleop_viewer import CAMERA_TITLES, CAMERAS, TeleopViewer
+from patchdata.rollout import REVIEW
+from patchdata.tasks.base import down_quat, grip_yaw
 
-MAX_STEP_M = 0.01
+if TYPE_CHECKING:
+    from patchdata.anomaly import Transition
+    from patchdata.tasks.base import Observation, Task
+
+DEVICES = ("keyboard", "spacemouse")
+CONFIRM_READS = 60
+"""A second Delete or Shift+R must come within this many device reads (3 s at 20 Hz)."""
+
+
+@dataclass(frozen=True)
+class TeleopConfig(DictConfig):
+    """How a person's input becomes actions (``patchdata record --teleop-*``)."""
+
+    step_m: float = 0.01
+    """Translation of one tap (or of a full SpaceMouse deflection for one control step)."""
+    fine_step_m: float = 0.001
+    """The same with Ctrl held."""
+    turn_deg: float = 5.0
+    fine_turn_deg: float = 1.0
+    budget_s: float = 120.0
+    """Time for one demonstration; ``+`` adds ``extend_s``."""
+    extend_s: float = 30.0
+    camera: str = "goal"
+    """First camera of the window: goal, wrist, overhead or angled."""
+    realtime: bool = True
+    """With a window, never run faster than the control rate."""
+
+    def __post_init__(self) -> None:
+        if not 0.0 < self.step_m <= 0.03:
+            raise ValueError(f"teleop step must be in (0, 0.03] metres, got {self.step_m}")
+        if not 0.0 < self.fine_step_m <= self.step_m:
+            raise ValueError(f"teleop fine step must be in (0, step] = (0, {self.step_m}] metres, got {self.fine_step_m}")
+        if not (0.0 < self.turn_deg <= 45.0 and 0.0 < self.fine_turn_deg <= self.turn_deg):
+            raise ValueError(f"teleop turns must satisfy 0 < fine ({self.fine_turn_deg}) <= coarse ({self.turn_deg}) <= 45 degrees")
+        if self.budget_s <= 0 or self.extend_s <= 0:
+            raise ValueError(f"teleop time and extension must be positive seconds, got {self.budget_s} and {self.extend_s}")
+        if self.camera not in CAMERAS:
+            raise ValueError(f"teleop camera must be one of {', '.join(CAMERAS)}, got {self.camera!r}")
+
+
+def explain_transition(t: "Transition") -> str:
+    """One line a person understands for why a labelled transition was unexpected."""
+    parts = []
+    for test in t.reason.split("+"):
+        if test == "position":
+            parts.append(f"the hand ended {t.error_pos_m * 1000:.0f} mm from where the plan expected (allowed {t.bound_z * t.sigma_pos_m * 1000:.0f} mm)")
+        elif test == "rotation":
+            parts.append("the hand turned more than the plan expected")
+        elif test == "unexpected_contact":
+            parts.append("the robot touched something the plan did not expect")
+        elif test == "missing_contact":
+            parts.append("a contact the plan expected did not happen")
+        elif test != "ok":
+            parts.append(test)
+    return f"plan step {t.index} ({t.phase}): " + "; ".join(parts or ["unexpected"])
+
+
+@dataclass(frozen=True)
+class Handover:
+    """Why the person takes over, and the gripper command the robot was given last."""
+
+    reason: str = "handover"
+    """The recorder's finisher reason: handover, no_plan, plan_done or no_planner."""
+    message: str = ""
+    """One line saying why, for a person."""
+    gripper: float = -1.0
+    """The last gripper command (-1 open, +1 closed); the demonstration continues it."""
+    trial: str = ""
+
+    @classmethod
+    def after(cls, reason: str, task: "Task", transition: "Transition | None" = None, last_action: np.ndarray | None = None, no_plan: dict | None = None) -> "Handover":
+        """The hand-over of an episode: ``reason`` and what the rollout knows about it."""
+        if reason == "handover" and transition is not None:
+            message = explain_transition(transition)
+        elif reason == "no_plan":
+            why = f" ({no_plan['reason']})" if no_plan and no_plan.get("reason") else ""
+            message = f"the planner found no plan{why}: do the whole task"
+        elif reason == "plan_done":
+            message = "full demonstration: the plan grasped the piece; carry it and finish the task"
+        elif reason == "no_planner":
+            message = "this task has no planner: do the whole task"
+        else:
+            message = reason
+        gripper = float(np.sign(last_action[7])) if last_action is not None and last_action[7] != 0 else -1.0
+        trial = task.describe_trial(task.trial_index) if task.trial_index is not None else ""
+        return cls(reason=reason, message=message, gripper=gripper, trial=trial)
 
 
 def check_device(device: str) -> str | None:
     """None if ``device`` can be used here, else one line saying what is missing."""
-    if device not in ("keyboard", "spacemouse"):
+    if device not in DEVICES:
         return f"unknown teleoperation device {device!r}; use keyboard or spacemouse"
     if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
         return f"the {device} expert needs a display to show the scene (DISPLAY is not set); record on a machine with a desktop, or use --expert scripted"
@@ -44,55 +146,308 @@ def check_device(device: str) -> str | None:
     return None
 
 
-class TeleopExpert:
-    """A human expert behind a robosuite input device."""
+def open_device(device: str):
+    """The input device called ``device`` (keyboard or spacemouse), not yet listening."""
+    if device == "keyboard":
+        return KeyboardDevice()
+    if device == "spacemouse":
+        from patchdata.experts.teleop_spacemouse import SpaceMouseDevice
 
-    def __init__(self, task: Task, device: str, max_steps: int = 2000) -> None:
-        problem = check_device(device)
-        if problem:
-            raise RuntimeError(problem)
-        from patchdata._runtime import import_robosuite
+        return SpaceMouseDevice()
+    raise ValueError(f"unknown teleoperation device {device!r}; use keyboard or spacemouse")
 
-        import_robosuite()
-        if device == "keyboard":
-            from robosuite.devices import Keyboard
 
-            self.device = Keyboard(env=task.env, pos_sensitivity=1.0, rot_sensitivity=1.0)
-        else:
-            from robosuite.devices import SpaceMouse
+def key_table(config: TeleopConfig) -> list[tuple[str, str]]:
+    """The keys and what they do, with this configuration's step sizes filled in."""
+    fine = f"{config.fine_step_m * 1000:g} mm, {config.fine_turn_deg:g} deg"
+    extend = f"{config.extend_s:g} s"
+    return [(k, v.format(fine=fine, extend=extend)) for k, v in KEY_HELP]
 
-            self.device = SpaceMouse(env=task.env)
+
+class TeleopExpert(Controller):
+    """A person finishing the task through a device and the viewer (module docstring)."""
+
+    review = True
+    cameras: tuple[str, ...] = ()
+
+    def __init__(
+        self,
+        task: "Task",
+        device: str | Any = "keyboard",
+        config: TeleopConfig | None = None,
+        handover: Handover | None = None,
+        viewer: bool | TeleopViewer = True,
+        out: Callable[[str], None] | None = print,
+    ) -> None:
         self.task = task
-        self.max_steps = max_steps
-        self._segment = "reset"
-        self._done = False
-        from pynput.keyboard import Listener
+        self.config = config or TeleopConfig()
+        self.handover = handover or Handover()
+        if isinstance(device, str):
+            if viewer is True:
+                problem = check_device(device)
+                if problem:
+                    raise RuntimeError(problem)
+            device = open_device(device)
+        self.device = device
+        self._viewer_arg = viewer
+        self.viewer: TeleopViewer | None = viewer if isinstance(viewer, TeleopViewer) else None
+        self.out = out
+        self.freq = int(task.config.control_freq)
+        self.take = 0
+        self.extensions = 0
+        self.steps = 0
+        """Steps of the current take."""
+        self.budget = 0
+        """Steps the current take may run before the robot holds and waits."""
+        self.gripper = self.handover.gripper
+        self.yaw = 0.0
+        self.segment = "reset"
+        self.message = ""
+        self._operator = False
+        self._anchor = True
+        self._verdict: str | None = None
+        self._why = ""
+        self._confirm: dict[str, int] = {}
+        self._reads = 0
+        self._decisions: list[Decision] = []
+        self._last_time = 0.0
+        self._next_tick = 0.0
 
-        self._listener = Listener(on_press=self._on_press)
-        self._listener.start()
+    # -- the controller protocol ----------------------------------------------------------
+    @property
+    def noisy(self) -> bool:
+        """True exactly while the current command is one the operator gave (DART noise)."""
+        return self._operator
 
-    def _on_press(self, key) -> None:
-        char = getattr(key, "char", None)
-        if char == "m":
-            self._segment = "skill"
-        elif char == "q":
-            self._done = True
+    def start(self, task: "Task", obs: "Observation") -> None:
+        """Begin a take from the current state (the hand-over, or again after a redo)."""
+        self.take += 1
+        if self.take == 1:
+            if self.viewer is None:
+                self.viewer = TeleopViewer(task, self.config.camera, window=self._viewer_arg is True)
+            if hasattr(self.device, "start") and self.viewer.window:
+                self.device.start()
+            self._print_instructions()
+        self.device.clear()
+        self.steps = 0
+        self.budget = round(self.config.budget_s * self.freq)
+        self.gripper = 1.0 if self.handover.gripper > 0 else -1.0
+        self.yaw = grip_yaw(np.asarray(obs.eef_quat))
+        self.segment = "reset"
+        self._anchor = True
+        self._verdict = None
+        self._confirm = {}
+        self._last_time = float(task.sim.data.time)
+        self._refresh()
 
-    def actions(self) -> Iterator[tuple[np.ndarray, str]]:
-        """Yield (intended action, segment) from the device until ``q`` or ``max_steps``."""
-        import mujoco.viewer
+    def act(self, obs: "Observation", images: dict[str, np.ndarray]) -> Command | None:
+        """The next action from the person's input, or None once the take is judged."""
+        self._operator = False
+        if self._anchor:
+            self._anchor = False
+            return self._command(np.asarray(obs.eef_pos) - self.task.commanded_position())
+        self._pace()
+        self._watch_window()
+        if self._verdict is None:
+            reading = self._read()
+            if self._verdict is None and self.steps >= self.budget:
+                self._wait_for_verdict()
+        if self._verdict is not None:
+            return self._finish()
+        step = self.config.fine_step_m if reading.fine else self.config.step_m
+        turn = self.config.fine_turn_deg if reading.fine else self.config.turn_deg
+        right, away = self.viewer.axes()
+        move = step * (reading.move[0] * right + reading.move[1] * away + reading.move[2] * np.array([0.0, 0.0, 1.0]))
+        self.yaw += math.radians(turn) * reading.turn
+        self._operator = bool(np.any(move != 0.0))
+        self.steps += 1
+        return self._command(move)
 
-        self.device.start_control()
-        yaw = grip_yaw(np.array(self.task.eef_pose().quat))
-        with mujoco.viewer.launch_passive(self.task.sim.model._model, self.task.sim.data._data) as viewer:
-            for _ in range(self.max_steps):
-                if self._done or not viewer.is_running():
-                    break
-                state = self.device.get_controller_state()
-                dpos = np.clip(np.asarray(state["dpos"], dtype=float) * 75.0, -1.0, 1.0) * MAX_STEP_M
-                yaw += float(np.clip(state["raw_drotation"][2] * 1.5, -1.0, 1.0)) * 0.05
-                gripper = 1.0 if state["grasp"] else -1.0
-                quat = Rotation.from_quat(down_quat(yaw)).as_quat()
-                yield np.concatenate([dpos, quat, [gripper]]), self._segment
-                viewer.sync()
-        self._listener.stop()
+    def decisions(self) -> list[Decision]:
+        """The take's verdict, once given."""
+        out, self._decisions = self._decisions, []
+        return out
+
+    def summary(self) -> dict[str, Any]:
+        """Device, takes, time used and extensions (the episode's ``controller_summary``)."""
+        return {"device": getattr(self.device, "name", type(self.device).__name__), "takes": self.take, "steps": self.steps,
+                "budget_steps": self.budget, "extensions": self.extensions, "camera": self.viewer.camera if self.viewer else self.config.camera}
+
+    # -- input ----------------------------------------------------------------------------
+    def _command(self, move: np.ndarray) -> Command:
+        action = np.concatenate([move, down_quat(self.yaw), [self.gripper]])
+        return Command(action, f"expert_{self.segment}")
+
+    def _read(self) -> Reading:
+        self._reads += 1
+        reading = self.device.read()
+        for key in reading.ignored:
+            letter = key[-1:].lower()
+            shifted = next((b for b in BINDINGS if b.key == letter and b.shift), None)
+            self.message = f"{key} is the viewer's, not patchdata's" + (f": use {shifted.label}" if shifted else "")
+        for command in reading.commands:
+            self._do(command)
+        return reading
+
+    def _do(self, command: str) -> None:
+        if command == "gripper":
+            self.gripper = -self.gripper
+            self.message = "gripper closing" if self.gripper > 0 else "gripper opening"
+        elif command == "skill":
+            if self.segment == "reset":
+                self.segment = "skill"
+                self.message = "the skill starts here"
+            else:
+                self.message = "the skill start is already marked"
+        elif command == "camera" and self.viewer is not None:
+            self.message = f"camera: {CAMERA_TITLES[self.viewer.next_camera()]}"
+        elif command == "extend":
+            self.budget += round(self.config.extend_s * self.freq)
+            self.extensions += 1
+            self.message = f"{self.config.extend_s:g} s more: {self._left_s():.0f} s left"
+        elif command == "accept":
+            if self.segment == "reset" and not self._confirmed("accept"):
+                self.message = "no skill start marked (Shift+M): Enter again keeps it as it is"
+            else:
+                self._judge("accept", "kept by the operator")
+        elif command == "discard":
+            if self._confirmed("discard"):
+                self._judge("discard", "discarded by the operator")
+            else:
+                self.message = "Delete again discards this demonstration (the plan part is kept)"
+        elif command == "redo":
+            if self._confirmed("redo"):
+                self._judge("redo", "redone by the operator")
+            else:
+                self.message = "Shift+R again starts this demonstration again from the hand-over"
+
+    def _confirmed(self, what: str) -> bool:
+        asked = self._confirm.get(what)
+        if asked is not None and self._reads - asked <= CONFIRM_READS:
+            return True
+        self._confirm[what] = self._reads
+        return False
+
+    def _judge(self, verdict: str, why: str) -> None:
+        self._verdict, self._why = verdict, why
+
+    def _watch_window(self) -> None:
+        if self.viewer is not None and not self.viewer.is_running():
+            self._judge("discard", "the viewer window was closed")
+        elif float(self.task.sim.data.time) + 1e-9 < self._last_time:
+            self._judge("redo", "the viewer's reset (Backspace) moved the scene")
+        self._last_time = float(self.task.sim.data.time)
+
+    def _wait_for_verdict(self) -> None:
+        """Time is up: hold (no steps, no frames) until a verdict or more time."""
+        self.message = "time is up: Enter keeps it, Delete discards, Shift+R redoes, + gives more time"
+        while self._verdict is None and self.steps >= self.budget:
+            if not self.device.live and (self.viewer is None or not self.viewer.window):
+                self._judge("accept", "time is up and nobody is there to ask")
+                break
+            self._refresh()
+            if self.viewer is not None and self.viewer.window:
+                self.viewer.sync()
+                time.sleep(1.0 / self.freq)
+            self._watch_window()
+            self._read()
+
+    def _finish(self) -> None:
+        verdict = self._verdict
+        self._decisions.append(Decision(REVIEW, {"verdict": verdict, "take": self.take, "steps": self.steps, "why": self._why, "segment": self.segment}))
+        words = {"accept": "kept", "discard": "discarded", "redo": "to be redone from the hand-over"}
+        self.message = f"demonstration {self.take} {words[verdict]}"
+        self._say(f"patchdata: demonstration {self.take} {words[verdict]} ({self._why}; {self.steps} steps)")
+        self._refresh()
+        if verdict != "redo":
+            self.close()
+        return None
+
+    def close(self) -> None:
+        """Stop listening and close the window."""
+        if hasattr(self.device, "stop"):
+            self.device.stop()
+        if self.viewer is not None:
+            self.viewer.close()
+
+    # -- what the person sees -------------------------------------------------------------
+    def _pace(self) -> None:
+        if self.viewer is None or not self.viewer.window:
+            return
+        self.viewer.sync()
+        if self.config.realtime:
+            now = time.monotonic()
+            if self._next_tick > now:
+                time.sleep(self._next_tick - now)
+            self._next_tick = max(now, self._next_tick) + 1.0 / self.freq
+        self._refresh()
+
+    def _left_s(self) -> float:
+        return max(self.budget - self.steps, 0) / self.freq
+
+    def status(self) -> list[tuple[str, str]]:
+        """The status lines: why, phase, time, step size, gripper, camera."""
+        phase = {"reset": "reset: get to where the skill starts, then Shift+M", "skill": "skill: do it, then Enter"}[self.segment]
+        fine = self.device.held("ctrl") if hasattr(self.device, "held") else False
+        step = f"{(self.config.fine_step_m if fine else self.config.step_m) * 1000:g} mm" + (" (fine)" if fine else "")
+        camera = self.viewer.camera if self.viewer is not None else self.config.camera
+        return [
+            ("Demonstration", f"{self.take}" + (f" - {self.handover.trial}" if self.handover.trial else "")),
+            ("Why", self.handover.message),
+            ("Phase", phase),
+            ("Time left", f"{self._left_s():.0f} s ({max(self.budget - self.steps, 0)} steps), + adds {self.config.extend_s:g} s"),
+            ("Step", step),
+            ("Gripper", "closed" if self.gripper > 0 else "open"),
+            ("Camera", CAMERA_TITLES[camera]),
+        ]
+
+    def overlay(self) -> list[tuple[str, str, str]]:
+        """The viewer's text boxes: (corner, left column, right column)."""
+        keys = key_table(self.config)
+        status = self.status()
+        titles, values = [], []
+        for title, value in status:
+            lines = _wrap(value)
+            titles += [title] + [""] * (len(lines) - 1)
+            values += lines
+        boxes = [
+            ("top left", "patchdata keys\n" + "\n".join(k for k, _ in keys), "\n" + "\n".join(v for _, v in keys)),
+            ("bottom left", "\n".join(titles), "\n".join(values)),
+        ]
+        if self.message:
+            boxes.append(("top right", self.message, ""))
+        return boxes
+
+    def _refresh(self) -> None:
+        if self.viewer is not None:
+            self.viewer.overlay(self.overlay())
+
+    def instructions(self) -> str:
+        """What is printed at the hand-over."""
+        lines = [f"=== patchdata: your turn{(' - ' + self.handover.trial) if self.handover.trial else ''}",
+                 f"Why: {self.handover.message}",
+                 "Phase: reset until Shift+M marks where the skill starts, then skill; Enter when done.",
+                 f"Time: {self.config.budget_s:g} s ({round(self.config.budget_s * self.freq)} steps at {self.freq} Hz); + adds {self.config.extend_s:g} s.",
+                 f"Device: {getattr(self.device, 'name', 'device')}; keys work in the viewer window (they are read from the whole X session):"]
+        lines += [f"  {k:<18} {v}" for k, v in key_table(self.config)]
+        return "\n".join(lines)
+
+    def _print_instructions(self) -> None:
+        self._say(self.instructions())
+
+    def _say(self, text: str) -> None:
+        if self.out is not None:
+            self.out(text)
+
+
+def _wrap(text: str, width: int = 60) -> list[str]:
+    """A long status value as lines of at most ``width`` characters (two at most)."""
+    words, lines, line = text.split(), [], ""
+    for word in words:
+        if line and len(line) + 1 + len(word) > width:
+            lines.append(line)
+            line = word
+        else:
+            line = f"{line} {word}".strip()
+    lines.append(line)
+    return lines[:2]
