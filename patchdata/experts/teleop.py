@@ -250,6 +250,7 @@ class TeleopExpert(Controller):
         self._watch_window()
         if self._verdict is None:
             reading = self._read()
+            self._refresh()
             if self._verdict is None and self.steps >= self.budget:
                 self._wait_for_verdict()
         if self._verdict is not None:
@@ -380,7 +381,6 @@ class TeleopExpert(Controller):
             if self._next_tick > now:
                 time.sleep(self._next_tick - now)
             self._next_tick = max(now, self._next_tick) + 1.0 / self.freq
-        self._refresh()
 
     def _left_s(self) -> float:
         return max(self.budget - self.steps, 0) / self.freq

@@ -2,7 +2,8 @@
 
 The window opens on a camera a person can insert from (``goal``: close to the goal, from
 the side of it away from the robot's midline, so the arm does not hide the slot), with
-robosuite's collision geometry and the viewer's side panels hidden; Shift+C cycles through
+robosuite's collision geometry and the viewer's side panels hidden, and a translucent green
+marker on the goal (the task's target object, e.g. the open slot); Shift+C cycles through
 ``goal``, the ``wrist`` camera and the task's fixed ``overhead`` and ``angled`` cameras.
 :meth:`TeleopViewer.axes` says which horizontal world directions are "right" and "away"
 on screen for the camera in use (a free camera the person turned with the mouse included),
@@ -32,6 +33,8 @@ _MUJOCO_CAMERAS = {"wrist": "robot0_eye_in_hand", "overhead": "overhead", "angle
 GRID = {"top left": "mjGRID_TOPLEFT", "top right": "mjGRID_TOPRIGHT", "bottom left": "mjGRID_BOTTOMLEFT", "bottom right": "mjGRID_BOTTOMRIGHT"}
 COLLISION_GROUP = 0
 """robosuite puts collision geoms in geom group 0 (visual ones in 1)."""
+GOAL_RGBA = (0.1, 0.85, 0.2, 0.8)
+"""Colour of the goal marker: a thin post standing on the goal, with a ball on top."""
 
 
 def _unit(v: np.ndarray) -> np.ndarray:
@@ -66,7 +69,7 @@ def goal_view(task) -> dict:
     """The free camera near the goal: lookat, distance, azimuth and elevation (degrees).
 
     It looks at the point between the hand and the goal (the task's target object), from
-    the goal's side of the robot, 45 degrees off the robot's line to the goal and 50 degrees
+    the goal's side of the robot, 45 degrees off the robot's line to the goal and 55 degrees
     down, far enough to show both.
     """
     target = np.asarray(task.true_objects()[task.target_key()].position, dtype=float)
@@ -84,9 +87,9 @@ def goal_view(task) -> dict:
     lookat[2] = target[2] + 0.05
     return {
         "lookat": lookat,
-        "distance": float(np.clip(0.5 + 1.2 * spread, 0.55, 1.2)),
+        "distance": float(np.clip(0.7 + 1.2 * spread, 0.7, 1.3)),
         "azimuth": math.degrees(math.atan2(look[1], look[0])),
-        "elevation": -50.0,
+        "elevation": -55.0,
     }
 
 
@@ -112,7 +115,21 @@ class TeleopViewer:
             self._cam = self.handle.cam
             with self.handle.lock():
                 self.handle.opt.geomgroup[COLLISION_GROUP] = 0
+                self._mark_goal()
         self.use(camera)
+
+    def _mark_goal(self) -> None:
+        """Draw the goal marker into the viewer's user scene."""
+        mujoco = self._mujoco
+        scene = self.handle.user_scn
+        if scene is None or scene.maxgeom < 2:
+            return
+        goal = np.asarray(self.task.true_objects()[self.task.target_key()].position, dtype=float)
+        rgba = np.array(GOAL_RGBA, dtype=np.float32)
+        mujoco.mjv_initGeom(scene.geoms[0], mujoco.mjtGeom.mjGEOM_SPHERE, np.array([0.008, 0.0, 0.0]), goal + [0.0, 0.0, 0.12], np.eye(3).flatten(), rgba)
+        mujoco.mjv_initGeom(scene.geoms[1], mujoco.mjtGeom.mjGEOM_CAPSULE, np.zeros(3), np.zeros(3), np.eye(3).flatten(), rgba)
+        mujoco.mjv_connector(scene.geoms[1], mujoco.mjtGeom.mjGEOM_CAPSULE, 0.0015, goal + [0.0, 0.0, 0.002], goal + [0.0, 0.0, 0.12])
+        scene.ngeom = 2
 
     @property
     def window(self) -> bool:
@@ -153,12 +170,13 @@ class TeleopViewer:
         return free_camera_axes(float(cam.azimuth), float(cam.elevation))
 
     def overlay(self, texts: list[tuple[str, str, str]]) -> None:
-        """Draw ``(corner, left column, right column)`` text boxes over the scene."""
+        """Draw ``(corner, left column, right column)`` text boxes over the scene (the top
+        right one, the latest message, in the big font)."""
         if self.handle is None:
             return
         mujoco = self._mujoco
-        font = mujoco.mjtFontScale.mjFONTSCALE_150
-        self.handle.set_texts([(font, getattr(mujoco.mjtGridPos, GRID[corner]), left, right) for corner, left, right in texts])
+        font = {True: mujoco.mjtFont.mjFONT_BIG, False: mujoco.mjtFont.mjFONT_NORMAL}
+        self.handle.set_texts([(font[corner == "top right"], getattr(mujoco.mjtGridPos, GRID[corner]), left, right) for corner, left, right in texts])
 
     def sync(self) -> None:
         """Show the current simulation state."""

@@ -1,0 +1,237 @@
+"""A person at the keyboard, for real: MuJoCo's viewer window under a virtual X display.
+
+``patchdata record --expert keyboard`` runs as a user would start it; keys are typed into
+the viewer window with xdotool (real X input events, read by the recorder's pynput
+listener), screenshots are taken from the X server. A second test opens the operator's
+viewer and types every patchdata key into it, checking with the viewer's own API that none
+of them changes the viewer (and that its own keys, as a control, do).
+
+Needs Xvfb and xdotool (``.ci/setup`` installs them).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+pytestmark = [
+    pytest.mark.slow,
+    pytest.mark.skipif(shutil.which("Xvfb") is None or shutil.which("xdotool") is None, reason="needs Xvfb and xdotool (installed by .ci/setup)"),
+]
+
+SCREEN = (1440, 900)
+SCENE = (slice(1 / 8, 0.6), slice(0.45, 1.0))
+"""Part of the window (fractions of height and width) that no overlay box covers here."""
+
+
+@pytest.fixture(scope="module")
+def display():
+    """A fresh virtual X display, e.g. ``:12``."""
+    read, write = os.pipe()
+    server = subprocess.Popen(["Xvfb", "-displayfd", str(write), "-screen", "0", f"{SCREEN[0]}x{SCREEN[1]}x24", "-nolisten", "tcp"], pass_fds=(write,), stderr=subprocess.DEVNULL)
+    os.close(write)
+    with os.fdopen(read) as pipe:
+        number = pipe.readline().strip()
+    assert number, "Xvfb did not start"
+    yield f":{number}"
+    server.terminate()
+    server.wait(timeout=10)
+
+
+def _env(display: str) -> dict[str, str]:
+    env = {k: v for k, v in os.environ.items() if k != "PYNPUT_BACKEND"}  # the tests' dummy backend
+    env.update(DISPLAY=display, OMP_NUM_THREADS="1", MKL_NUM_THREADS="1", PYTHONUNBUFFERED="1")
+    return env
+
+
+def _xdo(display: str, *args: str, timeout: float = 30) -> str:
+    out = subprocess.run(["xdotool", *args], env=_env(display), capture_output=True, text=True, timeout=timeout)
+    return out.stdout.strip()
+
+
+def _window(display: str, timeout: float) -> str:
+    """The viewer window's id, once it is mapped."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        found = _xdo(display, "search", "--onlyvisible", "--name", "MuJoCo")
+        if found:
+            return found.split()[0]
+        time.sleep(1.0)
+    raise AssertionError(f"no viewer window within {timeout:.0f} s")
+
+
+def _screenshot(display: str, window: str) -> np.ndarray:
+    from PIL import ImageGrab
+
+    geometry = dict(line.split("=") for line in _xdo(display, "getwindowgeometry", "--shell", window).splitlines())
+    x, y, w, h = (int(geometry[k]) for k in ("X", "Y", "WIDTH", "HEIGHT"))
+    return np.asarray(ImageGrab.grab(xdisplay=display, bbox=(x, y, x + w, y + h)).convert("RGB"))
+
+
+def _handed_over(display: str, log, timeout: float) -> str:
+    """The viewer window's id, once the recorder has printed the hand-over instructions
+    (it sets the camera and the overlay before printing them)."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if "your turn" in log.read_text():
+            time.sleep(2.0)
+            return _window(display, timeout=30)
+        time.sleep(1.0)
+    raise AssertionError(f"no hand-over within {timeout:.0f} s: {log.read_text()[-2000:]}")
+
+
+def _diff(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Pixels that differ clearly between two screenshots."""
+    return np.abs(a.astype(int) - b.astype(int)).max(axis=2) > 40
+
+
+def _changed(display: str, window: str, before: np.ndarray, region: tuple[slice, slice], timeout: float) -> np.ndarray:
+    """The first screenshot in which more than 2 % of ``region`` (fractions of the window's
+    height and width) differs from ``before``."""
+    h, w = before.shape[:2]
+    rows = slice(int(region[0].start * h), int(region[0].stop * h))
+    cols = slice(int(region[1].start * w), int(region[1].stop * w))
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        shot = _screenshot(display, window)
+        if _diff(before, shot)[rows, cols].mean() > 0.02:
+            return shot
+        time.sleep(0.5)
+    raise AssertionError(f"nothing changed on screen in {region} within {timeout:.0f} s")
+
+
+def _settled(display: str, window: str, timeout: float) -> np.ndarray:
+    """A screenshot once the scene stopped changing for two seconds."""
+    last = _screenshot(display, window)
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        time.sleep(2.0)
+        shot = _screenshot(display, window)
+        h, w = shot.shape[:2]
+        if _diff(last, shot)[int(SCENE[0].start * h) : int(SCENE[0].stop * h), int(SCENE[1].start * w) :].mean() < 0.001:
+            return shot
+        last = shot
+    raise AssertionError(f"the scene kept changing for {timeout:.0f} s")
+
+
+def _keys(display: str, window: str, *keys: str, pause: float = 0.6) -> None:
+    _xdo(display, "windowfocus", "--sync", window)
+    for key in keys:
+        _xdo(display, "key", key)
+        time.sleep(pause)
+
+
+def test_a_person_records_a_demonstration_in_the_real_viewer(display, tmp_path):
+    from patchdata.dataset.mcap_episode import read_episode
+
+    out = tmp_path / "human"
+    log = open(tmp_path / "record.log", "w")
+    cmd = [sys.executable, "-m", "patchdata", "record", "--task", "shape-insertion", "--episodes", "1", "--mode", "full-demo",
+           "--expert", "keyboard", "--camera-size", "48", "--images", "--out", str(out)]
+    proc = subprocess.Popen(cmd, env=_env(display), stdout=log, stderr=subprocess.STDOUT)
+    try:
+        window = _handed_over(display, tmp_path / "record.log", timeout=600)
+        handover = _screenshot(display, window)
+        np.save(tmp_path / "handover.npy", handover)
+        _keys(display, window, "plus")            # 30 s more: a message appears top right
+        extended = _changed(display, window, handover, (slice(0, 1 / 8), slice(2 / 3, 1)), timeout=120)
+        _keys(display, window, *["shift+Up"] * 3, "Right", "Right", "shift+m")
+        _changed(display, window, extended, SCENE, timeout=120)
+        moved = _settled(display, window, timeout=120)
+        _keys(display, window, "Return")
+        proc.wait(timeout=300)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        log.close()
+    text = (tmp_path / "record.log").read_text()
+    assert proc.returncode == 0, text[-3000:]
+    assert "your turn" in text and "demonstration 1 kept" in text
+
+    h, w = handover.shape[:2]
+    # the key table (top left): light text on the overlay's dark box
+    keys_box = handover[: int(h * 0.45), : int(w * 0.38)].mean(axis=2)
+    assert (keys_box > 170).mean() > 0.03 and (keys_box < 120).mean() > 0.4
+    scene = (slice(int(SCENE[0].start * h), int(SCENE[0].stop * h)), slice(int(SCENE[1].start * w), w))
+    # + put its message in the top right corner and changed nothing in the scene
+    assert _diff(handover, extended)[scene].mean() < 0.002
+    # the arm moved on screen
+    assert _diff(extended, moved)[scene].mean() > 0.02
+    ep = read_episode(out / "episodes" / "episode_000000.mcap", with_images=False)
+    assert ep.summary["review"] == "accepted" and ep.summary["demo"]
+    expert = np.array([p.startswith("expert_") for p in ep.phase])
+    raised = ep.state[expert][-1, 2] - ep.state[expert][0, 2]
+    assert raised > 0.015, f"three Shift+Up taps raised the hand by only {raised * 1000:.1f} mm"
+    taps = np.linalg.norm(ep.intended[expert][1:, :3], axis=1)
+    assert np.isclose(taps, 0.01, atol=1e-6).sum() == 5 and ep.phase[-1] == "expert_skill"
+
+
+VIEWER_PROBE = r"""
+import json, subprocess, sys, time
+from patchdata._runtime import prepare
+prepare()
+import mujoco
+from patchdata.tasks import make
+from patchdata.experts.teleop_viewer import TeleopViewer
+
+task = make("shape-insertion", camera_height=48, camera_width=48)
+task.reset(trial=0, seed=0)
+viewer = TeleopViewer(task, camera="goal", window=True)
+handle = viewer.handle
+
+def state():
+    sim = handle._sim()
+    opt, cam = handle.opt, handle.cam
+    return {"flags": opt.flags.tolist(), "geomgroup": opt.geomgroup.tolist(), "sitegroup": opt.sitegroup.tolist(),
+            "frame": int(opt.frame), "label": int(opt.label), "cam": [int(cam.type), int(cam.fixedcamid), round(cam.azimuth, 6), round(cam.elevation, 6), round(cam.distance, 6)],
+            "ui": [bool(sim.ui0_enable), bool(sim.ui1_enable)], "time": float(task.sim.data.time), "qpos": [round(v, 9) for v in task.sim.data.qpos]}
+
+def settle():
+    for _ in range(8):
+        viewer.sync()
+        time.sleep(0.05)
+
+window = None
+while window is None:
+    found = subprocess.run(["xdotool", "search", "--onlyvisible", "--name", "MuJoCo"], capture_output=True, text=True).stdout.split()
+    window = found[0] if found else time.sleep(0.5)
+subprocess.run(["xdotool", "windowfocus", "--sync", window])
+settle()
+changed = {}
+for key in sys.argv[1:]:
+    before = state()
+    subprocess.run(["xdotool", "key", key])
+    settle()
+    after = state()
+    changed[key] = sorted(k for k in before if before[k] != after[k])
+viewer.close()
+print("PROBE " + json.dumps(changed))
+"""
+
+PATCHDATA_KEYS = ["Up", "Down", "Left", "Right", "shift+Up", "shift+Down", "shift+Left", "shift+Right", "ctrl+Up", "ctrl+shift+Left",
+                  "space", "shift+m", "shift+c", "plus", "KP_Add", "Return", "Delete", "shift+r"]
+
+
+def test_no_patchdata_key_triggers_a_viewer_function(display, tmp_path):
+    from patchdata.experts.teleop_keys import BINDINGS
+
+    # every binding is typed (with and without Ctrl for motion); the viewer's own m, [ and Esc are the control
+    typed = {k.split("+")[-1].lower().replace("return", "enter").replace("plus", "+").replace("kp_add", "+") for k in PATCHDATA_KEYS}
+    assert {b.key for b in BINDINGS} <= typed
+    probe = tmp_path / "probe.py"
+    probe.write_text(VIEWER_PROBE)
+    run = subprocess.run([sys.executable, str(probe), *PATCHDATA_KEYS, "m", "bracketleft", "Escape"], env=_env(display), capture_output=True, text=True, timeout=600)
+    line = next((ln for ln in run.stdout.splitlines() if ln.startswith("PROBE ")), None)
+    assert line is not None, run.stdout[-2000:] + run.stderr[-3000:]
+    changed = json.loads(line[len("PROBE "):])
+    assert changed.pop("m") == ["flags"], "the control: the viewer's m toggles a rendering flag"
+    assert changed.pop("bracketleft") == ["cam"], "the control: the viewer's [ switches to a fixed camera"
+    assert changed.pop("Escape") == ["cam"], "the control: the viewer's Esc goes back to the free camera"
+    assert all(v == [] for v in changed.values()), {k: v for k, v in changed.items() if v}
