@@ -1,7 +1,7 @@
 """The operator's view: MuJoCo's passive viewer set up for giving a demonstration.
 
 The window opens on a camera a person can insert from (``goal``: close to the goal, from
-the side of it away from the robot's midline, so the arm does not hide the slot), with
+the robot's right-hand side, so the arm does not hide the slot), with
 robosuite's collision geometry and the viewer's side panels hidden, and a translucent green
 marker on the goal (the task's target object, e.g. the open slot); Shift+C cycles through
 ``goal``, the ``wrist`` camera and the task's fixed ``overhead`` and ``angled`` cameras.
@@ -68,27 +68,23 @@ def free_camera_axes(azimuth_deg: float, elevation_deg: float) -> tuple[np.ndarr
 def goal_view(task) -> dict:
     """The free camera near the goal: lookat, distance, azimuth and elevation (degrees).
 
-    It looks at the point between the hand and the goal (the task's target object), from
-    the goal's side of the robot, 45 degrees off the robot's line to the goal and 55 degrees
-    down, far enough to show both.
+    It looks at the point between the hand and the goal (the task's target object) from the
+    robot's right-hand side, across the robot's forward direction and 55 degrees down, far
+    enough to show both: from there the arm is seen in profile and does not hide the goal,
+    the hand or the piece in it.
     """
     target = np.asarray(task.true_objects()[task.target_key()].position, dtype=float)
     hand = np.asarray(task.eef_pose().position, dtype=float)
     model, data = task.sim.model, task.sim.data
     base_id = model.body_name2id(task.robot.robot_model.root_body)
-    base = np.array(data.body_xpos[base_id])
-    robot_forward = np.array(data.body_xmat[base_id]).reshape(3, 3)[:, 0]
-    to_goal = _unit(np.array([target[0] - base[0], target[1] - base[1], 0.0]))
-    lateral = float(np.cross(robot_forward, target - base)[2])
-    turn = math.radians(45.0 if lateral < 0 else -45.0)
-    look = np.array([math.cos(turn) * to_goal[0] - math.sin(turn) * to_goal[1], math.sin(turn) * to_goal[0] + math.cos(turn) * to_goal[1]])
+    forward = np.array(data.body_xmat[base_id]).reshape(3, 3)[:, 0]
     spread = float(np.linalg.norm((hand - target)[:2]))
     lookat = (target + hand) / 2
     lookat[2] = target[2] + 0.05
     return {
         "lookat": lookat,
         "distance": float(np.clip(0.7 + 1.2 * spread, 0.7, 1.3)),
-        "azimuth": math.degrees(math.atan2(look[1], look[0])),
+        "azimuth": math.degrees(math.atan2(forward[1], forward[0])) + 90.0,
         "elevation": -55.0,
     }
 
