@@ -92,7 +92,9 @@ def goal_view(task) -> dict:
 class TeleopViewer:
     """The operator's window (or, with ``window=False``, just the camera; module docstring)."""
 
-    def __init__(self, task, camera: str = "goal", window: bool = True) -> None:
+    def __init__(self, task, camera: str = "goal", window: bool = True, on_key=None) -> None:
+        """``on_key(glfw_key_code)`` is called for every key the window receives, after the
+        viewer itself handled it."""
         import mujoco
 
         self.task = task
@@ -107,7 +109,7 @@ class TeleopViewer:
         if window:
             import mujoco.viewer
 
-            self.handle = mujoco.viewer.launch_passive(model, task.sim.data._data, show_left_ui=False, show_right_ui=False)
+            self.handle = mujoco.viewer.launch_passive(model, task.sim.data._data, key_callback=on_key, show_left_ui=False, show_right_ui=False)
             self._cam = self.handle.cam
             with self.handle.lock():
                 self.handle.opt.geomgroup[COLLISION_GROUP] = 0

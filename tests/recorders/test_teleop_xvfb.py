@@ -142,7 +142,8 @@ def test_a_person_records_a_demonstration_in_the_real_viewer(display, tmp_path):
         np.save(tmp_path / "handover.npy", handover)
         _keys(display, window, "plus")            # 30 s more: a message appears top right
         extended = _changed(display, window, handover, (slice(0, 1 / 8), slice(2 / 3, 1)), timeout=120)
-        _keys(display, window, *["shift+Up"] * 3, "Right", "Right", "shift+m")
+        # spaced out: a tap waits for a control step, and a loaded machine steps slowly
+        _keys(display, window, *["shift+Up"] * 3, "Right", "Right", "shift+m", pause=1.5)
         _changed(display, window, extended, SCENE, timeout=120)
         moved = _settled(display, window, timeout=120)
         _keys(display, window, "Return")
@@ -183,7 +184,8 @@ from patchdata.experts.teleop_viewer import TeleopViewer
 
 task = make("shape-insertion", camera_height=48, camera_width=48)
 task.reset(trial=0, seed=0)
-viewer = TeleopViewer(task, camera="goal", window=True)
+received = []
+viewer = TeleopViewer(task, camera="goal", window=True, on_key=received.append)
 handle = viewer.handle
 
 def state():
@@ -207,8 +209,16 @@ settle()
 changed = {}
 for key in sys.argv[1:]:
     before = state()
+    seen = len(received)
     subprocess.run(["xdotool", "key", key])
-    settle()
+    deadline = time.monotonic() + 30
+    while len(received) == seen and time.monotonic() < deadline:  # the viewer has handled it
+        settle()
+    while True:                                                    # and the modifiers' partner
+        seen = len(received)
+        settle()
+        if len(received) == seen:
+            break
     after = state()
     changed[key] = sorted(k for k in before if before[k] != after[k])
 viewer.close()
