@@ -22,7 +22,7 @@ with a device object fed by a script, the same controller runs headless (the tes
 
 Usage::
 
-    expert = TeleopExpert(task, "keyboard", TeleopConfig(step_m=0.005), Handover.plan_done(task))
+    expert = TeleopExpert(task, "keyboard", TeleopConfig(step_m=0.005), Handover.after("plan_done", task))
     result = rollout.run(expert)          # result.review: "accepted" or "discarded"
 """
 
@@ -433,7 +433,7 @@ class TeleopExpert(Controller):
         return "\n".join(lines)
 
     def _print_instructions(self) -> None:
-        self._say(self.instructions())
+        self._say("\n" + self.instructions())  # below a progress bar's line
 
     def _say(self, text: str) -> None:
         if self.out is not None:
