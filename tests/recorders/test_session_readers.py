@@ -114,7 +114,8 @@ def test_info_cli(recorded_session, capsys):
     (["record", "--noise", "-1", "--out", "x"], "noise beta"),
     (["record", "--workers", "0", "--out", "x"], "--workers 0 is invalid"),
     (["record", "--expert", "keyboard", "--out", "x"], "needs a display"),
-    (["record", "--task", "door-opening", "--out", "x"], "scripted expert is written for shape-insertion"),
+    (["record", "--task", "door-opening", "--obstacle", "--out", "x"], "--obstacle is not an option"),
+    (["record", "--teleop-step", "0", "--out", "x"], "teleop step must be in"),
     (["info", "nowhere"], "no session at nowhere"),
     (["recover", "nowhere"], "no session at nowhere"),
 ])
