@@ -128,8 +128,12 @@ def parse_losses(log: str, log_freq: int) -> tuple[list[int], list[float]]:
     return steps, losses
 
 
-def run_lerobot_train(cmd: list[str], threads: int, progress: bool, total: int, log_freq: int, name: str = "policy") -> tuple[str, float, float]:
-    """Run ``cmd`` with offline, thread-limited settings; returns (log, wall s, child CPU s)."""
+def run_lerobot_train(cmd: list[str], threads: int, progress: bool, total: int, log_freq: int, name: str = "policy",
+                      log_path: Path | None = None) -> tuple[str, float, float]:
+    """Run ``cmd`` with offline, thread-limited settings; returns (log, wall s, child CPU s).
+
+    The log is also written, line by line, to ``log_path`` (follow it with ``tail -f``).
+    """
     from tqdm import tqdm
 
     env = {**os.environ, "HF_HUB_OFFLINE": "1", "HF_DATASETS_OFFLINE": "1", "WANDB_MODE": "disabled",
@@ -138,14 +142,20 @@ def run_lerobot_train(cmd: list[str], threads: int, progress: bool, total: int, 
     started = time.perf_counter()
     bar = tqdm(total=total, desc=f"lerobot-train {name}", unit="step", disable=not progress)
     chunks: list[str] = []
+    sink = open(log_path, "w") if log_path is not None else None
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, env=env, text=True, bufsize=1)
     assert proc.stdout is not None
     for line in proc.stdout:
         chunks.append(line)
+        if sink is not None:
+            sink.write(line)
+            sink.flush()
         if LOSS_LINE.search(line):
             bar.update(min(log_freq, total - bar.n))
     rc = proc.wait()
     bar.close()
+    if sink is not None:
+        sink.close()
     wall = time.perf_counter() - started
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
     cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
@@ -156,8 +166,15 @@ def run_lerobot_train(cmd: list[str], threads: int, progress: bool, total: int, 
     return log, wall, cpu
 
 
-def fit_lerobot_policy(refs: list[SessionRef], job: ImitationJob, progress: bool = True, threads: int = 2, workdir: Path | None = None) -> Trained:
-    """Train ``job.policy`` through lerobot on the one session in ``refs``."""
+def fit_lerobot_policy(refs: list[SessionRef], job: ImitationJob, progress: bool = True, threads: int | None = None, workdir: Path | None = None) -> Trained:
+    """Train ``job.policy`` through lerobot on the one session in ``refs``.
+
+    ``threads`` (default: this process's ``OMP_NUM_THREADS``, else 1) sizes the subprocess's
+    torch pool. The run's log is written live to ``<tmp>/lerobot_train.log`` (the path is
+    printed when ``progress`` is on) and kept in the bundle's ``model/``.
+    """
+    if threads is None:
+        threads = int(os.environ.get("OMP_NUM_THREADS", "1") or 1)
     from trainers.plots import loss_curve
 
     if len(refs) != 1:
@@ -165,16 +182,18 @@ def fit_lerobot_policy(refs: list[SessionRef], job: ImitationJob, progress: bool
     ref = refs[0]
     tmp = Path(tempfile.mkdtemp(prefix="lerobot-train-", dir=workdir))
     output_dir = tmp / "run"
+    if progress:
+        print(f"lerobot-train log: {tmp / 'lerobot_train.log'}", flush=True)
     try:
         cmd = train_command(ref, job, output_dir)
-        log, wall, cpu = run_lerobot_train(cmd, threads, progress, job.steps, job.log_freq, job.policy)
+        log, wall, cpu = run_lerobot_train(cmd, threads, progress, job.steps, job.log_freq, job.policy, tmp / "lerobot_train.log")
         steps, losses = parse_losses(log, job.log_freq)
         model_dir = (output_dir / "checkpoints" / "last").resolve() / "pretrained_model"
         if not model_dir.exists():
             raise DataError(f"lerobot-train wrote no checkpoint under {output_dir / 'checkpoints'}")
         saved = tmp / "pretrained_model"
         shutil.copytree(model_dir, saved)
-        (saved / "lerobot_train.log").write_text(log)
+        shutil.copy(tmp / "lerobot_train.log", saved / "lerobot_train.log")
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
