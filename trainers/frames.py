@@ -75,23 +75,13 @@ def cache_path(ref: SessionRef, camera: str, size: int) -> Path:
 
 def _lerobot_episode_map(ref: SessionRef) -> tuple[dict[int, int], "object"]:
     """LeRobot episode index -> patchdata episode, and the dataset's metadata."""
-    import pandas as pd
     from lerobot.datasets.lerobot_dataset import LeRobotDatasetMetadata
 
-    meta = LeRobotDatasetMetadata(f"patchdata/{ref.name}", root=ref.root / schema.LEROBOT_DIR)
-    data_files = sorted((ref.root / schema.LEROBOT_DIR / "data").rglob("*.parquet"))
-    if ref.major >= 2:
-        cols = pd.concat([pd.read_parquet(p, columns=["episode_index", schema.EPISODE_FEATURE]) for p in data_files])
-        pairs = cols.drop_duplicates("episode_index")
-        mapping = {int(a): int(np.ravel(b)[0]) for a, b in zip(pairs["episode_index"], pairs[schema.EPISODE_FEATURE])}
-    else:
-        # 1.0: LeRobot episodes are the manifest's episodes with frames, in order
-        import json
+    from patchdata.dataset.readers import lerobot_episode_map
+    from patchdata.dataset.session import Session
 
-        manifest = json.loads((ref.root / schema.MANIFEST_FILE).read_text())
-        with_frames = [int(e["episode"]) for e in sorted(manifest["episodes"], key=lambda e: e["episode"]) if e.get("frames")]
-        mapping = dict(enumerate(with_frames))
-    return mapping, meta
+    meta = LeRobotDatasetMetadata(f"patchdata/{ref.name}", root=ref.root / schema.LEROBOT_DIR)
+    return {index: number for number, index in lerobot_episode_map(Session(ref.root)).items()}, meta
 
 
 def _decode_file(path: Path) -> tuple[np.ndarray, np.ndarray]:

@@ -122,38 +122,21 @@ def test_an_unknown_camera_and_missing_session_are_one_line_errors(refs, tmp_pat
 
 
 def _as_schema_1(src, dst):
-    """Rewrite a session the way schema 1.0 stored it: `action.executed`, no
-    `patchdata_episode`, two cameras; written through lerobot's own dataset API."""
-    from lerobot.datasets.lerobot_dataset import LeRobotDataset
-
-    from patchdata.dataset.session import read_episodes, Session, task_string
+    """A copy of a session in schema 1.0's layout (`action.executed`, no `patchdata_episode`),
+    written by the data layer's own rebuild for old sessions."""
+    from patchdata.dataset.session import Session, rebuild_derived
 
     shutil.copytree(src, dst, ignore=shutil.ignore_patterns("lerobot", "cache"))
-    manifest = json.loads((dst / schema.MANIFEST_FILE).read_text())
-    manifest["schema_version"] = "1.0"
-    (dst / schema.MANIFEST_FILE).write_text(json.dumps(manifest))
-    episodes, _ = read_episodes(Session(dst))
-    size = episodes[0].image("overhead", 0).shape[:2]
-    features = schema.lerobot_features(size, True, ("overhead", "angled"))
-    features.pop(schema.EPISODE_FEATURE)
-    features[schema.EXECUTED_ACTION_FEATURE_V1] = features.pop(schema.EXECUTED_ACTION_FEATURE)
-    ds = LeRobotDataset.create(f"patchdata/{dst.name}", fps=20, features=features, root=dst / "lerobot", robot_type="franka_panda", use_videos=True)
-    for ep in episodes:
-        for i in range(ep.n_frames):
-            ds.add_frame({
-                "observation.state": ep.state[i], "action": ep.intended[i], schema.EXECUTED_ACTION_FEATURE_V1: ep.executed[i],
-                "phase": np.array([schema.PHASES.index(ep.phase[i])]), "waypoint_index": np.array([ep.waypoint_index[i]]),
-                "contact": np.array([int(ep.contact[i])]), "anomaly": np.array([int(ep.anomaly[i])]),
-                "observation.images.overhead": ep.image("overhead", i), "observation.images.angled": ep.image("angled", i),
-                "task": task_string(ep.metadata),
-            })
-        ds.save_episode()
-    ds.finalize()
+    session = Session(dst)
+    manifest = session.read_manifest()
+    rebuild_derived(session, manifest["config"], 20, manifest.get("task_config"), schema_version="1.0")
 
 
 def test_schema_1_sessions_are_read(refs, patch_session, tmp_path):
     old = tmp_path / "v1"
     _as_schema_1(patch_session, old)
+    info = json.loads((old / "lerobot" / "meta" / "info.json").read_text())["features"]
+    assert schema.EXECUTED_ACTION_FEATURE_V1 in info and schema.EPISODE_FEATURE not in info
     ref = open_session(old)
     assert ref.major == 1
     demos = demonstrations([ref])
@@ -162,5 +145,3 @@ def test_schema_1_sessions_are_read(refs, patch_session, tmp_path):
     frames = demos.images([ref], "angled", progress=False)
     assert frames.shape == (len(demos), 48, 48, 3)
     assert np.abs(frames.astype(int) - new.images(refs, "angled", progress=False).astype(int)).mean() < 8
-    with pytest.raises(DataError, match="no LeRobot video of camera 'wrist'"):
-        demos.images([ref], "wrist", progress=False)
