@@ -127,8 +127,12 @@ def fit_imitation_forest(refs: list[SessionRef], job: ImitationJob, vae_job: VAE
 
     require_mode(refs, "full-demo", "the imitation policy")
     demos = demonstrations(refs, n_demos, whole_episode=True, what="the imitation policy", progress=progress)
+    from trainers.vision import subsample
+
+    demos = demos.take(subsample(len(demos), job.max_frames))  # consecutive frames are near duplicates
     vae = fit_vae(refs, demos, vae_job, progress)
-    skill_job = SkillJob(camera=job.camera, frame=job.frame, phases=tuple(_phase_names(demos)), cv_folds=job.cv_folds, seed=job.seed)
+    skill_job = SkillJob(camera=job.camera, frame=job.frame, phases=tuple(_phase_names(demos)), cv_folds=job.cv_folds,
+                         param_grid=job.param_grid, n_jobs=job.n_jobs, seed=job.seed)
     result = fit_skill(refs, demos, skill_job, vae, progress)
     result.model_type = "imitation-forest"
     result.config = {**result.config, "policy": "forest", "whole_episode": True}

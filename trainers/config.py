@@ -23,6 +23,18 @@ DEFAULT_FEATURES = "relative"
 """The failure map's feature set (docs/training.md, decision a)."""
 
 
+SKILL_GRID = {
+    "n_estimators": [25, 50],
+    "max_features": [1.0, "sqrt"],
+    "min_samples_split": [2, 5],
+    "min_samples_leaf": [1, 3],
+    "max_depth": [None, 12],
+}
+"""The skill's grid: two values of each of the paper's five forest parameters (32 forests
+per fold); fewer trees than scikit-learn's default keep a 21-demonstration grid search
+inside the training budget (docs/training.md)."""
+
+
 class _Config:
     def to_dict(self) -> dict:
         """JSON-ready form."""
@@ -45,6 +57,8 @@ class FailureMapJob(_Config):
     threshold: float = 0.75
     cv_folds: int = 5
     """Folds grouped by episode for the held-out AUC."""
+    n_jobs: int = 1
+    """Processes for the held-out folds."""
     seed: int = 0
 
 
@@ -81,8 +95,10 @@ class SkillJob(_Config):
     phases: tuple[str, ...] = ("expert_skill",)
     """Demonstration segments the skill learns from (it acts from its initiation set on)."""
     cv_folds: int = 3
-    param_grid: dict | None = None
+    param_grid: dict | None = field(default_factory=lambda: dict(SKILL_GRID))
     """None: the ForestSkill default grid."""
+    n_jobs: int = 1
+    """Processes for the grid search (each forest runs on one)."""
     seed: int = 0
 
 
@@ -120,6 +136,10 @@ class ImitationJob(_Config):
     camera: str = DEFAULT_CAMERA
     frame: str = DEFAULT_FRAME
     cv_folds: int = 3
+    param_grid: dict | None = field(default_factory=lambda: dict(SKILL_GRID))
+    max_frames: int = 2000
+    """forest: at most this many frames (evenly subsampled from the whole episodes; 0: all)."""
+    n_jobs: int = 1
     steps: int = 200
     """lerobot policies: optimisation steps."""
     batch_size: int = 8

@@ -73,52 +73,104 @@ def cameras(refs: list[SessionRef], vae_job: VAEJob, skill_job: SkillJob, progre
     return out
 
 
+def slot_groups(refs: list[SessionRef], session: np.ndarray, trial: np.ndarray) -> np.ndarray:
+    """The target slot (the trial's shape) of each row, as an integer group."""
+    from patchdata.tasks.board import SHAPES, trials
+
+    table = trials()
+    return np.array([SHAPES.index(table[int(t)].shape) for t in trial], dtype=np.int64)
+
+
+def heldout_slot_initiation(states: np.ndarray, slots: np.ndarray, job: InitiationJob) -> dict:
+    """Initiation set fit on the other slots' demonstrations, scored on each held-out slot's."""
+    from trainers.skill import gaussian_loglik, make_initiation
+
+    loglik, inside = [], []
+    for slot in np.unique(slots):
+        train, test = slots != slot, slots == slot
+        model = make_initiation(job, int(train.sum())).fit(states[train])
+        loglik.extend(gaussian_loglik(model, states[test]).tolist())
+        inside.extend(model.contains(states[test]).tolist())
+    return {"heldout_loglik": float(np.mean(loglik)), "heldout_inside": float(np.mean(inside)), "slots": int(len(np.unique(slots)))}
+
+
 def frames(refs: list[SessionRef], z: np.ndarray, skill_job: SkillJob, init_job: InitiationJob) -> dict:
-    """(c) World vs relative: the skill's CV score with ``z`` and the initiation set held out."""
+    """(c) World vs relative: the skill's CV score with ``z`` and the initiation set held out,
+    with folds grouped by episode and with every target slot held out in turn."""
     from trainers.skill import heldout_initiation, initiation_states, skill_inputs_of, skill_rows
 
     demos = demonstrations(refs)
     sub = demos.take(skill_rows(demos, skill_job.phases))
+    sub_slots = slot_groups(refs, sub.session, sub.trial)
+    starts = demos.take(demos.skill_starts())
+    start_slots = slot_groups(refs, starts.session, starts.trial)
     out = {}
     for frame in ("world", "relative"):
-        skill = _skill_score(skill_inputs_of(sub, z, frame), sub.action, sub.groups, replace(skill_job, frame=frame))
+        X = skill_inputs_of(sub, z, frame)
+        job = replace(skill_job, frame=frame)
         states = initiation_states(demos, frame)
-        out[frame] = {"skill": skill, "initiation": heldout_initiation(states, replace(init_job, frame=frame)),
-                      "start_spread_m": float(np.linalg.norm(states[:, :3].std(axis=0)))}
+        ijob = replace(init_job, frame=frame)
+        out[frame] = {
+            "skill": _skill_score(X, sub.action, sub.groups, job),
+            "skill_by_slot": _skill_score(X, sub.action, sub_slots, replace(job, cv_folds=len(np.unique(sub_slots)))),
+            "initiation": heldout_initiation(states, ijob),
+            "initiation_by_slot": heldout_slot_initiation(states, start_slots, ijob),
+            "start_spread_m": float(np.linalg.norm(states[:, :3].std(axis=0))),
+        }
     return out
 
 
-def report(a: dict, b: dict, c: dict, camera: str) -> str:
-    """The three decisions as Markdown tables."""
-    lines = ["### (a) failure-map feature set (held-out AUC, folds grouped by episode)", "",
-             "| feature set | held-out AUC | mean per-fold AUC | transitions | unexpected | episodes |", "|---|---|---|---|---|---|"]
-    for name, r in a.items():
-        lines.append(f"| {name} | {r['auc']:.3f} | {r.get('fold_auc_mean', float('nan')):.3f} | {r.get('transitions')} | {r.get('unexpected')} | {r.get('episodes')} |")
-    lines += ["", "### (b) the skill's camera (grouped CV R² of the skill, relative pose)", "",
-              "| input | CV R² | std over folds | best parameters |", "|---|---|---|---|"]
-    for name, r in b.items():
-        label = name if name == "pose only" else f"z({name}) + pose"
-        lines.append(f"| {label} | {r['cv_score']:.3f} | {r['std_at_best']:.3f} | {r['best_params']} |")
-    lines += ["", f"### (c) frame of reference (skill with z({camera}); initiation set leave-one-demo-out)", "",
-              "| frame | skill CV R² | initiation held-out log-density | held-out starts inside | spread of starts (m) |", "|---|---|---|---|---|"]
-    for frame, r in c.items():
-        lines.append(f"| {frame} | {r['skill']['cv_score']:.3f} | {r['initiation']['heldout_loglik']:.1f} | {r['initiation']['heldout_inside']:.2f} | {r['start_spread_m']:.3f} |")
+def report(a: dict, b: dict, c: dict, camera: str | None) -> str:
+    """The decisions measured, as Markdown tables (sections not measured are left out)."""
+    lines: list[str] = []
+    if a:
+        lines += ["### (a) failure-map feature set (held-out AUC, folds grouped by episode)", "",
+                  "| feature set | held-out AUC | mean per-fold AUC | transitions | unexpected | episodes |", "|---|---|---|---|---|---|"]
+        for name, r in a.items():
+            lines.append(f"| {name} | {r['auc']:.3f} | {r.get('fold_auc_mean', float('nan')):.3f} | {r.get('transitions')} | {r.get('unexpected')} | {r.get('episodes')} |")
+        lines.append("")
+    if b:
+        lines += ["### (b) the skill's camera (grouped CV R² of the skill, relative pose)", "",
+                  "| input | CV R² | std over folds | best parameters |", "|---|---|---|---|"]
+        for name, r in b.items():
+            label = name if name == "pose only" else f"z({name}) + pose"
+            lines.append(f"| {label} | {r['cv_score']:.3f} | {r['std_at_best']:.3f} | {r['best_params']} |")
+        lines.append("")
+    if c:
+        lines += [f"### (c) frame of reference (skill with z({camera}) + pose; initiation set of the skill's start states)", "",
+                  "| frame | skill CV R², folds by episode | skill CV R², each slot held out | initiation: held-out demo inside / log-density | initiation: held-out slot inside / log-density | spread of starts (m) |",
+                  "|---|---|---|---|---|---|"]
+        for frame, r in c.items():
+            i, j = r["initiation"], r["initiation_by_slot"]
+            lines.append(f"| {frame} | {r['skill']['cv_score']:.3f} | {r['skill_by_slot']['cv_score']:.3f} | {i['heldout_inside']:.2f} / {i['heldout_loglik']:.1f} | "
+                         f"{j['heldout_inside']:.2f} / {j['heldout_loglik']:.1f} | {r['start_spread_m']:.3f} |")
     return "\n".join(lines)
 
 
 def figures(a: dict, b: dict, c: dict, directory: Path) -> None:
-    """One bar chart per decision, as docs/images/training-decision-*.png."""
+    """Bar charts of the decisions measured, as ``training-decision-*.png``."""
     from trainers.plots import bars
 
     directory.mkdir(parents=True, exist_ok=True)
-    fig = bars({k: v["auc"] for k, v in a.items()}, "(a) failure-map feature sets", "held-out ROC AUC (folds grouped by episode)")
-    fig.savefig(directory / "training-decision-features.png", dpi=110, bbox_inches="tight")
-    fig = bars({(k if k == "pose only" else f"z({k}) + pose"): v["cv_score"] for k, v in b.items()}, "(b) the skill's camera",
-               "skill CV R² (folds grouped by episode)", {(k if k == "pose only" else f"z({k}) + pose"): v["std_at_best"] for k, v in b.items()})
-    fig.savefig(directory / "training-decision-camera.png", dpi=110, bbox_inches="tight")
-    fig = bars({f"skill, {k}": v["skill"]["cv_score"] for k, v in c.items()} | {f"initiation inside, {k}": v["initiation"]["heldout_inside"] for k, v in c.items()},
-               "(c) world vs relative to the perceived target", "skill CV R² / fraction of held-out starts inside the set")
-    fig.savefig(directory / "training-decision-frame.png", dpi=110, bbox_inches="tight")
+    charts = []
+    if a:
+        charts.append(("features", bars({k: v["auc"] for k, v in a.items()}, "(a) failure-map feature sets", "held-out ROC AUC (folds grouped by episode)")))
+    if b:
+        label = {k: (k if k == "pose only" else f"z({k}) + pose") for k in b}
+        charts.append(("camera", bars({label[k]: v["cv_score"] for k, v in b.items()}, "(b) the skill's camera",
+                                      "skill CV R² (folds grouped by episode), ± std over folds", {label[k]: v["std_at_best"] for k, v in b.items()})))
+    if c:
+        charts.append(("frame-skill", bars({f"{k}, folds by episode": v["skill"]["cv_score"] for k, v in c.items()}
+                                           | {f"{k}, each slot held out": v["skill_by_slot"]["cv_score"] for k, v in c.items()},
+                                           "(c) the skill's pose input: world vs relative to the perceived target", "skill CV R²")))
+        charts.append(("frame-initiation", bars({f"{k}, demo held out": v["initiation"]["heldout_inside"] for k, v in c.items()}
+                                                | {f"{k}, slot held out": v["initiation_by_slot"]["heldout_inside"] for k, v in c.items()},
+                                                "(c) the initiation set: world vs relative", "fraction of held-out start states inside the set")))
+    import matplotlib.pyplot as plt
+
+    for name, fig in charts:
+        fig.savefig(directory / f"training-decision-{name}.png", dpi=110, bbox_inches="tight")
+        plt.close(fig)
 
 
 def anomaly_frames(refs: list[SessionRef], path: Path, n: int = 3) -> None:
@@ -165,16 +217,31 @@ def main() -> None:
     parser.add_argument("--json", type=Path, default=None)
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--quiet", action="store_true")
+    parser.add_argument("--only", default="a,b,c", help="which decisions to measure (c needs a camera: --camera, or b)")
+    parser.add_argument("--camera", default=None, help="(c) without (b): the camera whose z the skill reads")
     args = parser.parse_args()
     import torch
 
     torch.set_num_threads(args.threads)
     refs = open_sessions(args.session)
     progress = not args.quiet
-    a = feature_sets(refs, FailureMapJob(), progress)
-    b = cameras(refs, VAEJob(), SkillJob(), progress)
-    best = max((k for k in b if k != "pose only"), key=lambda k: b[k]["cv_score"])
-    c = frames(refs, b[best]["_z"], SkillJob(camera=best), InitiationJob())
+    only = set(args.only.split(","))
+    a = feature_sets(refs, FailureMapJob(), progress) if "a" in only else {}
+    b = cameras(refs, VAEJob(), SkillJob(), progress) if "b" in only else {}
+    c, best = {}, args.camera
+    if "c" in only:
+        if best is None:
+            best = max((k for k in b if k != "pose only"), key=lambda k: b[k]["cv_score"])
+            z = b[best]["_z"]
+        else:
+            from trainers.skill import skill_rows
+            from trainers.vision import fit_vae
+
+            demos = demonstrations(refs)
+            vae = fit_vae(refs, demos, VAEJob(camera=best), progress)
+            sub = demos.take(skill_rows(demos, SkillJob().phases))
+            z = np.asarray(vae.model.transform(sub.images(refs, best, vae.config["image_size"], progress=False)))
+        c = frames(refs, z, SkillJob(camera=best), InitiationJob())
     for v in b.values():
         v.pop("_z", None)
     print(report(a, b, c, best))

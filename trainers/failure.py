@@ -41,6 +41,14 @@ def make_failure_map(job: FailureMapJob, progress: bool = False):
     return FailureMap(method=job.method, threshold=job.threshold, random_state=job.seed, progress=progress)
 
 
+def _fold_predict(job: FailureMapJob, X: np.ndarray, y: np.ndarray, train: np.ndarray, test: np.ndarray) -> np.ndarray:
+    """The failure map fit on ``train``, predicting ``test``."""
+    if y[train].min() == y[train].max():
+        return np.full(len(test), float(y[train][0]))  # a fold without failures predicts none
+    model = make_failure_map(job).fit(X[train], y[train])
+    return np.asarray(model.predict(X[test]), dtype=float).reshape(-1)
+
+
 def grouped_auc(table: FailureTable, features: str, job: FailureMapJob, progress: bool = False) -> dict:
     """Held-out ROC AUC of the failure map with folds grouped by episode (pooled out-of-fold)."""
     from sklearn.metrics import roc_auc_score
@@ -50,18 +58,17 @@ def grouped_auc(table: FailureTable, features: str, job: FailureMapJob, progress
     n_groups = len(np.unique(groups))
     if n_groups < 2 or y.min() == y.max():
         return {"auc": float("nan"), "folds": 0, "reason": "needs two episodes and both labels"}
-    folds = GroupKFold(n_splits=min(job.cv_folds, n_groups), shuffle=True, random_state=job.seed)
+    from joblib import Parallel, delayed
+
+    folds = list(GroupKFold(n_splits=min(job.cv_folds, n_groups), shuffle=True, random_state=job.seed).split(X, y, groups))
     oof = np.full(len(y), np.nan)
     fold_auc = []
-    with working(f"failure map CV ({features}, {min(job.cv_folds, n_groups)} grouped folds)", enabled=progress):
-        for train, test in folds.split(X, y, groups):
-            if y[train].min() == y[train].max():
-                oof[test] = float(y[train][0])  # a fold without failures predicts none
-                continue
-            model = make_failure_map(job).fit(X[train], y[train])
-            oof[test] = np.asarray(model.predict(X[test]), dtype=float).reshape(-1)
-            if y[test].min() != y[test].max():
-                fold_auc.append(float(roc_auc_score(y[test], oof[test])))
+    with working(f"failure map CV ({features}, {len(folds)} grouped folds)", enabled=progress):
+        preds = Parallel(n_jobs=min(job.n_jobs, len(folds)))(delayed(_fold_predict)(job, X, y, train, test) for train, test in folds)
+    for (_, test), pred in zip(folds, preds):
+        oof[test] = pred
+        if y[test].min() != y[test].max():
+            fold_auc.append(float(roc_auc_score(y[test], pred)))
     return {
         "auc": float(roc_auc_score(y, oof)),
         "fold_auc_mean": float(np.mean(fold_auc)) if fold_auc else float("nan"),

@@ -56,7 +56,7 @@ def fit_forest(X: np.ndarray, y: np.ndarray, groups: np.ndarray, job, progress: 
     """A :class:`patchdata.models.ForestSkill` grid-searched with folds grouped by episode."""
     from patchdata.models import ForestSkill
 
-    model = ForestSkill(param_grid=job.param_grid if hasattr(job, "param_grid") else None, cv_folds=job.cv_folds, random_state=job.seed)
+    model = ForestSkill(param_grid=job.param_grid, cv_folds=job.cv_folds, random_state=job.seed, n_jobs=job.n_jobs)
     with working(f"fit {what} (grid search, {len(np.unique(groups))} episodes, {len(X)} frames)", enabled=progress):
         model.fit(X, y, groups=groups)
     return model

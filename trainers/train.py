@@ -52,6 +52,11 @@ class Jobs:
         """Every job with ``seed``."""
         return Jobs(*(replace(getattr(self, name), seed=seed) for name in ("failure_map", "vae", "skill", "initiation", "dmp", "imitation")))
 
+    def with_jobs(self, n: int) -> "Jobs":
+        """The failure map's folds and the grid searches in ``n`` processes."""
+        return replace(self, failure_map=replace(self.failure_map, n_jobs=n), skill=replace(self.skill, n_jobs=n),
+                       imitation=replace(self.imitation, n_jobs=n))
+
     def with_camera(self, camera: str) -> "Jobs":
         """The VAE, the skill and the forest imitation policy on ``camera``."""
         return replace(self, vae=replace(self.vae, camera=camera), skill=replace(self.skill, camera=camera), imitation=replace(self.imitation, camera=camera))

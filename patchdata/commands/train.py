@@ -63,7 +63,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--policy-set", type=_key_value, action="append", default=[], metavar="KEY=VALUE", help="lerobot policy: a --policy.KEY=VALUE setting (repeatable)")
     parser.add_argument("--episode", type=int, default=None, help="dmp: the full-demo episode to learn from (default: the paper's, rectangle from the oval cell)")
     parser.add_argument("--no-imitation", action="store_true", help="all: skip the imitation policy")
-    parser.add_argument("--threads", type=int, default=None, help="torch threads (default: the cores this process may use, at most 2)")
+    parser.add_argument("--threads", type=int, default=None, help="torch threads and processes of the grid searches and CV folds (default: the cores this process may use, at most 2)")
     parser.add_argument("--quiet", action="store_true", help="no progress bars")
 
 
@@ -72,7 +72,7 @@ def _jobs(args: argparse.Namespace):
 
     from trainers.train import Jobs
 
-    jobs = Jobs().with_seed(args.seed)
+    jobs = Jobs().with_seed(args.seed).with_jobs(args.threads_resolved)
     if args.camera:
         jobs = jobs.with_camera(args.camera)
     if args.frame:
@@ -129,6 +129,7 @@ def run(args: argparse.Namespace) -> int:
 
     threads = _threads(args.threads)
     limit_threads(threads)
+    args.threads_resolved = threads
 
     from patchdata.models.bundle import BundleError
     from trainers.sessions import DataError, open_sessions
