@@ -55,7 +55,7 @@ class FailureMapJob(_Config):
     method: str = "auto"
     """``exact`` (scikit-learn GP regression), ``sparse`` (GPyTorch SVGP) or ``auto`` (by size)."""
     threshold: float = 0.75
-    cv_folds: int = 5
+    cv_folds: int = 3
     """Folds grouped by episode for the held-out AUC."""
     n_jobs: int = 1
     """Processes for the held-out folds."""
@@ -80,8 +80,8 @@ class VAEJob(_Config):
     """Cap on the optimiser steps (0: epochs x batches)."""
     max_frames: int = 400
     """Cap on the frames the VAE trains on, evenly subsampled (0: all). Consecutive frames
-    at 20 Hz are near duplicates; 400 of a 21-demonstration session's ~2000 keeps every
-    ~5th frame and the training inside the time budget (docs/training.md)."""
+    at 20 Hz are near duplicates; 400 of a 21-episode session's ~1800 keeps every
+    ~4th frame and the training inside the time budget (docs/training.md)."""
     lr: float = 1e-3
     seed: int = 0
 
@@ -137,7 +137,7 @@ class ImitationJob(_Config):
     frame: str = DEFAULT_FRAME
     cv_folds: int = 3
     param_grid: dict | None = field(default_factory=lambda: dict(SKILL_GRID))
-    max_frames: int = 2000
+    max_frames: int = 1200
     """forest: at most this many frames (evenly subsampled from the whole episodes; 0: all)."""
     n_jobs: int = 1
     steps: int = 200

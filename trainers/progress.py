@@ -10,10 +10,12 @@ Usage::
         model.fit(X, y)
     for batch in counted(batches, "ACT steps", total=200, enabled=True):
         ...
+    cpu = tree_cpu_seconds()        # this process and its workers
 """
 
 from __future__ import annotations
 
+import os
 import threading
 import time
 from collections.abc import Iterable, Iterator
@@ -54,3 +56,25 @@ def counted(items: Iterable, desc: str, total: int | None = None, enabled: bool 
     from tqdm import tqdm
 
     return tqdm(items, desc=desc, total=total, unit=unit)
+
+
+def tree_cpu_seconds() -> float:
+    """CPU seconds (user + system) of this process and all its children, live or finished.
+
+    Grid searches and cross-validation folds run in joblib worker processes that stay alive
+    between calls; ``time.process_time`` misses them and ``os.times`` counts only children
+    already waited for, so the live ones are read through psutil (when it is installed).
+    """
+    t = os.times()
+    total = t.user + t.system + t.children_user + t.children_system
+    try:
+        import psutil
+    except ImportError:
+        return total
+    for child in psutil.Process().children(recursive=True):
+        try:
+            c = child.cpu_times()
+            total += c.user + c.system
+        except (psutil.NoSuchProcess, psutil.AccessDenied):
+            continue
+    return total

@@ -101,9 +101,11 @@ def run_job(name: str, refs: list[SessionRef], jobs: Jobs, n_demos: int | None =
 
 
 def _timed(timings: dict, name: str, fn):
-    started, cpu = time.perf_counter(), time.process_time()
+    from trainers.progress import tree_cpu_seconds
+
+    started, cpu = time.perf_counter(), tree_cpu_seconds()
     out = fn()
-    timings[name] = {"wall_s": time.perf_counter() - started, "cpu_s": time.process_time() - cpu}
+    timings[name] = {"wall_s": time.perf_counter() - started, "cpu_s": tree_cpu_seconds() - cpu}
     return out
 
 
@@ -111,8 +113,8 @@ def train_all(refs: list[SessionRef], full_refs: list[SessionRef], jobs: Jobs, o
               progress: bool = True, imitation: bool = True) -> tuple[Path, dict]:
     """Everything the hybrid needs from ``refs`` (+ DMP and imitation from ``full_refs``).
 
-    Returns the bundle path and per-model timings (wall and CPU seconds of this process;
-    a lerobot policy's CPU time is its subprocess's, in its metrics).
+    Returns the bundle path and per-model timings: wall seconds and CPU seconds of this
+    process and its workers (grid-search and fold processes, a lerobot subprocess).
     """
     from patchdata.models.bundle import check_new
 
