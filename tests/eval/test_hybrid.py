@@ -77,7 +77,7 @@ def test_the_hybrid_redirects_only_when_the_map_predicts_failure(insertion_task,
     hooks = HybridHooks(insertion_task, models, seed=SEED, trial=TRIAL)
     sink = _Sink()
     result = run_episode(Rollout(insertion_task, writer=sink, cameras=()), TRIAL, SEED, insertion_task.spec.make_planner,
-                         guard=hooks.guard, handover=hooks.handover, finisher=hooks.finisher, finisher_max_steps=50)
+                         guard=hooks.guard, handover=hooks.handover, finisher=hooks.finisher)
     kinds = [k for k, _ in sink.decisions]
     if label == 1.0:
         assert kinds[:3] == ["predicted_failure", "initiation_sample", "replan"], kinds

@@ -55,22 +55,36 @@ def test_compliant_pull_meets_the_predicted_no_contact(door_task):
     arm compliant while holding, the wrist indeed stays below the contact threshold during the
     turn, and the plan opens the door."""
     from patchdata.anomaly import AnomalyDetector
-    from patchdata.planning.executor import execute_plan
+    from patchdata.control import Command, Controller
+    from patchdata.planning.executor import PlanExecutor
+    from patchdata.rollout import Rollout
 
     obs = door_task.reset(trial=0, seed=0)
     plan = DoorPlanner().plan(obs)
     turn = {wp.index for wp in plan.waypoints if wp.phase == "turn"}
     assert not any(plan.waypoints[i].contact for i in turn)
     forces: list[float] = []
-    done: list[int] = []
 
-    def on_step(action, o):
-        if len(done) in turn:
-            forces.append(float(np.linalg.norm(o.force)))
-            assert door_task.arm_compliant
+    class WatchTurn(Controller):
+        """The plan's executor, noting the wrist force and the arm's mode while it turns."""
 
-    result = execute_plan(door_task, plan, AnomalyDetector(), on_step=on_step, on_transition=lambda wp, t, o: done.append(wp.index))
-    assert result.outcome.outcome == "success"
+        def __init__(self):
+            self.inner = PlanExecutor(plan)
+
+        def start(self, task, o):
+            self.inner.start(task, o)
+
+        def act(self, o, images):
+            out = self.inner.act(o, images)
+            if isinstance(out, Command) and out.waypoint in turn:
+                forces.append(float(np.linalg.norm(o.force)))
+                assert door_task.arm_compliant
+            return out
+
+    rollout = Rollout(door_task, AnomalyDetector())
+    rollout.resume()
+    segment = rollout.run(WatchTurn())
+    assert door_task.outcome().outcome == "success"
     threshold = door_task.contact_sensor.threshold_n
     assert max(forces) < threshold, max(forces)
-    assert not any(t.observed.contact for t in result.transitions if t.phase == "turn")
+    assert not any(t.observed.contact for t in segment.transitions if t.phase == "turn")
