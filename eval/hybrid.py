@@ -2,8 +2,9 @@
 
 1. Plan on the approximate model. Before executing, the failure map is evaluated over the
    plan's states s_0 .. s_n (the state each transition starts from: the start, then every
-   waypoint's expected state, each with its predicted contact and the transition's action),
-   with the perceived target as reference. If any has a predicted failure probability
+   waypoint's expected state, each with its predicted contact and the transition's action)
+   and the states between them along the planned path, every :data:`PATH_STEP_M`, with the
+   perceived target as reference (see :func:`plan_states`). If any has a predicted failure probability
    (the GP mean) of at least tau, the planner replans to a sample of the skill's initiation
    set (:class:`~patchdata.rollout.Redirect`), that plan is executed, and the skill acts.
 2. If the failure map predicted nothing, the plan executes; an unexpected transition during
@@ -28,9 +29,10 @@ Usage::
 
 from __future__ import annotations
 
-from typing import Protocol
+from typing import NamedTuple, Protocol
 
 import numpy as np
+from scipy.spatial.transform import Rotation, Slerp
 
 from patchdata.anomaly import Transition
 from patchdata.control import Checkpoint, Command, Controller, Decision
@@ -43,15 +45,34 @@ from patchdata.tasks.base import Observation, Task
 HYBRID_STREAM = 13
 """Random stream of the initiation-set samples: ``default_rng([seed, trial, HYBRID_STREAM])``."""
 
+PATH_STEP_M = 0.002
+"""Spacing of the states checked between a plan's waypoints: the executor's arrival
+tolerance (``ExecutorConfig.tol_m``). The map is trained on *observed* start states, which lie
+anywhere within that tolerance of a waypoint (or where the arm stalled), so checking the
+waypoints' nominal states alone misses a failure region narrower than a waypoint spacing:
+measured on the paper-sized bundle, the map gave 0.90 at the observed start of the failing
+insert transition (3.0 cm above the slot) and 0.12 at the plan's nominal 2.8 and 3.3 cm
+(docs/evaluation.md)."""
+
+
+class PlanStates(NamedTuple):
+    """States along a plan, each with the transition (waypoint index) it belongs to."""
+
+    pos: np.ndarray
+    quat: np.ndarray
+    contact: np.ndarray
+    action: np.ndarray
+    transition: np.ndarray
+
 
 class HybridModels(Protocol):
     """What the hybrid controller needs of its learned models."""
 
     threshold: float
 
-    def plan_failure(self, plan: Plan, obs: Observation, target_key: str) -> tuple[np.ndarray, np.ndarray]:
-        """Predicted failure probability (GP mean) and its standard deviation for each of the
-        plan's states s_0 .. s_n."""
+    def plan_failure(self, plan: Plan, obs: Observation, target_key: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Predicted failure probability (GP mean), its standard deviation and the transition
+        (waypoint index) of each state along the plan (:func:`plan_states`)."""
 
     def sample_goal(self, obs: Observation, target_key: str, rng: np.random.Generator) -> Pose:
         """A grip-site pose (world frame) sampled from the skill's initiation set."""
@@ -60,14 +81,25 @@ class HybridModels(Protocol):
         """A new skill controller (the learned model-free policy)."""
 
 
-def plan_states(plan: Plan) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """(pos, quat, contact, action) of the states s_0 .. s_n each plan transition starts from."""
-    poses = [plan.start] + [wp.expected for wp in plan.waypoints[:-1]]
-    contact = [False] + [wp.contact for wp in plan.waypoints[:-1]]
-    pos = np.array([p.position for p in poses])
-    quat = np.array([p.quat for p in poses])
-    action = np.array([wp.action for wp in plan.waypoints])
-    return pos, quat, np.array(contact, dtype=float), action
+def plan_states(plan: Plan, step_m: float | None = None) -> PlanStates:
+    """The states s_0 .. s_n each plan transition starts from, with their predicted contact
+    and the transition's action; with ``step_m``, also the states every ``step_m`` along each
+    transition's straight path (orientation interpolated by slerp), which the executor passes
+    through on its way to the waypoint."""
+    starts = [plan.start] + [wp.expected for wp in plan.waypoints[:-1]]
+    contacts = [False] + [wp.contact for wp in plan.waypoints[:-1]]
+    rows: list[tuple[np.ndarray, np.ndarray, float, np.ndarray, int]] = []
+    for i, (a, wp, contact) in enumerate(zip(starts, plan.waypoints, contacts)):
+        b = wp.expected
+        length = float(np.linalg.norm(b.position - a.position))
+        n = 1 if step_m is None else max(1, int(np.ceil(length / step_m - 1e-9)))
+        fractions = np.arange(n) / n
+        pos = a.position + fractions[:, None] * (b.position - a.position)
+        quat = Slerp([0.0, 1.0], Rotation.from_quat([a.quat, b.quat]))(fractions).as_quat() if n > 1 else np.array([a.quat])
+        for k in range(n):
+            rows.append((pos[k], quat[k], float(contact), np.asarray(wp.action, dtype=float), i))
+    return PlanStates(np.array([r[0] for r in rows]), np.array([r[1] for r in rows]), np.array([r[2] for r in rows]),
+                      np.array([r[3] for r in rows]), np.array([r[4] for r in rows], dtype=int))
 
 
 class StagedController(Controller):
@@ -164,14 +196,14 @@ class HybridHooks:
         self.rollout = rollout
         if plan is None:
             return None
-        mean, std = self.models.plan_failure(plan, obs, self.task.target_key())
+        mean, std, transition = self.models.plan_failure(plan, obs, self.task.target_key())
         over = np.flatnonzero(mean >= self.models.threshold)
         if over.size == 0:
             rollout.log_decision(Decision("failure_map", {"max_probability": float(mean.max()), "states": int(mean.size)}))
             return plan
         first = int(over[0])
-        waypoint = plan.waypoints[min(first, len(plan.waypoints) - 1)]
-        details = {"state": first, "waypoint": waypoint.index, "phase": waypoint.phase, "probability": float(mean[first]), "std": float(std[first]), "max_probability": float(mean.max())}
+        waypoint = plan.waypoints[int(transition[first])]
+        details = {"state": first, "states": int(mean.size), "waypoint": waypoint.index, "phase": waypoint.phase, "probability": float(mean[first]), "std": float(std[first]), "max_probability": float(mean.max())}
         self.record["predicted_failure"] = details
         rollout.log_decision(Decision("predicted_failure", details))
         replan = self._replan(obs, rollout.log_decision)

@@ -189,18 +189,18 @@ class HybridModels:
             load_model(path / "skill"), skill_doc["camera"], int(skill_doc["image_size"]), skill_doc.get("frame", "relative"),
         )
 
-    def plan_failure(self, plan: Plan, obs: Observation, target_key: str) -> tuple[np.ndarray, np.ndarray]:
-        """GP mean and standard deviation over the plan's states s_0 .. s_n."""
-        from eval.hybrid import plan_states
+    def plan_failure(self, plan: Plan, obs: Observation, target_key: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """GP mean, standard deviation and transition index of the states along the plan."""
+        from eval.hybrid import PATH_STEP_M, plan_states
         from patchdata.models.features import failure_map_features
 
-        pos, quat, contact, action = plan_states(plan)
+        states = plan_states(plan, PATH_STEP_M)
         target_pos, yaw = _target(obs, target_key)
-        n = len(pos)
-        X = failure_map_features(self.features, pos=pos, quat=quat, contact=contact, action=action,
+        n = len(states.pos)
+        X = failure_map_features(self.features, pos=states.pos, quat=states.quat, contact=states.contact, action=states.action,
                                  target_pos=np.tile(target_pos, (n, 1)), target_yaw=np.full(n, yaw))
         mean, std = self.failure_map.predict(X, return_std=True)
-        return np.asarray(mean, dtype=float), np.asarray(std, dtype=float)
+        return np.asarray(mean, dtype=float), np.asarray(std, dtype=float), states.transition
 
     def sample_goal(self, obs: Observation, target_key: str, rng: np.random.Generator) -> Pose:
         """A grip-site pose sampled from the initiation set, in the world."""

@@ -58,7 +58,7 @@ def skill_parts():
 def _models(task, label: float, skill_parts) -> HybridModels:
     obs = task.reset(TRIAL, SEED)
     plan = task.spec.make_planner(planner_seed(SEED, TRIAL)).plan(obs)
-    pos, quat, contact, action = plan_states(plan)
+    pos, quat, contact, action, _ = plan_states(plan)
     target = obs.objects[task.target_key()]
     n = len(pos)
     X = failure_map_features("relative", pos=pos, quat=quat, contact=contact, action=action,
