@@ -19,7 +19,8 @@ and ``patchdata info`` work on it::
 
 Episode ``seed_index * n_trials + trial`` of a cell is that trial with the seed_index-th seed.
 An episode file exists only once its episode finished, so an interrupted evaluation resumes
-with exactly the missing episodes. ``--workers K`` runs episodes in K processes.
+with exactly the missing episodes. ``--workers K`` runs episodes in K processes; ``ray`` (a
+:class:`recorders.ray_pool.RayOptions`) runs them on Ray actors instead (:mod:`eval.ray_eval`).
 
 Usage::
 
@@ -38,8 +39,13 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
+from typing import TYPE_CHECKING
+
 from eval.conditions import Condition, parse_condition
 from patchdata.config import DictConfig
+
+if TYPE_CHECKING:
+    from recorders.ray_pool import RayOptions
 
 EVAL_SEED_BASE = 1_000_000
 """Evaluation seed s resets trials with seed ``EVAL_SEED_BASE + s``."""
@@ -249,9 +255,10 @@ def write_config(out: Path, cells: list[Cell], config: EvalConfig) -> None:
     path.write_text(json.dumps(doc, indent=2))
 
 
-def run_cells(out: Path, cells: list[Cell], config: EvalConfig, workers: int = 1, on_episode: Callable[[dict], None] | None = None) -> int:
+def run_cells(out: Path, cells: list[Cell], config: EvalConfig, workers: int = 1, on_episode: Callable[[dict], None] | None = None, ray: RayOptions | None = None) -> int:
     """Run every missing episode of ``cells``; returns how many ran. Sessions are finalised
-    (table, LeRobot dataset, manifest) at the end."""
+    (table, LeRobot dataset, manifest) at the end. ``ray`` (a RayOptions) runs the episodes on
+    ``workers`` Ray actors (<= 0: one per CPU of the cluster)."""
     from patchdata._runtime import limit_threads
 
     out = Path(out)
@@ -266,7 +273,11 @@ def run_cells(out: Path, cells: list[Cell], config: EvalConfig, workers: int = 1
             on_episode(msg["summary"])
 
     try:
-        if workers <= 1 or len(items) <= 1:
+        if ray is not None:
+            from eval.ray_eval import evaluate_on_ray
+
+            evaluate_on_ray(out, config, items, workers, report, ray)
+        elif workers <= 1 or len(items) <= 1:
             limit_threads(2)
             evaluator = Evaluator(out, config)
             try:

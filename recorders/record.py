@@ -8,8 +8,14 @@ rest needs and how to continue.
 
 Usage::
 
+    from recorders.ray_pool import RayOptions
     from recorders.record import record_session
     stats = record_session(Path("datasets/demo"), RecorderConfig(episodes=4), workers=1)
+    stats = record_session(Path("datasets/demo-ray"), RecorderConfig(episodes=8), workers=2, ray=RayOptions())   # Ray actors
+
+``workers`` > 1 runs episodes in local spawned processes; ``ray`` (a
+:class:`recorders.ray_pool.RayOptions`) runs them on Ray actors instead, locally or on a
+cluster (:mod:`recorders.ray_record`, docs/scaling.md).
 """
 
 from __future__ import annotations
@@ -38,6 +44,7 @@ DERIVED_FRACTION = 0.25
 
 if TYPE_CHECKING:
     from patchdata.viewer.live import LiveViewer
+    from recorders.ray_pool import RayOptions
 
 
 @dataclass
@@ -89,6 +96,9 @@ def _run_episodes(root: str, config: RecorderConfig, episodes: list[int], report
 
 
 def _worker(root: str, config: RecorderConfig, episodes: list[int], queue, viewer: LiveViewer | None = None) -> None:
+    from patchdata._runtime import limit_threads
+
+    limit_threads(1)  # one simulator per core
     try:
         _run_episodes(root, config, episodes, queue.put, viewer)
         queue.put({"worker_done": True})
@@ -201,15 +211,20 @@ def record_session(
     on_rebuild: Callable[[int], None] | None = None,
     viewer: LiveViewer | None = None,
     command: str | None = None,
+    ray: RayOptions | None = None,
 ) -> Progress:
     """Record the missing episodes of a session, then build its derived views.
 
     ``viewer`` (a :class:`patchdata.viewer.live.LiveViewer`) streams every episode live to a
     Rerun viewer, one recording per episode; parallel workers each stream to it too.
     ``command`` is what the lock file shows (default: this process's command line).
+    ``ray`` runs the episodes on Ray actors, ``workers`` of them (<= 0: one per CPU of the
+    cluster); the driver alone writes the session. ``viewer`` cannot be combined with it.
     Raises SessionLockedError if another writer holds the session, DiskFullError when a
     write fails for lack of space.
     """
+    if ray is not None and viewer is not None:
+        raise ValueError("a live viewer streams from local workers only; record without Ray or without the viewer")
     prepare_session(root, config, resume)
     Path(root).mkdir(parents=True, exist_ok=True)
     with SessionLock(Path(root), command):
@@ -217,7 +232,7 @@ def record_session(
         for partial in session.partial_files():
             partial.unlink()
         try:
-            return _record_locked(session, config, todo, resume, workers, on_episode, on_rebuild, viewer)
+            return _record_locked(session, config, todo, resume, workers, on_episode, on_rebuild, viewer, ray)
         except _WriteFailed as exc:
             raise _disk_full(session, config, exc.code, exc.filename) from None
         except OSError as exc:
@@ -226,7 +241,7 @@ def record_session(
             raise _disk_full(session, config, exc.errno, exc.filename) from None
 
 
-def _record_locked(session: Session, config: RecorderConfig, todo: list[int], resume: bool, workers: int, on_episode, on_rebuild, viewer) -> Progress:
+def _record_locked(session: Session, config: RecorderConfig, todo: list[int], resume: bool, workers: int, on_episode, on_rebuild, viewer, ray=None) -> Progress:
     root = session.root
     session.episode_dir.mkdir(parents=True, exist_ok=True)
     progress = Progress()
@@ -245,7 +260,11 @@ def _record_locked(session: Session, config: RecorderConfig, todo: list[int], re
 
     interrupted = False
     try:
-        if workers <= 1 or len(todo) <= 1:
+        if ray is not None:
+            from recorders.ray_record import record_on_ray
+
+            record_on_ray(session, config, todo, workers, report, ray)
+        elif workers <= 1 or len(todo) <= 1:
             _run_episodes(str(root), config, todo, report, viewer)
         else:
             _run_parallel(str(root), config, todo, workers, report, viewer)

@@ -24,6 +24,13 @@ Examples:
     patchdata eval --models models/demo --conditions planner,hybrid --trials 0-6 --out runs/demo
     patchdata eval --models models/demo --obstacle --conditions planner,hybrid,dmp --seeds 0-4 --out runs/obstacle
     patchdata eval --models models/patch-21 --protocol paper --workers 2 --out runs/paper
+    patchdata eval --models models/patch-21 --protocol paper --ray HEAD:6379 --out runs/paper
+
+--ray runs the episodes on Ray actors (each keeps its simulators and loaded models for many
+episodes): with no address on a new local Ray instance (or the cluster RAY_ADDRESS names),
+with one on that cluster; the episode files stream back to this process, and the model
+bundle is sent to nodes that do not see --models. --workers K then sets the number of
+actors (default: one per CPU of the cluster). docs/scaling.md has the cluster set-up.
 """
 
 from __future__ import annotations
@@ -46,7 +53,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seeds", default="0", help="evaluation seeds: a number, a list 0,1,2 or a range 0-4 (default: 0)")
     parser.add_argument("--protocol", choices=("paper",), default=None, help="run the paper's whole protocol (see above); --task/--obstacle/--trials are then fixed")
     parser.add_argument("--out", type=Path, required=True, metavar="DIR", help="output directory (resumed when it holds the same evaluation)")
-    parser.add_argument("--workers", type=int, default=1, metavar="K", help="episodes in K parallel processes (default: 1)")
+    parser.add_argument("--workers", type=int, default=None, metavar="K", help="episodes in K parallel processes (default: 1), or K Ray actors with --ray (default: one per CPU of the cluster)")
+    parser.add_argument("--ray", nargs="?", const="", default=None, metavar="ADDRESS", help="run the episodes on Ray: a local instance, or the cluster at ADDRESS (HEAD:6379, auto; also RAY_ADDRESS)")
     parser.add_argument("--images", action="store_true", help="log every camera with every frame (slower; default: only what controllers read)")
     parser.add_argument("--camera-size", type=int, default=64, metavar="PX", help="camera height and width (default: 64)")
     parser.add_argument("--max-steps", type=int, default=800, metavar="N", help="step budget of the skill, DMP or policy (default: 800)")
@@ -85,7 +93,7 @@ def build_cells(args: argparse.Namespace):
     if not names:
         raise CliError("--conditions is empty; name at least one of planner, hybrid, hybrid-N, dmp, imitation")
     seeds = parse_seeds(args.seeds)
-    if args.workers < 1:
+    if args.workers is not None and args.workers < 1:
         raise CliError(f"--workers {args.workers} is invalid; use 1 or more")
     if not 16 <= args.camera_size <= 512:
         raise CliError(f"--camera-size {args.camera_size} out of range; use 16..512 pixels")
@@ -144,8 +152,14 @@ def run(args: argparse.Namespace) -> int:
         bar.update(1)
         bar.set_postfix(last=f"{summary['condition']}:{summary['outcome']}", success=f"{counts['success']}/{counts['episodes']}", per_min=f"{counts['episodes'] / max(minutes, 1e-9):.1f}")
 
+    from recorders.ray_pool import RayOptions, RayUnavailable  # ray itself is imported only with --ray
+
+    ray_options = RayOptions(address=args.ray or None) if args.ray is not None else None
+    workers = args.workers if args.workers is not None else (0 if ray_options is not None else 1)
     try:
-        run_cells(args.out, cells, config, workers=args.workers, on_episode=on_episode)
+        run_cells(args.out, cells, config, workers=workers, on_episode=on_episode, ray=ray_options)
+    except RayUnavailable as exc:
+        raise CliError(str(exc)) from None
     except KeyboardInterrupt:
         bar.close()
         print(f"interrupted: finished episodes are kept in {args.out}; run the same command again to resume")

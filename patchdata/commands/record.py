@@ -17,6 +17,16 @@ Examples:
     patchdata record --episodes 42 --out datasets/patch-21 --resume --workers 2
     patchdata record --episodes 3 --out datasets/live --viz          # watch it in a Rerun viewer
     patchdata record --episodes 3 --out datasets/live --viz rerun+http://127.0.0.1:9876/proxy
+    patchdata record --episodes 200 --out datasets/big --ray                  # a local Ray instance
+    patchdata record --episodes 2000 --out datasets/big --ray HEAD:6379       # a Ray cluster
+
+--ray runs the episodes on Ray actors (one simulator each, for many episodes): with no
+address on a new local Ray instance (or the cluster RAY_ADDRESS names), with one on that
+cluster. Workers need no shared directory: every finished episode file streams back to this
+process, which alone writes the session. --workers K then sets the number of actors
+(default: one per CPU of the cluster); without --ray it is the local process pool, and Ray
+is never imported. A worker lost mid-episode costs that episode only: it is run again on a
+new actor. docs/scaling.md has the cluster set-up and what to expect at scale.
 
 --viz streams every episode live to a Rerun viewer while it records (one recording per
 episode, the layout of `patchdata view`): with no URL it spawns a viewer, which needs a
@@ -53,7 +63,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--camera-size", type=int, default=128, metavar="PX", help="camera height and width (default: 128)")
     parser.add_argument("--images", action="store_true", help="store LeRobot camera frames as images instead of video")
     parser.add_argument("--resume", action="store_true", help="continue the session in --out, recording only the missing episodes")
-    parser.add_argument("--workers", type=int, default=1, metavar="K", help="episodes in K parallel processes (default: 1)")
+    parser.add_argument("--workers", type=int, default=None, metavar="K", help="episodes in K parallel processes (default: 1), or K Ray actors with --ray (default: one per CPU of the cluster)")
+    parser.add_argument("--ray", nargs="?", const="", default=None, metavar="ADDRESS", help="run the episodes on Ray: a local instance, or the cluster at ADDRESS (HEAD:6379, auto; also RAY_ADDRESS)")
     parser.add_argument(
         "--viz", nargs="?", const=VIZ_SPAWN, default=None, metavar="URL",
         help="stream the session live to a Rerun viewer: spawn one (needs a display), or stream to the viewer at URL (rerun+http://HOST:PORT/proxy)",
@@ -76,8 +87,10 @@ def run(args: argparse.Namespace) -> int:
     """Record, with a progress bar, then print the session summary."""
     spec = resolve_task(args.task)
     check_obstacle(spec, args.obstacle)
-    if args.workers < 1:
+    if args.workers is not None and args.workers < 1:
         raise CliError(f"--workers {args.workers} is invalid; use 1 or more")
+    if args.ray is not None and args.viz is not None:
+        raise CliError("--viz streams from local workers only; drop --ray, or drop --viz and view the episodes afterwards with `patchdata view`")
     if args.expert == "scripted" and spec.expert is None:
         raise CliError(f"{spec.id} has no scripted expert; record it with --expert keyboard or spacemouse")
     from recorders.config import RecorderConfig
@@ -121,14 +134,18 @@ def run(args: argparse.Namespace) -> int:
             rebuild["bar"] = tqdm(total=len(Session(args.out).episode_paths()), unit="episode", desc="write LeRobot dataset")
         rebuild["bar"].update(1)
 
+    from recorders.ray_pool import RayOptions, RayUnavailable  # ray itself is imported only with --ray
+
+    ray_options = RayOptions(address=args.ray or None) if args.ray is not None else None
+    workers = args.workers if args.workers is not None else (0 if ray_options is not None else 1)
     try:
-        record_session(args.out, config, resume=args.resume, workers=args.workers, on_episode=on_episode, on_rebuild=on_rebuild, viewer=viewer)
+        record_session(args.out, config, resume=args.resume, workers=workers, on_episode=on_episode, on_rebuild=on_rebuild, viewer=viewer, ray=ray_options)
     except KeyboardInterrupt:
         bar.close()
         done = len(Session(args.out).episode_paths())
         print(f"interrupted: {done} finished episodes kept in {args.out}; continue with `patchdata record --out {args.out} --episodes {effective.episodes} --resume`")
         return 130
-    except SessionError as exc:
+    except (SessionError, RayUnavailable) as exc:
         raise CliError(str(exc)) from None
     finally:
         bar.close()
