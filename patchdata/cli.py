@@ -30,6 +30,8 @@ COMMANDS: dict[str, str] = {
     "fit-k0": "Fit the transition model's k_0 to a recorded session's transitions.",
     "eval": "Evaluate the hybrid controller against the planner, DMP and imitation baselines.",
     "demo": "The end-to-end main job: record, train, evaluate, print one results table.",
+    "train": "Train models offline from recorded sessions into bundles (failure map, VAE, skill, ...).",
+    "models": "Inspect trained model bundles: what, trained on what, metrics.",
 }
 """Subcommand name -> one-line help; the module is patchdata.commands.<name>."""
 
