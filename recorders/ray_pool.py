@@ -62,7 +62,8 @@ class RayOptions:
     local_cpus: int | None = None
     """CPUs of a new local instance (default: all of this machine's)."""
     on_event: Callable[[dict], None] | None = field(default=None, compare=False)
-    """Called in the driver with ``{"event": "running" | "lost" | "done", "job", "worker", ...}``; "done"
+    """Called in the driver with ``{"event": "running" | "lost" | "done", "job", "label", "worker", ...}``
+    (``label`` names the job in messages; "lost" adds ``error``, "running" ``attempt``); "done"
     adds the episode's wall and CPU seconds on the worker, its file's bytes and ``driver_s``, the
     driver's time to check, write and report it."""
 
@@ -120,6 +121,13 @@ def ray_connection(options: RayOptions) -> Iterator[Cluster]:
     finally:
         if started:
             ray.shutdown()
+
+
+def describe_loss(event: dict) -> str:
+    """One line for a ``"lost"`` event: which worker, which episode, why, and that it runs again."""
+    worker = event.get("worker") or {}
+    where = f"on {worker['host']} (pid {worker['pid']})" if worker else "before it started"
+    return f"a Ray worker was lost {where} in episode {event['label']}: {event['error']}; the episode runs again on another worker"
 
 
 def write_atomically(path: Path, data: bytes) -> None:
@@ -237,13 +245,14 @@ class RayPool:
 
     def _emit(self, event: dict) -> None:
         if self.options.on_event is not None:
-            self.options.on_event(event)
+            self.options.on_event({**event, "label": self._describe(event["job"])})
 
     def run(self, jobs: list, destination: Callable[[Any], Path], on_done: Callable[[Any, Any], None], describe: Callable[[Any], str] = str) -> None:
         """Run every job; for each finished one write its file to ``destination(job)``, then call
         ``on_done(job, payload)``. Raises RuntimeError when a job's code fails or a job was lost
         ``max_attempts`` times; the actors are stopped on the way out."""
         ray = _import_ray()
+        self._describe = describe
         from ray.exceptions import ObjectLostError, RayActorError, RayTaskError
 
         actor_class = ray.remote(num_cpus=1, max_restarts=0)(EpisodeWorker)

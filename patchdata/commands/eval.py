@@ -152,9 +152,13 @@ def run(args: argparse.Namespace) -> int:
         bar.update(1)
         bar.set_postfix(last=f"{summary['condition']}:{summary['outcome']}", success=f"{counts['success']}/{counts['episodes']}", per_min=f"{counts['episodes'] / max(minutes, 1e-9):.1f}")
 
-    from recorders.ray_pool import RayOptions, RayUnavailable  # ray itself is imported only with --ray
+    from recorders.ray_pool import RayOptions, RayUnavailable, describe_loss  # ray itself is imported only with --ray
 
-    ray_options = RayOptions(address=args.ray or None) if args.ray is not None else None
+    def on_ray_event(event: dict) -> None:
+        if event["event"] == "lost":
+            bar.write(describe_loss(event))
+
+    ray_options = RayOptions(address=args.ray or None, on_event=on_ray_event) if args.ray is not None else None
     workers = args.workers if args.workers is not None else (0 if ray_options is not None else 1)
     try:
         run_cells(args.out, cells, config, workers=workers, on_episode=on_episode, ray=ray_options)

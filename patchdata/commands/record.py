@@ -26,7 +26,8 @@ cluster. Workers need no shared directory: every finished episode file streams b
 process, which alone writes the session. --workers K then sets the number of actors
 (default: one per CPU of the cluster); without --ray it is the local process pool, and Ray
 is never imported. A worker lost mid-episode costs that episode only: it is run again on a
-new actor. docs/scaling.md has the cluster set-up and what to expect at scale.
+new actor, and a line says so. This process killed, --resume records only the missing
+episodes. docs/scaling.md has the cluster set-up and what to expect at scale.
 
 A human session (--expert keyboard or spacemouse) opens MuJoCo's viewer at each hand-over
 and prints the keys (docs/recording.md, "Giving a demonstration"):
@@ -103,6 +104,8 @@ def run(args: argparse.Namespace) -> int:
         raise CliError(f"--workers {args.workers} is invalid; use 1 or more")
     if args.ray is not None and args.viz is not None:
         raise CliError("--viz streams from local workers only; drop --ray, or drop --viz and view the episodes afterwards with `patchdata view`")
+    if args.ray is not None and args.expert != "scripted":
+        raise CliError(f"--expert {args.expert} needs a person at this machine; drop --ray (Ray workers run the scripted expert only)")
     if args.expert == "scripted" and spec.expert is None:
         raise CliError(f"{spec.id} has no scripted expert; record it with --expert keyboard or spacemouse")
     from patchdata.experts.teleop import TeleopConfig
@@ -148,9 +151,13 @@ def run(args: argparse.Namespace) -> int:
             rebuild["bar"] = tqdm(total=len(Session(args.out).episode_paths()), unit="episode", desc="write LeRobot dataset")
         rebuild["bar"].update(1)
 
-    from recorders.ray_pool import RayOptions, RayUnavailable  # ray itself is imported only with --ray
+    from recorders.ray_pool import RayOptions, RayUnavailable, describe_loss  # ray itself is imported only with --ray
 
-    ray_options = RayOptions(address=args.ray or None) if args.ray is not None else None
+    def on_ray_event(event: dict) -> None:
+        if event["event"] == "lost":
+            bar.write(describe_loss(event))
+
+    ray_options = RayOptions(address=args.ray or None, on_event=on_ray_event) if args.ray is not None else None
     workers = args.workers if args.workers is not None else (0 if ray_options is not None else 1)
     try:
         record_session(args.out, config, resume=args.resume, workers=workers, on_episode=on_episode, on_rebuild=on_rebuild, viewer=viewer, ray=ray_options)
