@@ -27,3 +27,17 @@ def obstacle_task():
     task = make("shape-insertion", obstacle=True)
     yield task
     task.close()
+
+
+@pytest.fixture(scope="session")
+def ray_cluster():
+    """One local Ray instance (2 CPUs, no dashboard) for the whole run, shared by the Ray tests
+    of recorders and eval; yields its GCS address. Starting one costs a few seconds."""
+    import os
+
+    import ray
+
+    os.environ.pop("RAY_ADDRESS", None)
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    yield ray.get_runtime_context().gcs_address
+    ray.shutdown()

@@ -8,20 +8,12 @@ import json
 import pytest
 
 from eval.metrics import summarize, wilson
-from eval.protocol import EvalConfig, cells_for, collect, run_cells, work_items
+from eval.protocol import EvalConfig, collect, run_cells, work_items
 from eval.report import write_results
 from patchdata.cli import main
 
 CONFIG = EvalConfig(trials=(4, 9), seeds=(0,), camera_size=32)
-
-
-@pytest.fixture(scope="module")
-def planner_run(tmp_path_factory):
-    """The planner condition on two trials, one seed."""
-    out = tmp_path_factory.mktemp("eval") / "run"
-    cells = cells_for("shape-insertion-v0", False, ["planner"])
-    ran = run_cells(out, cells, CONFIG)
-    return out, cells, ran
+"""The config of the ``planner_run`` fixture (tests/eval/conftest.py)."""
 
 
 def test_wilson_interval():

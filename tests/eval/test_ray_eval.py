@@ -1,6 +1,6 @@
-"""Evaluation on Ray: the planner condition's results and episodes are the same with 1 and 2 local
-workers and 2 Ray workers, and a worker killed mid-episode costs that episode only -- on a
-local Ray cluster this module starts (2 CPUs, no dashboard)."""
+"""Evaluation on Ray, on the local Ray cluster of tests/conftest.py (2 CPUs, no dashboard): the
+planner's episodes and results on 2 Ray workers, one of them killed mid-episode, equal those
+of one local worker (the shared ``planner_run``)."""
 
 from __future__ import annotations
 
@@ -14,30 +14,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from eval.protocol import EvalConfig, cells_for, collect, run_cells
+from eval.protocol import collect, run_cells
 from patchdata.dataset.mcap_episode import read_episode
 from patchdata.dataset.session import Session
 from patchdata.dataset.validate import session_info
 from recorders.ray_pool import RayOptions
 
-CONFIG = EvalConfig(trials=(4, 9), seeds=(0, 1), camera_size=32)
-CELLS = cells_for("shape-insertion-v0", False, ["planner"])
 WALL_CLOCK_KEYS = {"planning_time_s", "time_s"}
 """Fields that measure wall-clock time: the only content allowed to differ."""
-
-
-@pytest.fixture(scope="session")
-def ray_cluster():
-    """A local Ray instance for the whole run (shared with tests/recorders/test_ray_record.py)."""
-    import ray
-
-    if ray.is_initialized():  # started by another module's fixture
-        yield ray.get_runtime_context().gcs_address
-        return
-    os.environ.pop("RAY_ADDRESS", None)
-    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
-    yield ray.get_runtime_context().gcs_address
-    ray.shutdown()
 
 
 def without_wall_clock(value):
@@ -58,36 +42,12 @@ def episode_content(path: Path) -> dict:
             "summary": without_wall_clock(ep.summary), "metadata": ep.metadata, "images": {k: list(v) for k, v in ep.images.items()}}
 
 
-def results(out: Path) -> list[dict]:
-    """Per cell, the episode summaries without wall-clock times."""
-    return [without_wall_clock(row["episodes"]) for row in collect(out, CELLS, CONFIG)]
+def kill_mid_episode(events: list[dict], episode: int, killed: list[int]):
+    """An ``on_event`` that SIGKILLs the actor running ``episode`` half a second after it opened
+    the episode's file, the first time only."""
 
-
-@pytest.mark.slow
-def test_one_and_two_local_workers_and_two_ray_workers_evaluate_the_same(ray_cluster, tmp_path):
-    runs = {"one": {"workers": 1}, "two-local": {"workers": 2}, "two-ray": {"workers": 2, "ray": RayOptions()}}
-    for name, kwargs in runs.items():
-        assert run_cells(tmp_path / name, CELLS, CONFIG, **kwargs) == 4
-    reference = tmp_path / "one" / CELLS[0].key
-    assert len(Session(reference).episode_paths()) == 4
-    for name in ("two-local", "two-ray"):
-        root = tmp_path / name / CELLS[0].key
-        info = session_info(root)
-        assert info["valid"], info["problems"]
-        assert results(tmp_path / name) == results(tmp_path / "one")
-        for a, b in zip(Session(reference).episode_paths(), Session(root).episode_paths(), strict=True):
-            assert a.name == b.name and episode_content(a) == episode_content(b), (name, a.name)
-
-
-@pytest.mark.slow
-def test_an_evaluation_worker_killed_mid_episode_costs_that_episode_only(ray_cluster, tmp_path):
-    config = EvalConfig(trials=(4, 9), seeds=(0,), camera_size=32)
-    target = 9  # the episode number of trial 9, seed index 0
-    events: list[dict] = []
-    killed: list[int] = []
-
-    def watch(worker: dict) -> None:
-        partial = Path(worker["scratch"], "cells", CELLS[0].key, "episodes", f"episode_{target:06d}.mcap.partial")
+    def watch(worker: dict, cell: str) -> None:
+        partial = Path(worker["scratch"], "cells", cell, "episodes", f"episode_{episode:06d}.mcap.partial")
         deadline = time.monotonic() + 600
         while time.monotonic() < deadline and not partial.exists():
             time.sleep(0.02)
@@ -98,13 +58,30 @@ def test_an_evaluation_worker_killed_mid_episode_costs_that_episode_only(ray_clu
 
     def on_event(event: dict) -> None:
         events.append(event)
-        if event["event"] == "running" and event["job"].episode == target and event["attempt"] == 1:
-            threading.Thread(target=watch, args=(event["worker"],), daemon=True).start()
+        if event["event"] == "running" and event["job"].episode == episode and event["attempt"] == 1:
+            threading.Thread(target=watch, args=(event["worker"], event["job"].cell.key), daemon=True).start()
 
-    assert run_cells(tmp_path / "run", CELLS, config, workers=2, ray=RayOptions(on_event=on_event)) == 2
+    return on_event
+
+
+@pytest.mark.slow
+def test_two_ray_workers_one_killed_evaluate_the_same_as_one_local_worker(planner_run, planner_config, ray_cluster, tmp_path):
+    reference, cells, _ = planner_run
+    target = 9  # trial 9, seed index 0: the second of the two episodes
+    events: list[dict] = []
+    killed: list[int] = []
+    out = tmp_path / "ray"
+    assert run_cells(out, cells, planner_config, workers=2, ray=RayOptions(on_event=kill_mid_episode(events, target, killed))) == 2
     assert len(killed) == 1
-    assert sorted(e["job"].episode for e in events if e["event"] == "running") == [4, target, target]
-    root = tmp_path / "run" / CELLS[0].key
+    assert sorted(e["job"].episode for e in events if e["event"] == "running") == [4, target, target]  # the killed one twice, the other once
+    [loss] = [e for e in events if e["event"] == "lost"]
+    assert loss["job"].episode == target and loss["worker"]["pid"] == killed[0]
+    done = {e["job"].episode: e["worker"]["pid"] for e in events if e["event"] == "done"}
+    assert set(done) == {4, target} and done[target] != killed[0] and os.getpid() not in done.values()
+    root, ref_root = out / cells[0].key, reference / cells[0].key
     info = session_info(root)
     assert info["valid"], info["problems"]
     assert Session(root).finished_episodes() == [4, target] and not Session(root).partial_files()
+    assert without_wall_clock([r["episodes"] for r in collect(out, cells, planner_config)]) == without_wall_clock([r["episodes"] for r in collect(reference, cells, planner_config)])
+    for a, b in zip(Session(ref_root).episode_paths(), Session(root).episode_paths(), strict=True):
+        assert a.name == b.name and episode_content(a) == episode_content(b), a.name

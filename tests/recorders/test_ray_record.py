@@ -1,5 +1,12 @@
-"""Recording on Ray: the same episodes at any parallelism, a worker killed mid-episode, a driver
-killed mid-session -- on a local Ray cluster this module starts (2 CPUs, no dashboard)."""
+"""Recording on Ray, on the local Ray cluster of tests/conftest.py (2 CPUs, no dashboard).
+
+One driver (``patchdata record --ray ADDRESS --workers 2``, a subprocess) records the shared
+2-episode session's config: the test kills the actor running episode 1 mid-episode, then the
+driver itself once episode 0 is in place; ``--resume`` on Ray completes the session. Every
+episode then equals the one a single local worker recorded (``recorded_session``; 1 against 2
+local workers is tests/recorders/test_integrity_repro.py). Episode 0 is the short one (284
+frames), episode 1 the long one (611), so episode 1 is still running when episode 0 lands.
+"""
 
 from __future__ import annotations
 
@@ -9,7 +16,7 @@ import os
 import signal
 import subprocess
 import sys
-import threading
+import tempfile
 import time
 from pathlib import Path
 
@@ -19,133 +26,118 @@ from patchdata.dataset.mcap_episode import EpisodeData, read_episode
 from patchdata.dataset.session import Session
 from patchdata.dataset.validate import session_info
 from recorders.config import RecorderConfig
-from recorders.ray_pool import RayOptions
+from recorders.ray_pool import SCRATCH_DIR, RayOptions
 from recorders.record import record_session
 from test_integrity_repro import assert_same_content
 
-CONFIG = RecorderConfig(episodes=4, camera_size=32, seed=0, use_videos=False)
-
-
-@pytest.fixture(scope="session")
-def ray_cluster():
-    """A local Ray instance for the whole run (shared with tests/eval/test_ray_eval.py)."""
-    import ray
-
-    if ray.is_initialized():  # started by another module's fixture
-        yield ray.get_runtime_context().gcs_address
-        return
-    os.environ.pop("RAY_ADDRESS", None)
-    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
-    yield ray.get_runtime_context().gcs_address
-    ray.shutdown()
-
-
-@pytest.fixture(scope="module")
-def reference(tmp_path_factory) -> Path:
-    """CONFIG's 4 episodes recorded by one local worker, in this process."""
-    root = tmp_path_factory.mktemp("ray") / "one-worker"
-    record_session(root, CONFIG, workers=1)
-    return root
+DEADLINE_S = 900
 
 
 def comparable(episode: EpisodeData) -> EpisodeData:
-    """The episode with the session's episode count taken out of its config attachment: a
-    session of 2 episodes and one of 4 hold the same first episodes."""
+    """The episode with the session's episode count taken out of its config attachment."""
     config = json.loads(episode.attachments["config.json"])
     config["recorder"].pop("episodes")
     return dataclasses.replace(episode, attachments={**episode.attachments, "config.json": json.dumps(config, sort_keys=True).encode()})
 
 
 def assert_same_episodes(reference: Path, other: Path) -> None:
-    """``other``'s episodes are a complete, valid session whose episodes equal the reference's."""
+    """``other`` is a complete, valid session whose episodes equal the reference's."""
     info = session_info(other)
     assert info["valid"], info["problems"]
     paths = Session(other).episode_paths()
+    assert [p.name for p in paths] == [p.name for p in Session(reference).episode_paths()]
     assert info["episodes"] == len(paths) and not Session(other).partial_files()
     for path in paths:
-        assert_same_content(comparable(read_episode(Session(reference).root / "episodes" / path.name)), comparable(read_episode(path)))
+        assert_same_content(comparable(read_episode(Session(reference).episode_path(int(path.stem.split("_")[1])))), comparable(read_episode(path)))
 
 
-def without_file_digests(root: Path) -> list[dict]:
-    """The manifest's episode entries without size and SHA-256 (the wall-clock planning time is in the bytes)."""
-    return [{k: v for k, v in e.items() if k not in ("size", "sha256")} for e in Session(root).read_manifest()["episodes"]]
+def alive(pid: int) -> bool:
+    """Whether process ``pid`` exists."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    return True
 
 
-@pytest.mark.slow
-def test_one_and_two_local_workers_and_two_ray_workers_record_the_same_episodes(reference, ray_cluster, tmp_path):
-    two_local, two_ray = tmp_path / "two-local", tmp_path / "two-ray"
-    events: list[dict] = []
-    record_session(two_local, CONFIG, workers=2)
-    progress = record_session(two_ray, CONFIG, workers=2, ray=RayOptions(on_event=events.append))
-    assert sorted(s["episode"] for s in progress.summaries) == [0, 1, 2, 3]
-    workers = {e["worker"]["pid"] for e in events if e["event"] == "done"}
-    assert len(workers) == 2 and os.getpid() not in workers  # both actors worked, in their own processes
-    for other in (two_local, two_ray):
-        assert [p.name for p in Session(other).episode_paths()] == [f"episode_{i:06d}.mcap" for i in range(4)]
-        assert_same_episodes(reference, other)
-        assert without_file_digests(other) == without_file_digests(reference)
+def actors_writing(episode: int) -> list[int]:
+    """Pids of live Ray actors (of this machine) with ``episode``'s file open in their scratch directory."""
+    scratch = Path(tempfile.gettempdir()) / SCRATCH_DIR
+    pids = [int(p.parts[-3].split("-")[0]) for p in scratch.glob(f"*/episodes/episode_{episode:06d}.mcap.partial")]
+    return [pid for pid in pids if alive(pid)]
 
 
-def kill_when_partial(events: list[dict], episode: int, killed: list[int]):
-    """An ``on_event`` that SIGKILLs the actor running ``episode`` the first time, a second
-    after the actor opened the episode's file (mid-episode: an episode takes many seconds)."""
-
-    def watch(worker: dict) -> None:
-        partial = Path(worker["scratch"]) / "episodes" / f"episode_{episode:06d}.mcap.partial"
-        deadline = time.monotonic() + 600
-        while time.monotonic() < deadline and not partial.exists():
-            time.sleep(0.05)
-        time.sleep(1.0)
-        if partial.exists():
-            os.kill(worker["pid"], signal.SIGKILL)
-            killed.append(worker["pid"])
-
-    def on_event(event: dict) -> None:
-        events.append(event)
-        if event["event"] == "running" and event["job"] == episode and event["attempt"] == 1:
-            threading.Thread(target=watch, args=(event["worker"],), daemon=True).start()
-
-    return on_event
+def wait_for(condition, driver: subprocess.Popen, log: Path, what: str):
+    """Poll ``condition()`` until it is truthy; fails when the driver exits or time runs out."""
+    deadline = time.monotonic() + DEADLINE_S
+    while time.monotonic() < deadline:
+        value = condition()
+        if value:
+            return value
+        assert driver.poll() is None, f"the driver exited (rc {driver.returncode}) before {what}: {log.read_text()[-2000:]}"
+        time.sleep(0.05)
+    pytest.fail(f"timed out waiting for {what}")
 
 
-@pytest.mark.slow
-def test_a_worker_killed_mid_episode_costs_that_episode_only(reference, ray_cluster, tmp_path):
-    out = tmp_path / "killed-worker"
-    events: list[dict] = []
-    killed: list[int] = []
-    config = dataclasses.replace(CONFIG, episodes=3)
-    record_session(out, config, workers=2, ray=RayOptions(on_event=kill_when_partial(events, 1, killed)))
-    assert len(killed) == 1
-    started = [e["job"] for e in events if e["event"] == "running"]
-    assert sorted(started) == [0, 1, 1, 2]  # episode 1 twice, every other once
-    [loss] = [e for e in events if e["event"] == "lost"]
-    assert loss["job"] == 1 and loss["worker"]["pid"] == killed[0]
-    retry = [e for e in events if e["event"] == "running" and e["job"] == 1][1]
-    assert retry["attempt"] == 2 and retry["worker"]["pid"] != killed[0]
-    assert not Path(loss["worker"]["scratch"], "episodes", "episode_000001.mcap").exists()
-    assert Session(out).finished_episodes() == [0, 1, 2]
-    assert_same_episodes(reference, out)
-
-
-@pytest.mark.slow
-def test_a_driver_killed_mid_session_leaves_a_session_that_resume_completes(reference, ray_cluster, tmp_path):
-    out = tmp_path / "killed-driver"
-    config = dataclasses.replace(CONFIG, episodes=3)
+@pytest.fixture(scope="module")
+def killed_driver_session(recorded_session, ray_cluster, tmp_path_factory) -> dict:
+    """The shared session's config recorded by a driver on 2 Ray workers; the actor running
+    episode 1 is SIGKILLed a second into it, the driver as soon as episode 0 is in place."""
+    config = Session(recorded_session).config()
+    out = tmp_path_factory.mktemp("ray") / "killed"
+    log = out.parent / "driver.log"
     patchdata = str(Path(sys.executable).parent / "patchdata")
-    log = open(tmp_path / "driver.log", "w+")
-    driver = subprocess.Popen(
-        [patchdata, "record", "--episodes", "3", "--camera-size", "32", "--seed", "0", "--images", "--out", str(out), "--ray", ray_cluster, "--workers", "1"],
-        stdout=log, stderr=subprocess.STDOUT,
-    )
-    session = Session(out)
-    deadline = time.monotonic() + 900
-    while not session.finished_episodes() and driver.poll() is None and time.monotonic() < deadline:
-        time.sleep(0.1)
-    assert driver.poll() is None, (tmp_path / "driver.log").read_text()[-2000:]
-    driver.send_signal(signal.SIGKILL)  # episode 0 is in place, episode 1 in flight on the actor
-    driver.wait(timeout=60)
-    assert session.finished_episodes() == [0]
-    assert not session.partial_files()
-    record_session(out, config, resume=True, workers=2, ray=RayOptions())
-    assert session.finished_episodes() == [0, 1, 2]
-    assert_same_episodes(reference, out)
+    argv = [patchdata, "record", "--episodes", str(config["episodes"]), "--camera-size", str(config["camera_size"]), "--seed", str(config["seed"]),
+            "--out", str(out), "--ray", ray_cluster, "--workers", "2"]
+    with open(log, "w") as f:
+        driver = subprocess.Popen(argv, stdout=f, stderr=subprocess.STDOUT)
+    try:
+        [victim] = wait_for(lambda: actors_writing(1), driver, log, "an actor started episode 1")
+        time.sleep(1.0)
+        os.kill(victim, signal.SIGKILL)
+        retry = wait_for(lambda: [p for p in actors_writing(1) if p != victim], driver, log, "episode 1 restarted on another actor")
+        session = Session(out)
+        wait_for(session.finished_episodes, driver, log, "episode 0 in place")
+        driver.send_signal(signal.SIGKILL)
+        driver.wait(timeout=60)
+    finally:
+        if driver.poll() is None:
+            driver.kill()
+    return {"out": out, "log": log.read_text(), "victim": victim, "retry": retry, "finished": session.finished_episodes(),
+            "partials": session.partial_files(), "config": config}
+
+
+@pytest.mark.slow
+def test_a_worker_killed_mid_episode_costs_that_episode_only(killed_driver_session):
+    run = killed_driver_session
+    assert run["retry"] and run["victim"] not in run["retry"]  # episode 1 runs again, on a new actor
+    assert "lost" in run["log"] and "episode 000001" in run["log"], run["log"][-2000:]  # the driver said so
+    assert run["finished"] == [0]  # episode 0, on the other actor, went on and landed
+    assert not run["partials"]  # the driver writes a file only once all of it arrived
+
+
+@pytest.mark.slow
+def test_a_driver_killed_mid_session_leaves_a_session_that_resume_completes(killed_driver_session, recorded_session):
+    out = killed_driver_session["out"]
+    events: list[dict] = []
+    config = RecorderConfig.from_dict(killed_driver_session["config"])
+    progress = record_session(out, config, resume=True, workers=2, ray=RayOptions(on_event=events.append))
+    assert [s["episode"] for s in progress.summaries] == [1]  # only the missing episode
+    assert {e["worker"]["pid"] for e in events if e["event"] == "done"}.isdisjoint({os.getpid()})
+    assert_same_episodes(recorded_session, out)  # every episode equals one local worker's
+
+
+@pytest.mark.parametrize("argv, needle", [
+    (["record", "--ray", "--expert", "keyboard", "--out", "x"], "drop --ray"),
+    (["record", "--ray", "--viz", "--out", "x"], "drop --ray"),
+    (["record", "--ray", "--workers", "0", "--out", "x"], "--workers 0 is invalid"),
+    (["eval", "--ray", "--workers", "0", "--conditions", "planner", "--out", "x"], "--workers 0 is invalid"),
+])
+def test_bad_ray_input_gets_one_line_and_exit_2(argv, needle, capsys, tmp_path, monkeypatch):
+    from patchdata.cli import main
+
+    monkeypatch.chdir(tmp_path)
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and needle in err, err
+    assert not (tmp_path / "x").exists()

@@ -1,0 +1,25 @@
+"""A short planner evaluation run once per test run and shared by the evaluator tests."""
+
+from __future__ import annotations
+
+import pytest
+
+from eval.protocol import EvalConfig, cells_for, run_cells
+
+PLANNER_CONFIG = EvalConfig(trials=(4, 9), seeds=(0,), camera_size=32)
+
+
+@pytest.fixture(scope="session")
+def planner_run(tmp_path_factory):
+    """The planner condition on two trials, one seed, one local worker: (out, cells, episodes run).
+    A test that changes it must leave it as it found it."""
+    out = tmp_path_factory.mktemp("eval") / "run"
+    cells = cells_for("shape-insertion-v0", False, ["planner"])
+    ran = run_cells(out, cells, PLANNER_CONFIG)
+    return out, cells, ran
+
+
+@pytest.fixture(scope="session")
+def planner_config() -> EvalConfig:
+    """The config ``planner_run`` evaluated with."""
+    return PLANNER_CONFIG
