@@ -55,17 +55,24 @@ class Load:
         return max(0.0, busy - ours_cpu_s) / max(time.perf_counter() - self._wall, 1e-9)
 
 
-def _tree_rss(pid: int) -> int:
-    """Resident memory of a process's descendants (not the process itself), bytes."""
+def _descendants_memory(pid: int) -> dict[str, tuple[int, int, int]]:
+    """Per process name among a process's descendants (not the process itself): (count, RSS
+    bytes, USS bytes). USS is the memory only that process holds; RSS counts shared pages again."""
     import psutil
 
-    total = 0
+    by_name: dict[str, tuple[int, int, int]] = {}
     for child in psutil.Process(pid).children(recursive=True):
         try:
-            total += child.memory_info().rss
+            name = child.name()
+            if name == "python":  # Ray's helper daemons run as python scripts: name them by their script
+                script = next((a for a in child.cmdline() if a.endswith(".py")), "python")
+                name = Path(script).stem
+            mem = child.memory_full_info()
         except psutil.Error:
-            pass
-    return total
+            continue
+        count, rss, uss = by_name.get(name, (0, 0, 0))
+        by_name[name] = (count + 1, rss + mem.rss, uss + mem.uss)
+    return by_name
 
 
 def _record(root: Path, config, workers: int, ray=None) -> dict:
@@ -151,18 +158,24 @@ def main() -> None:
                     pass  # on another node
 
         options = RayOptions(address=args.address, local_cpus=None if args.address else args.ray_workers, on_event=on_event)
-        mem_before = _tree_rss(os.getpid())
+        before = set(_descendants_memory(os.getpid()))
+        import_started = time.perf_counter()
+        import ray  # noqa: F401  (timed: the driver pays it once)
+
+        import_s = time.perf_counter() - import_started
         with ray_connection(options) as cluster:
             time.sleep(2.0)  # let Ray's prestarted idle workers come up before measuring its memory
-            ray_rss = _tree_rss(os.getpid()) - mem_before
+            ray_memory = {k: v for k, v in _descendants_memory(os.getpid()).items() if k not in before}
             load.start()
             r = _record(scratch / "ray", config, args.ray_workers, ray=options)
             worker_cpu = sum(e["cpu_s"] for e in events if e["event"] == "done")
             show(f"{args.ray_workers} Ray workers", r, r["driver_cpu_s"] + worker_cpu, load.others(r["driver_cpu_s"] + worker_cpu))
         done = [e for e in events if e["event"] == "done"]
         where = f"the cluster at {cluster.address}" if not cluster.started else f"a local instance ({args.ray_workers} CPUs, no dashboard)"
-        print(f"Ray start-up: {cluster.startup_s:.1f} s to {'start' if cluster.started else 'connect to'} {where}; "
-              f"{ray_rss / 2**30:.2f} GiB resident in Ray's processes before any actor" + (" (local processes only)" if not cluster.started else ""))
+        total_rss, total_uss = sum(v[1] for v in ray_memory.values()), sum(v[2] for v in ray_memory.values())
+        print(f"Ray start-up: import ray {import_s:.1f} s, then {cluster.startup_s:.1f} s to {'start' if cluster.started else 'connect to'} {where}; "
+              f"its processes before any actor: {total_rss / 2**20:.0f} MiB RSS, {total_uss / 2**20:.0f} MiB USS" + (" (local processes only)" if not cluster.started else ""))
+        print("  " + ", ".join(f"{name}{f' x{n}' if n > 1 else ''} {res / 2**20:.0f}/{uniq / 2**20:.0f}" for name, (n, res, uniq) in sorted(ray_memory.items(), key=lambda kv: -kv[1][1])) + " MiB RSS/USS")
         if rss:
             print(f"one Ray worker (simulator + renderer) after its episodes: {statistics.median(rss.values()) / 2**20:.0f} MiB resident")
         driver = sorted(e["driver_s"] for e in done)
