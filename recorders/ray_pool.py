@@ -51,6 +51,10 @@ class RayUnavailable(RuntimeError):
     """Ray cannot be imported or its cluster cannot be reached; the message says how to fix it."""
 
 
+class RayJobFailed(RuntimeError):
+    """An episode's own code failed on a worker, or the episode was lost on too many workers."""
+
+
 @dataclass(frozen=True)
 class RayOptions:
     """Where the Ray workers run and how losses are handled."""
@@ -91,6 +95,22 @@ def _import_ray():
     return ray
 
 
+def check_reachable(address: str, timeout_s: float = 5.0) -> None:
+    """Raise RayUnavailable at once when a ``HOST:PORT`` address takes no TCP connection
+    (``ray.init`` would wait for minutes); ``auto`` and ``ray://`` addresses are left to Ray."""
+    if address == "auto" or "://" in address:
+        return
+    host, _, port = address.rpartition(":")
+    if not host or not port.isdigit():
+        raise RayUnavailable(f"--ray {address} is not HOST:PORT; pass the head node's address, e.g. --ray 10.0.0.1:6379, or auto")
+    try:
+        socket.create_connection((host, int(port)), timeout=timeout_s).close()
+    except OSError as exc:
+        raise RayUnavailable(
+            f"no Ray cluster answers at {address} ({exc.strerror or exc}); start a head node with `ray start --head --port=6379` and pass --ray HEAD:6379, or drop the address for a local instance"
+        ) from None
+
+
 @contextlib.contextmanager
 def ray_connection(options: RayOptions) -> Iterator[Cluster]:
     """Connect to Ray for the duration of the block.
@@ -104,6 +124,8 @@ def ray_connection(options: RayOptions) -> Iterator[Cluster]:
     started = False
     if not ray.is_initialized():
         address = options.address or os.environ.get("RAY_ADDRESS") or None
+        if address:
+            check_reachable(address)
         try:
             if address:
                 ray.init(address=address, log_to_driver=False)
@@ -249,7 +271,7 @@ class RayPool:
 
     def run(self, jobs: list, destination: Callable[[Any], Path], on_done: Callable[[Any, Any], None], describe: Callable[[Any], str] = str) -> None:
         """Run every job; for each finished one write its file to ``destination(job)``, then call
-        ``on_done(job, payload)``. Raises RuntimeError when a job's code fails or a job was lost
+        ``on_done(job, payload)``. Raises RayJobFailed when a job's code fails or a job was lost
         ``max_attempts`` times; the actors are stopped on the way out."""
         ray = _import_ray()
         self._describe = describe
@@ -287,7 +309,7 @@ class RayPool:
             j = slot.job
             self._emit({"event": "lost", "job": jobs[j], "worker": slot.info, "error": why})
             if self.attempts[j] >= self.options.max_attempts:
-                raise RuntimeError(f"{self.what} of episode {describe(jobs[j])} was lost on {self.attempts[j]} workers; the last: {why}")
+                raise RayJobFailed(f"{self.what} of episode {describe(jobs[j])} was lost on {self.attempts[j]} workers; the last: {why}")
             pending.appendleft(j)
             ray.kill(slot.actor, no_restart=True)
             start(i)
@@ -316,7 +338,7 @@ class RayPool:
                 except RayTaskError as exc:
                     cause = exc.cause if getattr(exc, "cause", None) is not None else exc
                     host = (slot.info or {}).get("host", "a worker")
-                    raise RuntimeError(f"a {self.what} worker failed on {host} in episode {describe(jobs[slot.job])}: {type(cause).__name__}: {cause}") from None
+                    raise RayJobFailed(f"a {self.what} worker failed on {host} in episode {describe(jobs[slot.job])}: {type(cause).__name__}: {cause}") from None
                 except (RayActorError, ObjectLostError) as exc:
                     lost(i, str(exc).strip().splitlines()[0])
                     continue

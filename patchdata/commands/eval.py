@@ -36,6 +36,9 @@ actors (default: one per CPU of the cluster). docs/scaling.md has the cluster se
 from __future__ import annotations
 
 import argparse
+import contextlib
+import dataclasses
+import sys
 import time
 from pathlib import Path
 
@@ -131,15 +134,31 @@ def run(args: argparse.Namespace) -> int:
     """Run the evaluation with a progress bar, then write and print the results."""
     cells, config = build_cells(args)
     check_models(cells, config)
+    from eval.protocol import write_config
+    from recorders.ray_pool import RayOptions, RayUnavailable, ray_connection  # ray itself is imported only with --ray
+
+    ray_options = RayOptions(address=args.ray or None) if args.ray is not None else None
+    with contextlib.ExitStack() as stack:
+        if ray_options is not None:
+            try:
+                stack.enter_context(ray_connection(ray_options))  # a cluster that cannot be reached: nothing written yet
+            except RayUnavailable as exc:
+                raise CliError(str(exc)) from None
+        try:
+            write_config(args.out, cells, config)
+        except ValueError as exc:
+            raise CliError(str(exc)) from None
+        return _evaluate(args, cells, config, ray_options)
+
+
+def _evaluate(args: argparse.Namespace, cells, config, ray_options) -> int:
+    """The evaluation itself, once --out is checked (and Ray connected, with --ray)."""
     from tqdm import tqdm
 
-    from eval.protocol import collect, run_cells, work_items, write_config
+    from eval.protocol import collect, run_cells, work_items
     from eval.report import results_table, write_results
+    from recorders.ray_pool import RayJobFailed, describe_loss
 
-    try:
-        write_config(args.out, cells, config)
-    except ValueError as exc:
-        raise CliError(str(exc)) from None
     todo = len(work_items(args.out, cells, config))
     bar = tqdm(total=todo, unit="episode", desc="eval")
     counts = {"success": 0, "episodes": 0}
@@ -152,18 +171,19 @@ def run(args: argparse.Namespace) -> int:
         bar.update(1)
         bar.set_postfix(last=f"{summary['condition']}:{summary['outcome']}", success=f"{counts['success']}/{counts['episodes']}", per_min=f"{counts['episodes'] / max(minutes, 1e-9):.1f}")
 
-    from recorders.ray_pool import RayOptions, RayUnavailable, describe_loss  # ray itself is imported only with --ray
-
     def on_ray_event(event: dict) -> None:
         if event["event"] == "lost":
             bar.write(describe_loss(event))
 
-    ray_options = RayOptions(address=args.ray or None, on_event=on_ray_event) if args.ray is not None else None
+    if ray_options is not None:
+        ray_options = dataclasses.replace(ray_options, on_event=on_ray_event)
     workers = args.workers if args.workers is not None else (0 if ray_options is not None else 1)
     try:
         run_cells(args.out, cells, config, workers=workers, on_episode=on_episode, ray=ray_options)
-    except RayUnavailable as exc:
-        raise CliError(str(exc)) from None
+    except RayJobFailed as exc:
+        bar.close()
+        print(f"{exc}; the finished episodes are kept: run the same command again to resume", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         bar.close()
         print(f"interrupted: finished episodes are kept in {args.out}; run the same command again to resume")

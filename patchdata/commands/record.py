@@ -43,6 +43,9 @@ worker streams its own episodes to the same viewer.
 from __future__ import annotations
 
 import argparse
+import contextlib
+import dataclasses
+import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -125,10 +128,7 @@ def run(args: argparse.Namespace) -> int:
         problem = check_device(args.expert)
         if problem:
             raise CliError(problem)
-    from tqdm import tqdm
-
-    from recorders.record import record_session
-    from patchdata.dataset.session import Session, SessionError
+    from patchdata.dataset.session import SessionError
 
     try:
         from recorders.record import prepare_session
@@ -136,6 +136,26 @@ def run(args: argparse.Namespace) -> int:
         _, effective, todo = prepare_session(args.out, config, args.resume)
     except SessionError as exc:
         raise CliError(str(exc)) from None
+    from recorders.ray_pool import RayOptions, RayUnavailable, ray_connection  # ray itself is imported only with --ray
+
+    ray_options = RayOptions(address=args.ray or None) if args.ray is not None else None
+    with contextlib.ExitStack() as stack:
+        if ray_options is not None:
+            try:
+                stack.enter_context(ray_connection(ray_options))  # a cluster that cannot be reached: nothing written yet
+            except RayUnavailable as exc:
+                raise CliError(str(exc)) from None
+        return _record(args, spec, config, effective, todo, ray_options)
+
+
+def _record(args: argparse.Namespace, spec, config, effective, todo: list[int], ray_options) -> int:
+    """The recording itself, once --out is checked (and Ray connected, with --ray)."""
+    from tqdm import tqdm
+
+    from patchdata.dataset.session import Session, SessionError
+    from recorders.ray_pool import RayJobFailed, describe_loss
+    from recorders.record import record_session
+
     viewer = live_viewer(args.viz) if args.viz is not None else None
     bar = tqdm(total=len(todo), unit="episode", desc=f"record {spec.id}")
 
@@ -151,13 +171,12 @@ def run(args: argparse.Namespace) -> int:
             rebuild["bar"] = tqdm(total=len(Session(args.out).episode_paths()), unit="episode", desc="write LeRobot dataset")
         rebuild["bar"].update(1)
 
-    from recorders.ray_pool import RayOptions, RayUnavailable, describe_loss  # ray itself is imported only with --ray
-
     def on_ray_event(event: dict) -> None:
         if event["event"] == "lost":
             bar.write(describe_loss(event))
 
-    ray_options = RayOptions(address=args.ray or None, on_event=on_ray_event) if args.ray is not None else None
+    if ray_options is not None:
+        ray_options = dataclasses.replace(ray_options, on_event=on_ray_event)
     workers = args.workers if args.workers is not None else (0 if ray_options is not None else 1)
     try:
         record_session(args.out, config, resume=args.resume, workers=workers, on_episode=on_episode, on_rebuild=on_rebuild, viewer=viewer, ray=ray_options)
@@ -166,8 +185,12 @@ def run(args: argparse.Namespace) -> int:
         done = len(Session(args.out).episode_paths())
         print(f"interrupted: {done} finished episodes kept in {args.out}; continue with `patchdata record --out {args.out} --episodes {effective.episodes} --resume`")
         return 130
-    except (SessionError, RayUnavailable) as exc:
+    except SessionError as exc:
         raise CliError(str(exc)) from None
+    except RayJobFailed as exc:
+        bar.close()
+        print(f"{exc}; the finished episodes are kept: continue with `patchdata record --out {args.out} --episodes {effective.episodes} --resume --ray`", file=sys.stderr)
+        return 1
     finally:
         bar.close()
         if rebuild["bar"] is not None:

@@ -141,3 +141,14 @@ def test_bad_ray_input_gets_one_line_and_exit_2(argv, needle, capsys, tmp_path, 
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and needle in err, err
     assert not (tmp_path / "x").exists()
+
+
+def test_a_cluster_address_that_nobody_answers_is_refused_at_once():
+    from recorders.ray_pool import RayUnavailable, check_reachable
+
+    started = time.monotonic()
+    with pytest.raises(RayUnavailable, match="no Ray cluster answers at 127.0.0.1:1"):
+        check_reachable("127.0.0.1:1")
+    with pytest.raises(RayUnavailable, match="is not HOST:PORT"):
+        check_reachable("head-node")
+    assert time.monotonic() - started < 10
