@@ -8,7 +8,7 @@ and end to end (with the derived views, which the driver builds alone at the end
 speed-up over 1 worker, CPU seconds per episode, and how loaded the machine was meanwhile
 (the CPU other processes used, in cores). Then Ray's start-up cost (seconds, memory of its
 processes, memory of one worker), the driver's cost per episode (check, write, hash,
-manifest) and the manifest rewrite at 1k and 10k episodes: the inputs of the scaling model
+manifest) and the manifest rewrite at 100, 1k and 10k episodes, the write-fsync-rename of one file alone: the inputs of the scaling model
 in docs/scaling.md.
 
 Usage::
@@ -105,6 +105,20 @@ def _manifest_write_s(entries: int, scratch: Path) -> float:
     return min(times)
 
 
+def _write_fsync_s(size: int, scratch: Path, n: int = 40) -> float:
+    """Median seconds to write ``size`` bytes as ``.partial``, fsync and rename them into place:
+    the file-system part of the driver's work per episode, without the rest."""
+    from recorders.ray_pool import write_atomically
+
+    data = os.urandom(size)
+    times = []
+    for i in range(n):
+        t = time.perf_counter()
+        write_atomically(scratch / "fsync" / f"episode_{i:06d}.mcap", data)
+        times.append(time.perf_counter() - t)
+    return statistics.median(times)
+
+
 def main() -> None:
     """Measure and print."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -183,6 +197,8 @@ def main() -> None:
         print(f"driver per episode (Ray): median {1e3 * statistics.median(driver):.0f} ms, max {1e3 * driver[-1]:.0f} ms to check, write, fsync, hash and "
               f"list a {size / 1e6:.1f} MB file; worker per episode: median {statistics.median(e['seconds'] for e in done):.1f} s wall, "
               f"{statistics.median(e['cpu_s'] for e in done):.1f} s CPU; derived views (driver, at the end): {r['derived_s'] / r['episodes']:.2f} s per episode")
+        write_s = _write_fsync_s(int(size), scratch)
+        print(f"write, fsync and rename of a {size / 1e6:.1f} MB episode file alone: median {1e3 * write_s:.1f} ms ({size / 1e6 / write_s:.0f} MB/s)")
         print("manifest rewrite after each episode: " + ", ".join(f"{n} episodes listed {1e3 * _manifest_write_s(n, scratch):.0f} ms" for n in (100, 1000, 10000)))
         if "2 local workers" in rows and f"{args.ray_workers} Ray workers" in rows:
             one = rows["1 local worker"]["rate"]
