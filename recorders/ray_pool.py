@@ -16,7 +16,8 @@ actor, wherever Ray places it, and gives the episode to it; an episode lost
 own code is not retried: it is a bug or a bad input and would fail again.
 
 ``ray`` is imported only here and only when a pool is used: ``--workers K`` without ``--ray``
-never touches it.
+never touches it. :func:`ray_connection` checks a ``HOST:PORT`` address with a TCP connect
+first (:func:`check_reachable`): ``ray.init`` on an address nobody answers waits for minutes.
 
 Usage::
 

@@ -30,7 +30,8 @@ Examples:
 episodes): with no address on a new local Ray instance (or the cluster RAY_ADDRESS names),
 with one on that cluster; the episode files stream back to this process, and the model
 bundle is sent to nodes that do not see --models. --workers K then sets the number of
-actors (default: one per CPU of the cluster). docs/scaling.md has the cluster set-up.
+actors (default: one per CPU of the cluster). A worker lost mid-episode costs that episode
+only: it runs again on a new actor, and a line says so. docs/scaling.md has the cluster set-up.
 """
 
 from __future__ import annotations
