@@ -17,6 +17,17 @@ Examples:
     patchdata record --episodes 42 --out datasets/patch-21 --resume --workers 2
     patchdata record --episodes 3 --out datasets/live --viz          # watch it in a Rerun viewer
     patchdata record --episodes 3 --out datasets/live --viz rerun+http://127.0.0.1:9876/proxy
+    patchdata record --episodes 200 --out datasets/big --ray                  # a local Ray instance
+    patchdata record --episodes 2000 --out datasets/big --ray HEAD:6379       # a Ray cluster
+
+--ray runs the episodes on Ray actors (one simulator each, for many episodes): with no
+address on a new local Ray instance (or the cluster RAY_ADDRESS names), with one on that
+cluster. Workers need no shared directory: every finished episode file streams back to this
+process, which alone writes the session. --workers K then sets the number of actors
+(default: one per CPU of the cluster); without --ray it is the local process pool, and Ray
+is never imported. A worker lost mid-episode costs that episode only: it is run again on a
+new actor, and a line says so. This process killed, --resume records only the missing
+episodes. docs/scaling.md has the cluster set-up and what to expect at scale.
 
 A human session (--expert keyboard or spacemouse) opens MuJoCo's viewer at each hand-over
 and prints the keys (docs/recording.md, "Giving a demonstration"):
@@ -32,6 +43,9 @@ worker streams its own episodes to the same viewer.
 from __future__ import annotations
 
 import argparse
+import contextlib
+import dataclasses
+import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -60,7 +74,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--camera-size", type=int, default=128, metavar="PX", help="camera height and width (default: 128)")
     parser.add_argument("--images", action="store_true", help="store LeRobot camera frames as images instead of video")
     parser.add_argument("--resume", action="store_true", help="continue the session in --out, recording only the missing episodes")
-    parser.add_argument("--workers", type=int, default=1, metavar="K", help="episodes in K parallel processes (default: 1)")
+    parser.add_argument("--workers", type=int, default=None, metavar="K", help="episodes in K parallel processes (default: 1), or K Ray actors with --ray (default: one per CPU of the cluster)")
+    parser.add_argument("--ray", nargs="?", const="", default=None, metavar="ADDRESS", help="run the episodes on Ray: a local instance, or the cluster at ADDRESS (HEAD:6379, auto; also RAY_ADDRESS)")
     teleop = parser.add_argument_group("human expert (--expert keyboard or spacemouse)")
     teleop.add_argument("--teleop-step", type=float, default=0.01, metavar="M", help="hand translation of one key tap or of a full SpaceMouse deflection per step, metres (default: 0.01)")
     teleop.add_argument("--teleop-fine-step", type=float, default=0.001, metavar="M", help="the same with Ctrl held (default: 0.001)")
@@ -88,8 +103,12 @@ def run(args: argparse.Namespace) -> int:
     """Record, with a progress bar, then print the session summary."""
     spec = resolve_task(args.task)
     check_obstacle(spec, args.obstacle)
-    if args.workers < 1:
+    if args.workers is not None and args.workers < 1:
         raise CliError(f"--workers {args.workers} is invalid; use 1 or more")
+    if args.ray is not None and args.viz is not None:
+        raise CliError("--viz streams from local workers only; drop --ray, or drop --viz and view the episodes afterwards with `patchdata view`")
+    if args.ray is not None and args.expert != "scripted":
+        raise CliError(f"--expert {args.expert} needs a person at this machine; drop --ray (Ray workers run the scripted expert only)")
     if args.expert == "scripted" and spec.expert is None:
         raise CliError(f"{spec.id} has no scripted expert; record it with --expert keyboard or spacemouse")
     from patchdata.experts.teleop import TeleopConfig
@@ -109,10 +128,7 @@ def run(args: argparse.Namespace) -> int:
         problem = check_device(args.expert)
         if problem:
             raise CliError(problem)
-    from tqdm import tqdm
-
-    from recorders.record import record_session
-    from patchdata.dataset.session import Session, SessionError
+    from patchdata.dataset.session import SessionError
 
     try:
         from recorders.record import prepare_session
@@ -120,6 +136,26 @@ def run(args: argparse.Namespace) -> int:
         _, effective, todo = prepare_session(args.out, config, args.resume)
     except SessionError as exc:
         raise CliError(str(exc)) from None
+    from recorders.ray_pool import RayOptions, RayUnavailable, ray_connection  # ray itself is imported only with --ray
+
+    ray_options = RayOptions(address=args.ray or None) if args.ray is not None else None
+    with contextlib.ExitStack() as stack:
+        if ray_options is not None:
+            try:
+                stack.enter_context(ray_connection(ray_options))  # a cluster that cannot be reached: nothing written yet
+            except RayUnavailable as exc:
+                raise CliError(str(exc)) from None
+        return _record(args, spec, config, effective, todo, ray_options)
+
+
+def _record(args: argparse.Namespace, spec, config, effective, todo: list[int], ray_options) -> int:
+    """The recording itself, once --out is checked (and Ray connected, with --ray)."""
+    from tqdm import tqdm
+
+    from patchdata.dataset.session import Session, SessionError
+    from recorders.ray_pool import RayJobFailed, describe_loss
+    from recorders.record import record_session
+
     viewer = live_viewer(args.viz) if args.viz is not None else None
     bar = tqdm(total=len(todo), unit="episode", desc=f"record {spec.id}")
 
@@ -135,8 +171,15 @@ def run(args: argparse.Namespace) -> int:
             rebuild["bar"] = tqdm(total=len(Session(args.out).episode_paths()), unit="episode", desc="write LeRobot dataset")
         rebuild["bar"].update(1)
 
+    def on_ray_event(event: dict) -> None:
+        if event["event"] == "lost":
+            bar.write(describe_loss(event))
+
+    if ray_options is not None:
+        ray_options = dataclasses.replace(ray_options, on_event=on_ray_event)
+    workers = args.workers if args.workers is not None else (0 if ray_options is not None else 1)
     try:
-        record_session(args.out, config, resume=args.resume, workers=args.workers, on_episode=on_episode, on_rebuild=on_rebuild, viewer=viewer)
+        record_session(args.out, config, resume=args.resume, workers=workers, on_episode=on_episode, on_rebuild=on_rebuild, viewer=viewer, ray=ray_options)
     except KeyboardInterrupt:
         bar.close()
         done = len(Session(args.out).episode_paths())
@@ -144,6 +187,10 @@ def run(args: argparse.Namespace) -> int:
         return 130
     except SessionError as exc:
         raise CliError(str(exc)) from None
+    except RayJobFailed as exc:
+        bar.close()
+        print(f"{exc}; the finished episodes are kept: continue with `patchdata record --out {args.out} --episodes {effective.episodes} --resume --ray`", file=sys.stderr)
+        return 1
     finally:
         bar.close()
         if rebuild["bar"] is not None:
