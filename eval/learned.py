@@ -109,8 +109,10 @@ def _target(obs: Observation, key: str) -> tuple[np.ndarray, float]:
 class ForestController(Controller):
     """A random-forest policy on [VAE z of one camera, end-effector pose] (skill or imitation)."""
 
-    def __init__(self, vae, forest, camera: str, image_size: int, frame: str, phase: str, max_steps: int = 600, release_steps: int = 15) -> None:
+    def __init__(self, vae, forest, camera: str, image_size: int, frame: str, phase: str, max_steps: int = 600, release_steps: int = 15,
+                 action_encoding: str | None = None) -> None:
         self.vae = vae
+        self.action_encoding = action_encoding
         self.forest = forest
         self.cameras = (camera,)
         self.camera = camera
@@ -131,14 +133,17 @@ class ForestController(Controller):
 
     def act(self, obs: Observation, images: dict[str, np.ndarray]) -> Command | None:
         """The forest's action for the current image and pose."""
-        from patchdata.models.features import skill_inputs
+        from patchdata.models.features import skill_action, skill_inputs
 
         if self._steps >= self.max_steps or (self._closed and self._open_run >= self.release_steps):
             return None
         z = np.asarray(self.vae.transform(_image(images, self.camera, self.image_size)[None]))
         pos, yaw = _target(obs, self._key)
         X = skill_inputs(z, np.asarray(obs.eef_pos)[None], np.asarray(obs.eef_quat)[None], self.frame, pos[None], np.array([yaw]))
-        action = _action(np.asarray(self.forest.predict(X))[0], obs)
+        out = np.asarray(self.forest.predict(X))
+        if self.action_encoding is not None:  # translation in the skill's frame, yaw change, gripper
+            out = skill_action(out, np.asarray(obs.eef_quat)[None], self.frame, np.array([yaw]))
+        action = _action(out[0], obs)
         self._steps += 1
         if action[7] > 0:
             self._closed, self._open_run = True, 0
@@ -161,7 +166,9 @@ def _action(a: np.ndarray, obs: Observation) -> np.ndarray:
 class HybridModels:
     """The hybrid's failure map, initiation set and skill (see :class:`eval.hybrid.HybridModels`)."""
 
-    def __init__(self, failure_map, features: str, threshold: float, initiation, init_frame: str, vae, forest, camera: str, image_size: int, skill_frame: str, skill_steps: int = 600) -> None:
+    def __init__(self, failure_map, features: str, threshold: float, initiation, init_frame: str, vae, forest, camera: str, image_size: int, skill_frame: str, skill_steps: int = 600,
+                 action_encoding: str | None = None) -> None:
+        self.action_encoding = action_encoding
         self.failure_map = failure_map
         self.features = features
         self.threshold = float(threshold)
@@ -187,6 +194,7 @@ class HybridModels:
             load_model(path / "initiation"), init_doc.get("frame", "relative"),
             load_model(path / "skill" / "vae") if (path / "skill" / "vae").exists() else load_model(path / "vae"),
             load_model(path / "skill"), skill_doc["camera"], int(skill_doc["image_size"]), skill_doc.get("frame", "relative"),
+            action_encoding=skill_doc.get("action_encoding"),
         )
 
     def plan_failure(self, plan: Plan, obs: Observation, target_key: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -216,7 +224,8 @@ class HybridModels:
 
     def skill(self) -> Controller:
         """A new skill controller."""
-        return ForestController(self.vae, self.forest, self.camera, self.image_size, self.skill_frame, "skill", self.skill_steps)
+        return ForestController(self.vae, self.forest, self.camera, self.image_size, self.skill_frame, "skill", self.skill_steps,
+                                action_encoding=self.action_encoding)
 
 
 class DMPController(Controller):
@@ -352,7 +361,8 @@ class ImitationModels:
             if self._loaded is None:
                 self._loaded = (load_model(self.path / "vae"), load_model(self.path))
             vae, forest = self._loaded
-            return ForestController(vae, forest, config["camera"], int(config["image_size"]), config.get("frame", "relative"), "policy")
+            return ForestController(vae, forest, config["camera"], int(config["image_size"]), config.get("frame", "relative"), "policy",
+                                    action_encoding=config.get("action_encoding"))
         if self._loaded is None:
             policy = load_model(self.path)
             policy.eval()

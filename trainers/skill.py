@@ -2,7 +2,8 @@
 
 - Skill: frames of the demonstrations' ``expert_skill`` segment -> VAE z of the camera frame
   and the end-effector pose (world, or relative to the perceived target slot) -> random
-  forest to the intended action, grid search with folds grouped by episode.
+  forest to the intended action in the same frame (translation, grip-yaw change, gripper:
+  :func:`patchdata.models.features.skill_targets`), grid search with folds grouped by episode.
 - Initiation set: the first ``expert_skill`` state of each demonstration -> N(mean, Σ) with
   shrinkage; its columns are the end-effector position, orientation and contact in the
   chosen frame (:func:`initiation_states`, inverse :func:`initiation_to_world`).
@@ -86,9 +87,11 @@ def fit_skill(refs: list[SessionRef], demos: Demonstrations, job: SkillJob, vae:
     sub = demos.take(rows)
     z = latents(refs, sub, vae.model, job.camera, vae.config.get("image_size"), progress)
     X = skill_inputs_of(sub, z, job.frame)
+    from patchdata.models.features import ACTION_COLUMNS, SKILL_ACTION_ENCODING, skill_input_columns, skill_targets
+
+    y = skill_targets(sub.action, sub.eef_quat, job.frame, sub.target_yaw)
     started, cpu = time.perf_counter(), time.process_time()
-    model = fit_forest(X, sub.action, sub.groups, job, progress, "skill")
-    from patchdata.models.features import skill_input_columns
+    model = fit_forest(X, y, sub.groups, job, progress, "skill")
 
     metrics = {
         "cv_score": float(model.cv_score_),
@@ -100,17 +103,10 @@ def fit_skill(refs: list[SessionRef], demos: Demonstrations, job: SkillJob, vae:
         "fit_wall_s": time.perf_counter() - started,
         "fit_cpu_s": time.process_time() - cpu,
     }
-    config = {**job.to_dict(), "columns": list(skill_input_columns(z.shape[1], job.frame)), "outputs": list(schema_action_names()),
-              "image_size": vae.config.get("image_size"), "vae": "vae"}
+    config = {**job.to_dict(), "columns": list(skill_input_columns(z.shape[1], job.frame)), "outputs": list(ACTION_COLUMNS),
+              "action_encoding": SKILL_ACTION_ENCODING, "image_size": vae.config.get("image_size"), "vae": "vae"}
     fig = cv_plot(model, f"skill grid search ({job.camera}, {job.frame} pose), folds grouped by episode")
     return Trained("skill", model=model, config=config, metrics=metrics, plots={"skill_cv.png": fig} if fig else {}, parts={"vae": vae})
-
-
-def schema_action_names() -> tuple[str, ...]:
-    """Names of the action's dimensions (the skill's outputs)."""
-    from patchdata.tasks.base import ACTION_NAMES
-
-    return ACTION_NAMES
 
 
 def initiation_states(demos: Demonstrations, frame: str) -> np.ndarray:

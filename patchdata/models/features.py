@@ -156,6 +156,39 @@ def action_features(action: np.ndarray, quat: np.ndarray, frame: str = "world", 
     return np.column_stack([delta, dyaw, a[:, 7]])
 
 
+SKILL_ACTION_ENCODING = "frame-translation,yaw-change,gripper"
+"""What a skill (or forest imitation policy) predicts, :func:`skill_targets`: the translation
+in the skill's frame, the change of grip yaw and the gripper command (the columns
+:data:`ACTION_COLUMNS`). Bundles without this encoding predict the raw 8-d world action."""
+
+
+def skill_targets(action: np.ndarray, eef_quat: np.ndarray, frame: str = "world", target_yaw: np.ndarray | None = None) -> np.ndarray:
+    """The skill's regression targets: the action's translation in ``frame``, its grip-yaw
+    change from the current orientation and the gripper (:data:`SKILL_ACTION_ENCODING`).
+
+    With the pose input relative to the perceived target, the output must be relative too: a
+    world-frame translation or an absolute world orientation differs between the board's
+    slots for the same relative state, and a forest averages such targets towards zero."""
+    return action_features(action, eef_quat, frame, target_yaw)
+
+
+def skill_action(output: np.ndarray, eef_quat: np.ndarray, frame: str = "world", target_yaw: np.ndarray | None = None) -> np.ndarray:
+    """Inverse of :func:`skill_targets`: 8-d world actions (translation, a downward grip-site
+    orientation at the current grip yaw plus the predicted change, gripper)."""
+    o = _rows("output", output, len(ACTION_COLUMNS))
+    q = _rows("quat", eef_quat, 4)
+    delta = o[:, :3]
+    if frame == "relative":
+        if target_yaw is None:
+            raise ValueError("frame='relative' needs target_yaw (the perceived target slot)")
+        delta = to_target_frame(delta, -_rows("target_yaw", target_yaw, None))
+    elif frame != "world":
+        raise ValueError(f"unknown frame {frame!r}; use one of {FRAMES}")
+    yaw = grip_yaw(q) + o[:, 3]
+    quat = (Rotation.from_euler("z", yaw[:, None]) * Rotation.from_matrix(DOWN_MATRIX)).as_quat()
+    return np.column_stack([delta, quat, o[:, 4]])
+
+
 @dataclass(frozen=True)
 class FeatureSet:
     """A named failure-map input: which frame, whether the action enters, the column names."""

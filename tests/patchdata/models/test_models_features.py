@@ -105,3 +105,37 @@ def test_skill_inputs_world_and_relative():
     assert np.array_equal(world[:, :5], z)
     assert np.allclose(world[:, 5:8], pos) and np.allclose(rel[:, 5:8], 0.0)
     assert skill_input_columns(2, "relative")[:3] == ("z0", "z1", "rel_x")
+
+
+def test_skill_targets_round_trip_to_the_world_action():
+    """Translation in the target's frame, grip-yaw change and gripper give back the commanded
+    world action (a downward orientation: the expert's commands)."""
+    from patchdata.models.features import skill_action, skill_targets
+
+    rng = np.random.default_rng(3)
+    n = 20
+    current = (Rotation.from_euler("z", rng.uniform(-3, 3, (n, 1))) * Rotation.from_euler("x", rng.normal(0, 0.02, (n, 1))) * Rotation.from_matrix(DOWN_MATRIX)).as_quat()
+    commanded = (Rotation.from_euler("z", (grip_yaw(current) + rng.uniform(-0.3, 0.3, n))[:, None]) * Rotation.from_matrix(DOWN_MATRIX)).as_quat()
+    action = np.column_stack([rng.normal(0, 0.005, (n, 3)), commanded, rng.choice([-1.0, 1.0], n)])
+    target_yaw = rng.uniform(-np.pi, np.pi, n)
+    for frame in ("world", "relative"):
+        out = skill_targets(action, current, frame, target_yaw)
+        assert out.shape == (n, 5)
+        back = skill_action(out, current, frame, target_yaw)
+        np.testing.assert_allclose(back[:, :3], action[:, :3], atol=1e-12)
+        np.testing.assert_allclose(np.abs(np.sum(back[:, 3:7] * commanded, axis=1)), 1.0, atol=1e-9)
+        np.testing.assert_array_equal(back[:, 7], action[:, 7])
+
+
+def test_relative_skill_targets_are_the_same_at_every_slot():
+    """The same motion into two slots turned differently: different world actions, one target."""
+    from patchdata.models.features import skill_targets
+
+    into_slot = np.array([0.004, 0.0, -0.001])  # along the slot's own x
+    rows = []
+    for yaw in (0.3, 2.1):
+        world = Rotation.from_euler("z", yaw).apply(into_slot)
+        q = (Rotation.from_euler("z", yaw) * Rotation.from_matrix(DOWN_MATRIX)).as_quat()
+        rows.append(skill_targets(np.concatenate([world, q, [1.0]])[None], q[None], "relative", np.array([yaw]))[0])
+    np.testing.assert_allclose(rows[0], rows[1], atol=1e-12)
+    np.testing.assert_allclose(rows[0][:3], into_slot, atol=1e-12)
