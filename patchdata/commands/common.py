@@ -52,3 +52,25 @@ def check_obstacle(task_spec, obstacle: bool) -> None:
 
         valid = ", ".join(s.id for s in registered() if s.supports_obstacle)
         raise CliError(f"--obstacle is not an option of {task_spec.id}; tasks with an obstacle: {valid}")
+
+
+def add_parallel_arguments(parser: argparse.ArgumentParser) -> None:
+    """``--workers K`` and ``--ray [ADDRESS]`` (record and eval share them)."""
+    parser.add_argument("--workers", type=int, default=None, metavar="K", help="episodes in K parallel processes (default: 1), or K Ray actors with --ray (default: one per CPU of the cluster)")
+    parser.add_argument("--ray", nargs="?", const="", default=None, metavar="ADDRESS", help="run the episodes on Ray: a local instance, or the cluster at ADDRESS (HEAD:6379, auto; also RAY_ADDRESS)")
+
+
+def connect_ray(stack, ray_arg: str | None):
+    """With ``--ray``, connect to Ray inside ``stack`` (a contextlib.ExitStack) and return the
+    RayOptions; None without ``--ray``. An unreachable cluster is one CliError, before any
+    output is written. Ray itself is imported only with ``--ray``."""
+    if ray_arg is None:
+        return None
+    from recorders.ray_pool import RayOptions, RayUnavailable, ray_connection
+
+    options = RayOptions(address=ray_arg or None)
+    try:
+        stack.enter_context(ray_connection(options))
+    except RayUnavailable as exc:
+        raise CliError(str(exc)) from None
+    return options

@@ -44,7 +44,7 @@ import time
 from pathlib import Path
 
 from patchdata.cli import CliError
-from patchdata.commands.common import add_task_argument, check_obstacle, parse_trials, resolve_task
+from patchdata.commands.common import add_parallel_arguments, add_task_argument, check_obstacle, connect_ray, parse_trials, resolve_task
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -57,8 +57,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seeds", default="0", help="evaluation seeds: a number, a list 0,1,2 or a range 0-4 (default: 0)")
     parser.add_argument("--protocol", choices=("paper",), default=None, help="run the paper's whole protocol (see above); --task/--obstacle/--trials are then fixed")
     parser.add_argument("--out", type=Path, required=True, metavar="DIR", help="output directory (resumed when it holds the same evaluation)")
-    parser.add_argument("--workers", type=int, default=None, metavar="K", help="episodes in K parallel processes (default: 1), or K Ray actors with --ray (default: one per CPU of the cluster)")
-    parser.add_argument("--ray", nargs="?", const="", default=None, metavar="ADDRESS", help="run the episodes on Ray: a local instance, or the cluster at ADDRESS (HEAD:6379, auto; also RAY_ADDRESS)")
+    add_parallel_arguments(parser)
     parser.add_argument("--images", action="store_true", help="log every camera with every frame (slower; default: only what controllers read)")
     parser.add_argument("--camera-size", type=int, default=64, metavar="PX", help="camera height and width (default: 64)")
     parser.add_argument("--max-steps", type=int, default=800, metavar="N", help="step budget of the skill, DMP or policy (default: 800)")
@@ -136,15 +135,9 @@ def run(args: argparse.Namespace) -> int:
     cells, config = build_cells(args)
     check_models(cells, config)
     from eval.protocol import write_config
-    from recorders.ray_pool import RayOptions, RayUnavailable, ray_connection  # ray itself is imported only with --ray
 
-    ray_options = RayOptions(address=args.ray or None) if args.ray is not None else None
     with contextlib.ExitStack() as stack:
-        if ray_options is not None:
-            try:
-                stack.enter_context(ray_connection(ray_options))  # a cluster that cannot be reached: nothing written yet
-            except RayUnavailable as exc:
-                raise CliError(str(exc)) from None
+        ray_options = connect_ray(stack, args.ray)  # a cluster that cannot be reached: nothing written yet
         try:
             write_config(args.out, cells, config)
         except ValueError as exc:

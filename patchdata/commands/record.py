@@ -50,7 +50,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from patchdata.cli import CliError
-from patchdata.commands.common import add_task_argument, check_obstacle, resolve_task
+from patchdata.commands.common import add_parallel_arguments, add_task_argument, check_obstacle, connect_ray, resolve_task
 
 if TYPE_CHECKING:
     from patchdata.viewer.live import LiveViewer
@@ -74,8 +74,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--camera-size", type=int, default=128, metavar="PX", help="camera height and width (default: 128)")
     parser.add_argument("--images", action="store_true", help="store LeRobot camera frames as images instead of video")
     parser.add_argument("--resume", action="store_true", help="continue the session in --out, recording only the missing episodes")
-    parser.add_argument("--workers", type=int, default=None, metavar="K", help="episodes in K parallel processes (default: 1), or K Ray actors with --ray (default: one per CPU of the cluster)")
-    parser.add_argument("--ray", nargs="?", const="", default=None, metavar="ADDRESS", help="run the episodes on Ray: a local instance, or the cluster at ADDRESS (HEAD:6379, auto; also RAY_ADDRESS)")
+    add_parallel_arguments(parser)
     teleop = parser.add_argument_group("human expert (--expert keyboard or spacemouse)")
     teleop.add_argument("--teleop-step", type=float, default=0.01, metavar="M", help="hand translation of one key tap or of a full SpaceMouse deflection per step, metres (default: 0.01)")
     teleop.add_argument("--teleop-fine-step", type=float, default=0.001, metavar="M", help="the same with Ctrl held (default: 0.001)")
@@ -136,15 +135,8 @@ def run(args: argparse.Namespace) -> int:
         _, effective, todo = prepare_session(args.out, config, args.resume)
     except SessionError as exc:
         raise CliError(str(exc)) from None
-    from recorders.ray_pool import RayOptions, RayUnavailable, ray_connection  # ray itself is imported only with --ray
-
-    ray_options = RayOptions(address=args.ray or None) if args.ray is not None else None
     with contextlib.ExitStack() as stack:
-        if ray_options is not None:
-            try:
-                stack.enter_context(ray_connection(ray_options))  # a cluster that cannot be reached: nothing written yet
-            except RayUnavailable as exc:
-                raise CliError(str(exc)) from None
+        ray_options = connect_ray(stack, args.ray)  # a cluster that cannot be reached: nothing written yet
         return _record(args, spec, config, effective, todo, ray_options)
 
 
