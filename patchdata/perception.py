@@ -51,6 +51,30 @@ class ErrorModel(DictConfig):
 
 
 @dataclass(frozen=True)
+class CloseRangeConfig(DictConfig):
+    """The wrist camera reading the target's tag at close range (:class:`CloseRangeTagEstimator`).
+
+    A tag's pose error grows with the camera's distance: the overhead camera's 7 mm per axis
+    at about a metre is ``xy_std_per_m``; the same detector on the hand's camera 10-15 cm from
+    the tag is about ten times better. A real Panda carries such a camera on its hand (e.g. an
+    Intel RealSense D405 on the flange).
+    """
+
+    enabled: bool = True
+    xy_std_per_m: float = 0.007
+    """Horizontal error per axis per metre of camera-to-tag distance."""
+    z_std_per_m: float = 0.002
+    yaw_std_deg: float = 1.0
+    min_std_m: float = 0.0003
+    max_range_m: float = 0.25
+    """Farther than this the wrist camera does not resolve the tag."""
+    half_fov_deg: float = 30.0
+    """The tag must lie within this angle of the camera's optical axis (its field of view is 75 degrees)."""
+    occluded_radius_m: float = 0.03
+    """The held piece hides a tag less than this far (horizontally) from the hand."""
+
+
+@dataclass(frozen=True)
 class PerceptionConfig(DictConfig):
     """Error statistics of the simulated perception (all standard deviations).
 
@@ -66,6 +90,8 @@ class PerceptionConfig(DictConfig):
     """Independent noise added to every reading, on each axis."""
     contact_threshold_n: float = 4.5
     """Force above which the end effector is in contact (the authors' robot used 4.5 N)."""
+    close: CloseRangeConfig = CloseRangeConfig()
+    """The wrist camera's close-range reading of the target's tag."""
 
     def model_for(self, key: str) -> ErrorModel:
         """Error model of an object key such as ``"slot/circle"`` (class before the slash)."""
@@ -79,11 +105,13 @@ class PerceptionConfig(DictConfig):
     def exact(cls) -> "PerceptionConfig":
         """A perception without any error (the true state, for comparisons)."""
         zero = ErrorModel(0.0, 0.0, 0.0)
-        return cls(slot=zero, piece=zero, obstacle=zero, handle=zero, jitter_std_m=0.0)
+        close = CloseRangeConfig(xy_std_per_m=0.0, z_std_per_m=0.0, yaw_std_deg=0.0, min_std_m=0.0)
+        return cls(slot=zero, piece=zero, obstacle=zero, handle=zero, jitter_std_m=0.0, close=close)
 
 
 BIAS_STREAM = 1
 JITTER_STREAM = 2
+CLOSE_STREAM = 3
 JITTER_BLOCK = 512
 """Readings per jitter block: one random generator draws the jitter of this many steps."""
 
@@ -140,6 +168,63 @@ class TagPoseEstimator:
         pos = true_pose.position + offset + self.jitter(key, reading)
         rot = Rotation.from_euler("z", yaw) * true_pose.rotation
         return Pose.of(pos, rot.as_quat())
+
+
+CLOSE_PREFIX = "close/"
+"""Observation key prefix of a close-range reading: ``"close/slot/circle"``."""
+
+
+class CloseRangeTagEstimator:
+    """The hand camera's reading of a tag, with an error proportional to its distance.
+
+    The error's direction is drawn once per episode and object (a calibration error of the hand
+    camera does not average out); its size is ``xy_std_per_m`` times the current distance, at
+    least ``min_std_m``. A reading is taken only while the tag is within range and field of view
+    and not under the held piece; the estimator keeps the last one (the slot does not move), so
+    the key stays in the observation once the tag has been seen.
+    """
+
+    def __init__(self, config: CloseRangeConfig, seed: tuple[int, ...] | int = 0) -> None:
+        self.config = config
+        self.seed = tuple(seed) if isinstance(seed, (tuple, list)) else (int(seed),)
+        self._unit: dict[str, tuple[np.ndarray, float]] = {}
+        self._last: dict[str, Pose] = {}
+
+    def new_episode(self) -> None:
+        """Forget the last readings (a new episode's errors come from the seed)."""
+        self._unit = {}
+        self._last = {}
+
+    def _unit_error(self, key: str) -> tuple[np.ndarray, float]:
+        if key not in self._unit:
+            rng = np.random.default_rng([*self.seed, CLOSE_STREAM, zlib.crc32(key.encode())])
+            self._unit[key] = (rng.normal(0.0, 1.0, 3), float(rng.normal()))
+        return self._unit[key]
+
+    def visible(self, tag: np.ndarray, camera_pos: np.ndarray, camera_axis: np.ndarray, hand_xy: np.ndarray | None) -> bool:
+        """Whether the camera at ``camera_pos`` looking along ``camera_axis`` reads the tag at
+        ``tag``; ``hand_xy`` None: nothing the hand holds can hide it (the held piece's own tag)."""
+        c = self.config
+        ray = np.asarray(tag, dtype=float) - np.asarray(camera_pos, dtype=float)
+        dist = float(np.linalg.norm(ray))
+        if not c.enabled or dist > c.max_range_m or dist < 1e-6:
+            return False
+        angle = math.degrees(math.acos(float(np.clip(ray @ camera_axis / dist, -1.0, 1.0))))
+        hidden = hand_xy is not None and float(np.linalg.norm(np.asarray(tag[:2]) - np.asarray(hand_xy))) < c.occluded_radius_m
+        return angle <= c.half_fov_deg and not hidden
+
+    def estimate(self, key: str, true_pose: Pose, camera_pos: np.ndarray, camera_axis: np.ndarray, hand_xy: np.ndarray | None) -> Pose | None:
+        """A new reading of ``key`` if the camera sees its tag now, else the last one (None if never seen)."""
+        if self.visible(true_pose.position, camera_pos, camera_axis, hand_xy):
+            c = self.config
+            dist = float(np.linalg.norm(true_pose.position - np.asarray(camera_pos)))
+            unit, yaw_unit = self._unit_error(key)
+            std = np.array([max(c.min_std_m, c.xy_std_per_m * dist)] * 2 + [max(c.min_std_m, c.z_std_per_m * dist)])
+            if c.xy_std_per_m == 0 and c.z_std_per_m == 0:
+                std = np.zeros(3)
+            rot = Rotation.from_euler("z", math.radians(c.yaw_std_deg) * yaw_unit) * true_pose.rotation
+            self._last[key] = Pose.of(true_pose.position + unit * std, rot.as_quat())
+        return self._last.get(key)
 
 
 class ContactSensor:

@@ -379,6 +379,7 @@ class Rollout:
             anomaly=snap.anomaly,
             sim_state=snap.sim,
             poses=snap.poses,
+            commanded_pos=obs.commanded_pos,
         ))
 
     # -- the loop -------------------------------------------------------------------------

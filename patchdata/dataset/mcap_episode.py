@@ -61,6 +61,8 @@ class Frame:
     sim_state: np.ndarray
     poses: dict[str, tuple[np.ndarray, np.ndarray]] = field(default_factory=dict)
     """Frame name -> (position, quaternion xyzw) in the world frame, for /tf."""
+    commanded_pos: np.ndarray | None = None
+    """The arm controller's setpoint before the action (world frame), when known."""
 
 
 def _ns(frame_index: int, fps: int) -> int:
@@ -158,6 +160,7 @@ class EpisodeWriter:
             "contact": bool(frame.contact),
             "force": frame.force.tolist(),
             "joint_pos": frame.joint_pos.tolist(),
+            **({"commanded_pos": np.asarray(frame.commanded_pos, dtype=float).tolist()} if frame.commanded_pos is not None else {}),
         })
         self._json(schema.TOPIC_ACTION, frame.index, {
             "frame_index": frame.index,
@@ -247,6 +250,8 @@ class EpisodeData:
     decisions: list[dict] = field(default_factory=list)
     joint_pos: np.ndarray | None = None
     force: np.ndarray | None = None
+    commanded_pos: np.ndarray | None = None
+    """The arm's setpoint before each frame's action (None in episodes recorded before it was logged)."""
 
     @property
     def n_frames(self) -> int:
@@ -283,7 +288,7 @@ def read_episode(path: Path, with_images: bool = True) -> EpisodeData:
     from mcap.reader import make_reader
 
     path = Path(path)
-    rows: dict[str, list] = {k: [] for k in ("state", "intended", "executed", "phase", "waypoint", "contact", "anomaly", "sim", "joint_pos", "force")}
+    rows: dict[str, list] = {k: [] for k in ("state", "intended", "executed", "phase", "waypoint", "contact", "anomaly", "sim", "joint_pos", "force", "commanded")}
     images: dict[str, list[bytes]] = {}
     transitions, plans, phases, transforms, decisions = [], [], [], [], []
     summary: dict | None = None
@@ -322,6 +327,7 @@ def read_episode(path: Path, with_images: bool = True) -> EpisodeData:
                         rows["contact"].append(payload["contact"])
                         rows["joint_pos"].append(payload.get("joint_pos", []))
                         rows["force"].append(payload.get("force", []))
+                        rows["commanded"].append(payload.get("commanded_pos"))
                     elif topic == schema.TOPIC_ACTION:
                         rows["intended"].append(payload["intended"])
                         rows["executed"].append(payload["executed"])
@@ -370,6 +376,7 @@ def read_episode(path: Path, with_images: bool = True) -> EpisodeData:
         decisions=decisions,
         joint_pos=_columns(rows["joint_pos"], np.float64, 7),
         force=_columns(rows["force"], np.float64, 3),
+        commanded_pos=_columns(rows["commanded"], np.float64, 3) if rows["commanded"] and all(c is not None for c in rows["commanded"]) else None,
     )
 
 

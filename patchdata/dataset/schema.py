@@ -70,7 +70,8 @@ JSON_SCHEMAS: dict[str, dict] = {
     "patchdata.RobotState": _schema(
         "patchdata.RobotState",
         {"frame_index": _INT, "state": _VEC, "eef_pos": _VEC, "eef_quat": _VEC, "gripper_width": {"type": "number"},
-         "contact": _BOOL, "force": _VEC, "joint_pos": _VEC},
+         "contact": _BOOL, "force": _VEC, "joint_pos": _VEC, "commanded_pos": _VEC},
+        required=["frame_index", "state", "eef_pos", "eef_quat", "gripper_width", "contact", "force", "joint_pos"],
     ),
     "patchdata.Action": _schema(
         "patchdata.Action",

@@ -278,3 +278,111 @@ def skill_inputs(
     if latent.shape[0] != pose.shape[0]:
         raise ValueError(f"z has {latent.shape[0]} rows, pos has {pose.shape[0]}")
     return np.column_stack([latent, pose])
+
+
+# -- the skill's observation: what the robot senses during the skill --------------------------
+
+SKILL_OBSERVATION_COLUMNS = (
+    "rel_x", "rel_y", "rel_z", "rel_yaw_c2", "rel_yaw_s2", "tilt",
+    "gripper_width", "contact", "force_x", "force_y", "force_z", "touched", "sink", "held_yaw_error",
+    "held_dx", "held_dy",
+)
+"""Columns of :func:`skill_observation`: the hand's pose relative to the perceived target, the
+gripper's opening (m), binary contact, the wrist force (N, in the target's frame), whether the
+hand has touched something since the skill began and how far it has sunk since (m, negative
+below the touch-down height; 0 before touch-down), how far the perceived held object is
+turned from the perceived target modulo the object's symmetry (radians), and where the held
+object's centre sits relative to the hand (m, in the target's frame). Every column comes
+from the robot's own sensing -- its kinematics, gripper, wrist force sensor and the perceived
+poses -- never from the simulator's true state."""
+SKILL_COLUMN = {name: i for i, name in enumerate(SKILL_OBSERVATION_COLUMNS)}
+"""Index of each :data:`SKILL_OBSERVATION_COLUMNS` column."""
+
+
+def held_yaw_error(held_yaw: np.ndarray, target_yaw: np.ndarray, period: float) -> np.ndarray:
+    """Turn of the held object from the target, wrapped to [-period/2, period/2) (0 when
+    ``period`` is 0: an object that every turn maps onto itself)."""
+    if period <= 0:
+        return np.zeros(np.shape(held_yaw))
+    d = np.asarray(held_yaw, dtype=float) - np.asarray(target_yaw, dtype=float)
+    return (d + period / 2) % period - period / 2
+
+
+class TouchDown:
+    """Latches the hand's height at the first lasting contact of a skill (a robot's own record).
+
+    A piece pressed on the board sits at the touch-down height; a piece that has dropped into
+    its slot sits a slot depth below it. Measured against the touch-down, that drop does not
+    depend on the perceived target's height, whose error (2 mm) is a sixth of the slot depth.
+    Contact must last ``debounce`` observations: the force of the hand's own acceleration can
+    cross the contact threshold for a single step.
+    """
+
+    def __init__(self, debounce: int = 3) -> None:
+        self.z: float | None = None
+        self.debounce = debounce
+        self._run = 0
+
+    def update(self, eef_z: float, contact: bool) -> tuple[float, float]:
+        """``(touched, sink)`` after this observation (see :data:`SKILL_OBSERVATION_COLUMNS`)."""
+        self._run = self._run + 1 if contact else 0
+        if self.z is None and self._run >= self.debounce:
+            self.z = float(eef_z)
+        return (1.0, float(eef_z) - self.z) if self.z is not None else (0.0, 0.0)
+
+    @staticmethod
+    def replay(eef_z: np.ndarray, contact: np.ndarray) -> np.ndarray:
+        """``(n, 2)`` columns ``touched, sink`` of a recorded sequence, as the latch gives them live."""
+        latch = TouchDown()
+        return np.array([latch.update(z, bool(c)) for z, c in zip(np.asarray(eef_z, dtype=float), np.asarray(contact))]).reshape(-1, 2)
+
+
+def skill_observation(
+    pos: np.ndarray,
+    quat: np.ndarray,
+    gripper_width: np.ndarray,
+    contact: np.ndarray,
+    force: np.ndarray,
+    touch: np.ndarray,
+    target_pos: np.ndarray,
+    target_yaw: np.ndarray,
+    held_error: np.ndarray,
+    held_pos: np.ndarray,
+) -> np.ndarray:
+    """Rows of :data:`SKILL_OBSERVATION_COLUMNS` (``touch``: the ``(n, 2)`` of :class:`TouchDown`;
+    ``held_error``: :func:`held_yaw_error`; ``held_pos``: the held object's perceived position,
+    world frame)."""
+    pose = pose_features(pos, quat, "relative", target_pos, target_yaw)
+    n = pose.shape[0]
+    width = _rows("gripper_width", gripper_width, None)
+    c = _rows("contact", contact, None)
+    f = to_target_frame(_rows("force", force, 3), target_yaw)
+    t = _rows("touch", touch, 2)
+    h = _rows("held_error", held_error, None)
+    offset = to_target_frame(_rows("held_pos", held_pos, 3) - _rows("pos", pos, 3), target_yaw)[:, :2]
+    if not (width.shape[0] == c.shape[0] == f.shape[0] == t.shape[0] == h.shape[0] == offset.shape[0] == n):
+        raise ValueError(f"skill_observation needs {n} rows of every input")
+    return np.column_stack([pose, width, c, f, t, h, offset])
+
+
+LEAD_ENCODING = "lead-in-frame,yaw-change,gripper"
+"""A skill predicting the *lead*: where its setpoint should be relative to the measured hand
+(translation in the target's frame), the change of grip yaw and the gripper. Pressing then
+means a lead of a few millimetres below the hand -- a bounded force, whatever the setpoint
+did before -- and the same observation always asks for the same action."""
+
+
+def lead_targets(action: np.ndarray, commanded: np.ndarray, eef_pos: np.ndarray, eef_quat: np.ndarray, target_yaw: np.ndarray) -> np.ndarray:
+    """Regression targets of :data:`LEAD_ENCODING` from recorded (intended) actions: the setpoint
+    each action asked for, ``commanded + delta``, relative to the measured hand, in the target frame."""
+    a = _rows("action", action, 8)
+    lead = _rows("commanded", commanded, 3) + a[:, :3] - _rows("eef_pos", eef_pos, 3)
+    return np.column_stack([to_target_frame(lead, target_yaw), action_features(a, eef_quat, "world")[:, 3:]])
+
+
+def lead_action(output: np.ndarray, eef_pos: np.ndarray, eef_quat: np.ndarray, commanded: np.ndarray, target_yaw: np.ndarray) -> np.ndarray:
+    """Inverse of :func:`lead_targets`: 8-d world actions that put the setpoint at the hand plus the lead."""
+    o = _rows("output", output, len(ACTION_COLUMNS))
+    world = skill_action(o, eef_quat, "relative", target_yaw)
+    world[:, :3] = _rows("eef_pos", eef_pos, 3) + world[:, :3] - _rows("commanded", commanded, 3)
+    return world

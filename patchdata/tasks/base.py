@@ -36,7 +36,7 @@ from scipy.spatial.transform import Rotation
 
 from patchdata._runtime import import_robosuite
 from patchdata.geometry import Pose, quat_xyzw
-from patchdata.perception import ContactSensor, PerceptionConfig, TagPoseEstimator
+from patchdata.perception import CLOSE_PREFIX, CloseRangeTagEstimator, ContactSensor, PerceptionConfig, TagPoseEstimator
 from patchdata.rendering import CameraRig
 from patchdata.spaces import ACTION_NAMES, CAMERA_SOURCES, CAMERAS, STATE_NAMES  # noqa: F401  (re-exported)
 from patchdata.tasks.outcome import Outcome
@@ -92,6 +92,9 @@ class Observation:
     force: np.ndarray
     joint_pos: np.ndarray
     objects: dict[str, Pose]
+    commanded_pos: np.ndarray | None = None
+    """The end-effector setpoint the arm's controller tracks (world frame): the robot's own
+    command, which a learned controller may read like any proprioception."""
 
     def state_vector(self) -> np.ndarray:
         """The robot part of the state as a vector named by :data:`STATE_NAMES`."""
@@ -117,6 +120,7 @@ class Task(abc.ABC):
         self.robot = self.env.robots[0]
         self.rng = np.random.default_rng(0)
         self.estimator = TagPoseEstimator(self.config.perception, (0, 0))
+        self.close_estimator = CloseRangeTagEstimator(self.config.perception.close, (0, 0))
         self.steps = 0
         """Control steps since the last reset (the index of the next perception reading)."""
         self.contact_sensor = ContactSensor(self.config.perception.contact_threshold_n)
@@ -170,6 +174,11 @@ class Task(abc.ABC):
         """The perceived object the current trial's goal is defined on (e.g. ``"slot/circle"``):
         the frame learned models express poses in."""
 
+    def held_object(self) -> tuple[str, float] | None:
+        """The perceived object the robot carries to the target (e.g. ``("piece/circle", 0.0)``)
+        and the turn that maps it onto itself (radians; 0 for any turn), or None."""
+        return None
+
     def _after_step(self) -> None:
         """Hook for per-step bookkeeping (contact with an obstacle, for instance)."""
 
@@ -196,6 +205,7 @@ class Task(abc.ABC):
         self.seed = seed
         self.rng = np.random.default_rng([seed, trial])
         self.estimator = TagPoseEstimator(self.config.perception, (seed, trial))
+        self.close_estimator = CloseRangeTagEstimator(self.config.perception.close, (seed, trial))
         self.env.reset()
         self._configure_trial(trial, self.rng)
         self.sim.forward()
@@ -272,9 +282,33 @@ class Task(abc.ABC):
         rot = np.array(self.sim.data.site_xmat[self._force_site]).reshape(3, 3)
         return rot @ local
 
+    def close_range_keys(self) -> tuple[str, ...]:
+        """Objects whose tags the hand camera reads at close range (``"close/<key>"`` in the
+        observation once seen; the held object's own tag is never hidden by the hand); none by default."""
+        return ()
+
+    def hand_camera(self) -> tuple[np.ndarray, np.ndarray]:
+        """Position and optical axis (unit, world frame) of the hand camera, from the arm's kinematics."""
+        cam = self.sim.model.camera_name2id(CAMERA_SOURCES.get("wrist", "wrist"))
+        rot = np.array(self.sim.data.cam_xmat[cam]).reshape(3, 3)
+        return np.array(self.sim.data.cam_xpos[cam]), -rot[:, 2]
+
     def perceived_objects(self) -> dict[str, Pose]:
-        """Perceived pose of every object (systematic episode error plus the jitter of this step)."""
-        return {key: self.estimator.estimate(key, pose, self.steps) for key, pose in self.true_objects().items()}
+        """Perceived pose of every object (systematic episode error plus the jitter of this step),
+        and the hand camera's close-range readings (:meth:`close_range_keys`)."""
+        true = self.true_objects()
+        objects = {key: self.estimator.estimate(key, pose, self.steps) for key, pose in true.items()}
+        keys = [k for k in self.close_range_keys() if k in true]
+        if keys:
+            camera_pos, axis = self.hand_camera()
+            hand_xy = self.eef_pose().position[:2]
+            held = self.held_object()
+            for key in keys:
+                occluder = None if held is not None and key == held[0] else hand_xy
+                close = self.close_estimator.estimate(key, true[key], camera_pos, axis, occluder)
+                if close is not None:
+                    objects[CLOSE_PREFIX + key] = close
+        return objects
 
     def observe(self) -> Observation:
         """The current observation."""
@@ -288,6 +322,7 @@ class Task(abc.ABC):
             force=self.contact_sensor.external_force(force),
             joint_pos=np.array(self.sim.data.qpos[self.robot._ref_joint_pos_indexes]),
             objects=self.perceived_objects(),
+            commanded_pos=self._setpoint.copy(),
         )
 
     def body_pose(self, body: str) -> Pose:

@@ -66,6 +66,14 @@ class ShapeSpec:
         """Disc radius (for a box: half of its smaller side)."""
         return min(self.half_x, self.half_y)
 
+    @property
+    def yaw_period(self) -> float:
+        """Turn (radians) that maps the footprint onto itself: pi for a box, pi/2 for a square
+        box, 0 for a disc (every turn)."""
+        if self.kind == "disc":
+            return 0.0
+        return math.pi / 2 if math.isclose(self.half_x, self.half_y) else math.pi
+
     def grown(self, margin: float) -> "ShapeSpec":
         """The footprint enlarged by ``margin`` on every side (the slot of a piece)."""
         return ShapeSpec(self.name, self.kind, self.half_x + margin, self.half_y + margin)

@@ -277,6 +277,12 @@ class ShapeInsertionTask(Task):
     def target_key(self) -> str:
         return f"slot/{self.trial.shape}"
 
+    def close_range_keys(self) -> tuple[str, ...]:
+        return (self.target_key(), f"piece/{self.trial.shape}")
+
+    def held_object(self) -> tuple[str, float]:
+        return f"piece/{self.trial.shape}", board.PIECES[self.trial.shape].yaw_period
+
     # -- scene --------------------------------------------------------------------------
     def _configure_trial(self, trial: int, rng: np.random.Generator) -> None:
         env = self.env
