@@ -8,7 +8,16 @@
                        transports and inserts (paper V-A)
 ``imitation``          a whole-task imitation policy from the start (the bundle's ``imitation``
                        part: VAE z + end-effector pose -> random forest, or a lerobot policy)
+``hybrid-paper``       Algorithm 2 with the paper's skill formulation (VAE z of 5 + end-effector
+                       pose -> random forest: the bundle's ``skill_paper`` part)
+``expert-observed``    diagnostic: Algorithm 2 with the observation-only demonstrator in the
+                       skill's place (what a perfect copy of the demonstrations can do)
+``expert-true``        diagnostic: the scripted expert on the *true* state in the skill's place
+                       (the pipeline's ceiling; not deployable: it reads the simulator)
 =====================  ==========================================================================
+
+Diagnostic conditions are marked ``deployable: false`` (``expert-true``) or ``learned: false``
+in every results file.
 
 Usage::
 
@@ -33,6 +42,8 @@ from patchdata.tasks.base import Observation, Task
 KINDS = ("planner", "hybrid", "dmp", "imitation")
 NEEDS_MODELS = {"hybrid", "dmp", "imitation"}
 _NAME = re.compile(r"^(?P<kind>planner|hybrid|dmp|imitation)(?:-(?P<demos>\d+))?$")
+VARIANTS = {"hybrid-paper": "paper", "expert-observed": "expert-observed", "expert-true": "expert-true"}
+"""Hybrid conditions whose skill is not the bundle's default one (the module docstring)."""
 
 
 class ConditionError(ValueError):
@@ -46,18 +57,34 @@ class Condition:
     name: str
     kind: str
     demos: int | None = None
+    variant: str | None = None
+    """For the hybrid: ``paper`` (the paper's skill formulation), ``expert-observed`` or
+    ``expert-true`` (a scripted expert in the skill's place), None (the default skill)."""
 
     @property
     def needs_models(self) -> bool:
         """Whether the condition runs trained models."""
         return self.kind in NEEDS_MODELS
 
+    @property
+    def learned(self) -> bool:
+        """False where a scripted expert acts in the skill's place."""
+        return self.variant not in ("expert-observed", "expert-true")
+
+    @property
+    def deployable(self) -> bool:
+        """False where a controller reads the simulator's true state."""
+        return self.variant != "expert-true"
+
 
 def parse_condition(name: str) -> Condition:
-    """``planner``, ``hybrid``, ``hybrid-N``, ``dmp`` or ``imitation``."""
+    """``planner``, ``hybrid``, ``hybrid-N``, ``hybrid-paper``, ``expert-observed``, ``expert-true``,
+    ``dmp`` or ``imitation``."""
+    if name.strip() in VARIANTS:
+        return Condition(name.strip(), "hybrid", None, VARIANTS[name.strip()])
     match = _NAME.match(name.strip())
     if match is None or (match.group("demos") and match.group("kind") != "hybrid"):
-        raise ConditionError(f"unknown condition {name!r}; use planner, hybrid, hybrid-N (N demonstrations), dmp or imitation")
+        raise ConditionError(f"unknown condition {name!r}; use planner, hybrid, hybrid-N (N demonstrations), hybrid-paper, expert-observed, expert-true, dmp or imitation")
     demos = int(match.group("demos")) if match.group("demos") else None
     return Condition(name.strip(), match.group("kind"), demos)
 

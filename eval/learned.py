@@ -58,8 +58,9 @@ def _read(path: Path) -> dict:
         raise ConditionError(str(exc)) from None
 
 
-def check_models(condition: Condition, root: Path, task: str, extra: list[Path] | None = None) -> None:
-    """Raise ConditionError (one line) unless the bundle holds what ``condition`` runs."""
+def check_models(condition: Condition, root: Path, task: str, extra: list[Path] | None = None, camera_size: int | None = None) -> None:
+    """Raise ConditionError (one line) unless the bundle holds what ``condition`` runs (and, with
+    ``camera_size``, unless its skill reads images of that size)."""
     path = bundle_path(condition, root, extra)
     if condition.kind == "hybrid" and condition.demos is not None and not path.exists():
         raise ConditionError(
@@ -70,13 +71,25 @@ def check_models(condition: Condition, root: Path, task: str, extra: list[Path] 
         raise ConditionError(f"{path} is a {doc['model_type']} bundle; condition {condition.name} needs a bundle written by `patchdata train all`")
     parts = set(doc.get("parts", []))
     needed = {"hybrid": HYBRID_PARTS, "dmp": ("dmp",), "imitation": ("imitation",)}[condition.kind]
+    if condition.variant == "paper":
+        needed = tuple(p for p in HYBRID_PARTS if p != "skill") + ("skill_paper",)
     missing = [p for p in needed if p not in parts]
     if missing:
         hint = " (train all with --full-demo-session DIR adds the DMP and imitation policy)" if condition.kind in ("dmp", "imitation") else ""
+        if "skill_paper" in missing:
+            hint = " (train all writes it unless --skill-inputs observation-only was given; retrain the bundle)"
         raise ConditionError(f"{path} has no {', '.join(missing)} part, which condition {condition.name} needs{hint}")
     trained_on = {s.get("task") for s in doc.get("sessions", []) if s.get("task")}
     if trained_on and task not in trained_on:
         raise ConditionError(f"{path} was trained on {', '.join(sorted(trained_on))} sessions, not {task}; evaluate it on that task or train on {task}")
+    if camera_size is not None and condition.kind == "hybrid" and condition.learned:
+        from patchdata.models.skill_spec import SkillSpec, SkillSpecError
+
+        part = "skill_paper" if condition.variant == "paper" else "skill"
+        try:
+            SkillSpec.from_bundle_config(_read(path / part)["config"]).check_render_size(camera_size)
+        except SkillSpecError as exc:
+            raise ConditionError(f"{path / part}: {exc}") from None
 
 
 def load_models(condition: Condition, root: Path | None, task: str, extra: list[Path] | None = None):
@@ -86,7 +99,10 @@ def load_models(condition: Condition, root: Path | None, task: str, extra: list[
     check_models(condition, root, task, extra)
     path = bundle_path(condition, root, extra)
     if condition.kind == "hybrid":
-        return HybridModels.load(path)
+        if condition.variant == "paper":
+            return HybridModels.load(path, "skill_paper")
+        expert = {"expert-observed": "observed", "expert-true": "true"}.get(condition.variant or "")
+        return HybridModels.load(path, expert=expert)
     if condition.kind == "dmp":
         return DMPModels.load(path / "dmp")
     return ImitationModels.load(path / "imitation")
@@ -163,12 +179,91 @@ def _action(a: np.ndarray, obs: Observation) -> np.ndarray:
     return np.concatenate([delta, quat, [1.0 if a[7] > 0 else -1.0]])
 
 
+class ObservationSkillController(Controller):
+    """The ``observation`` formulation's skill: the robot's own sensing -> the setpoint's lead.
+
+    Its input row is built by the same function as the observation-only demonstrator's
+    (:func:`patchdata.experts.observed.observation_row`) from the observation alone; the task
+    only says which perceived objects are the target and the carried piece. It ends when its
+    end is observed -- released (gripper open) and lifted clear of the touch-down height -- or
+    after its step budget.
+    """
+
+    cameras: tuple[str, ...] = ()
+
+    def __init__(self, forest, phase: str = "skill", max_steps: int = 600) -> None:
+        self.forest = forest
+        self.phase = phase
+        self.max_steps = max_steps
+        self._steps = 0
+        self._key = ""
+        self._held = None
+        self._latch = None
+
+    def start(self, task: Task, obs: Observation) -> None:
+        """Remember which perceived objects are the target and the carried piece."""
+        from patchdata.models.features import TouchDown
+
+        self._key, self._held = task.target_key(), task.held_object()
+        self._latch = TouchDown()
+        self._steps = 0
+
+    def act(self, obs: Observation, images: dict[str, np.ndarray]) -> Command | None:
+        """The forest's lead for the current observation, as an action."""
+        from patchdata.experts.observed import SearchConfig, observation_row, search_done, skill_target
+        from patchdata.models.features import lead_action
+
+        if self._steps >= self.max_steps:
+            return None
+        row = observation_row(obs, self._key, self._held, self._latch)
+        if search_done(row, SearchConfig()):
+            return None
+        out = np.asarray(self.forest.predict(row[None])).reshape(1, -1)
+        target = skill_target(obs, self._key)
+        action = lead_action(out, np.asarray(obs.eef_pos)[None], np.asarray(obs.eef_quat)[None], np.asarray(obs.commanded_pos)[None], np.array([target.yaw]))[0]
+        self._steps += 1
+        action[7] = 1.0 if action[7] > 0 else -1.0
+        return Command(action, self.phase)
+
+
+class ExpertSkill(Controller):
+    """A scripted expert in the skill's place (diagnostic conditions ``expert-observed`` and
+    ``expert-true``): it repositions and inserts from wherever the hand-over left the hand,
+    without DART noise. ``expert-true`` reads the simulator's true state: a ceiling, never a
+    deployable controller."""
+
+    noisy = False
+
+    def __init__(self, which: str, max_steps: int = 600) -> None:
+        self.which = which
+        self.max_steps = max_steps
+        self.phase = "skill"
+        self._inner = None
+
+    def start(self, task: Task, obs: Observation) -> None:
+        """Build the expert on ``task``."""
+        from patchdata.control import GeneratorController
+
+        expert = task.spec.make_observed_expert(task) if self.which == "observed" else task.spec.make_expert(task)
+        self._inner = GeneratorController(expert.actions)
+        self._inner.start(task, obs)
+
+    def act(self, obs: Observation, images: dict[str, np.ndarray]) -> Command | None:
+        """The expert's next action."""
+        out = self._inner.act(obs, images)
+        return None if out is None else Command(out.action, self.phase)
+
+
 class HybridModels:
     """The hybrid's failure map, initiation set and skill (see :class:`eval.hybrid.HybridModels`)."""
 
-    def __init__(self, failure_map, features: str, threshold: float, initiation, init_frame: str, vae, forest, camera: str, image_size: int, skill_frame: str, skill_steps: int = 600,
-                 action_encoding: str | None = None) -> None:
+    def __init__(self, failure_map, features: str, threshold: float, initiation, init_frame: str, vae, forest, camera: str | None, image_size: int | None, skill_frame: str, skill_steps: int = 600,
+                 action_encoding: str | None = None, spec=None, expert: str | None = None) -> None:
         self.action_encoding = action_encoding
+        self.spec = spec
+        """The skill's :class:`~patchdata.models.skill_spec.SkillSpec`."""
+        self.expert = expert
+        """``observed`` or ``true``: a scripted expert acts instead of the learned skill (diagnostics)."""
         self.failure_map = failure_map
         self.features = features
         self.threshold = float(threshold)
@@ -182,19 +277,24 @@ class HybridModels:
         self.skill_steps = skill_steps
 
     @classmethod
-    def load(cls, path: Path) -> "HybridModels":
-        """From a ``train all`` bundle."""
+    def load(cls, path: Path, skill_part: str = "skill", expert: str | None = None) -> "HybridModels":
+        """From a ``train all`` bundle; ``skill_part`` names the skill (``skill``, or ``skill_paper``:
+        the paper's formulation), ``expert`` puts a scripted expert in the skill's place."""
         from patchdata.models.bundle import load_model, read_config
+        from patchdata.models.skill_spec import SkillSpec
 
         fm_doc = read_config(path / "failure_map")["config"]
         init_doc = read_config(path / "initiation")["config"]
-        skill_doc = read_config(path / "skill")["config"]
+        skill_doc = read_config(path / skill_part)["config"]
+        spec = SkillSpec.from_bundle_config(skill_doc)
+        vae = None
+        if spec.reads_image:
+            vae = load_model(path / skill_part / "vae") if (path / skill_part / "vae").exists() else load_model(path / "vae")
         return cls(
             load_model(path / "failure_map"), fm_doc.get("features", "relative"), fm_doc.get("threshold", 0.75),
             load_model(path / "initiation"), init_doc.get("frame", "relative"),
-            load_model(path / "skill" / "vae") if (path / "skill" / "vae").exists() else load_model(path / "vae"),
-            load_model(path / "skill"), skill_doc["camera"], int(skill_doc["image_size"]), skill_doc.get("frame", "relative"),
-            action_encoding=skill_doc.get("action_encoding"),
+            vae, load_model(path / skill_part), spec.camera, spec.image_size, spec.frame, spec.max_steps,
+            action_encoding=spec.action_encoding, spec=spec, expert=expert,
         )
 
     def plan_failure(self, plan: Plan, obs: Observation, target_key: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -223,7 +323,11 @@ class HybridModels:
         return Pose.of(pos, quat)
 
     def skill(self) -> Controller:
-        """A new skill controller."""
+        """A new skill controller (the expert of a diagnostic condition, if one is set)."""
+        if self.expert is not None:
+            return ExpertSkill(self.expert, self.skill_steps)
+        if self.spec is not None and self.spec.inputs == "observation":
+            return ObservationSkillController(self.forest, "skill", self.skill_steps)
         return ForestController(self.vae, self.forest, self.camera, self.image_size, self.skill_frame, "skill", self.skill_steps,
                                 action_encoding=self.action_encoding)
 

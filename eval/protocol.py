@@ -87,7 +87,8 @@ class Cell:
     def to_dict(self) -> dict:
         """JSON-ready form."""
         return {"key": self.key, "task": self.task, "obstacle": self.obstacle, "condition": self.condition.name,
-                "kind": self.condition.kind, "demos": self.condition.demos}
+                "kind": self.condition.kind, "demos": self.condition.demos, "variant": self.condition.variant,
+                "learned": self.condition.learned, "deployable": self.condition.deployable}
 
 
 def cells_for(task: str, obstacle: bool, conditions: list[str]) -> list[Cell]:

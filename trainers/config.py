@@ -86,10 +86,20 @@ class VAEJob(_Config):
     seed: int = 0
 
 
+SKILL_INPUTS = ("observation", "paper")
+"""The skill's formulations (docs/training.md): ``observation`` -- the robot's own sensing
+(:data:`patchdata.models.features.SKILL_OBSERVATION_COLUMNS`) to the setpoint's lead, the
+default; ``paper`` -- the paper's [VAE z of 5, end-effector pose] to the recorded action."""
+
+
 @dataclass(frozen=True)
 class SkillJob(_Config):
-    """Random-forest skill from [z, eef pose] to the intended action (IV-E)."""
+    """Random-forest skill from its inputs to the intended action (IV-E)."""
 
+    inputs: str = "observation"
+    """``observation`` or ``paper`` (:data:`SKILL_INPUTS`)."""
+    max_steps: int = 600
+    """The skill's step budget when it acts (evaluation)."""
     camera: str = DEFAULT_CAMERA
     frame: str = DEFAULT_FRAME
     phases: tuple[str, ...] = ("expert_skill",)

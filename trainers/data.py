@@ -49,6 +49,17 @@ def target_frame(task: str, trial: int) -> str:
     raise DataError(f"no target object is known for task {task!r}; train on shape-insertion or door-opening sessions")
 
 
+def held_frame(task: str, trial: int) -> tuple[str, float] | None:
+    """The /tf child frame of the object the trial carries and the turn that maps it onto
+    itself (:meth:`patchdata.tasks.base.Task.held_object`), or None."""
+    if task.startswith("shape-insertion"):
+        from patchdata.tasks.board import PIECES, trials
+
+        shape = trials()[trial].shape
+        return f"piece/{shape}", PIECES[shape].yaw_period
+    return None
+
+
 def target_yaw(quat: np.ndarray) -> np.ndarray:
     """Heading about world z of (n, 4) quaternions xyzw (as :func:`patchdata.geometry.quat_yaw`)."""
     from scipy.spatial.transform import Rotation
@@ -82,6 +93,29 @@ def _poses(ep: EpisodeData, name: str, frames: np.ndarray) -> tuple[np.ndarray, 
     pos = np.array([ep.transforms[min(int(f), last)][key][0] for f in frames], dtype=np.float64).reshape(-1, 3)
     quat = np.array([ep.transforms[min(int(f), last)][key][1] for f in frames], dtype=np.float64).reshape(-1, 4)
     return pos, quat
+
+
+def _poses_preferring(ep: EpisodeData, names: list[str], frames: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Like :func:`_poses`, frame by frame from the first of ``names`` that the frame's /tf holds
+    (a close-range reading where the hand camera has one, else the overhead estimate)."""
+    last = len(ep.transforms) - 1
+    pos, quat = np.zeros((len(frames), 3)), np.zeros((len(frames), 4))
+    for i, f in enumerate(frames):
+        tf = ep.transforms[min(int(f), last)]
+        key = next((f"perceived/{n}" for n in names if f"perceived/{n}" in tf), None)
+        if key is None:
+            raise DataError(f"{ep.path} has none of the /tf frames {names} at frame {int(f)}; record the session with a patchdata that logs them")
+        pos[i], quat[i] = tf[key]
+    return pos, quat
+
+
+def _true_poses(ep: EpisodeData, name: str, frames: np.ndarray) -> np.ndarray:
+    """True positions (n, 3) of /tf frame ``true/<name>`` at ``frames`` (a training label only)."""
+    last = len(ep.transforms) - 1
+    key = f"true/{name}"
+    if not ep.transforms or key not in ep.transforms[0]:
+        return np.full((len(frames), 3), np.nan)
+    return np.array([ep.transforms[min(int(f), last)][key][0] for f in frames], dtype=np.float64).reshape(-1, 3)
 
 
 class _Table:
@@ -152,6 +186,21 @@ class Demonstrations(_Table):
     """The executed action (with DART noise)."""
     target_pos: np.ndarray
     target_quat: np.ndarray
+    force: np.ndarray
+    """External wrist force (n, 3), world frame."""
+    commanded: np.ndarray
+    """The arm's setpoint before the action (n, 3); NaN in sessions recorded before it was logged."""
+    skill_target_pos: np.ndarray
+    """The target the skill acts on: the hand camera's close-range reading where the frame has
+    one, else the overhead estimate (:func:`patchdata.experts.observed.skill_target`)."""
+    skill_target_quat: np.ndarray
+    held_pos: np.ndarray
+    """The carried object's perceived pose (close-range where read), or the hand's when none."""
+    held_quat: np.ndarray
+    held_period: np.ndarray
+    """Turn (radians) that maps the carried object onto itself, per row (0: any turn)."""
+    true_target_pos: np.ndarray
+    """The target's true position (a training label, never an input); NaN where not logged."""
 
     def skill_starts(self) -> np.ndarray:
         """Row index of the first ``expert_skill`` frame of each episode (its initiation state)."""
@@ -237,8 +286,17 @@ def _episode_frames(s: int, ref: SessionRef, e: int, whole_episode: bool) -> Dem
     if rows.size == 0:
         return None
     trial = int(ep.summary.get("trial", ref.trials.get(e, -1)))
-    target_pos, target_quat = _poses(ep, target_frame(ref.task, trial), rows)
+    name = target_frame(ref.task, trial)
+    target_pos, target_quat = _poses(ep, name, rows)
+    skill_pos, skill_quat = _poses_preferring(ep, [f"close/{name}", name], rows)
     state = ep.state[rows].astype(np.float64)
+    held = held_frame(ref.task, trial)
+    if held is not None:
+        held_pos, held_quat = _poses_preferring(ep, [f"close/{held[0]}", held[0]], rows)
+    else:
+        held_pos, held_quat = state[:, 0:3].copy(), state[:, 3:7].copy()
+    force = ep.force[rows] if ep.force is not None and len(ep.force) == ep.n_frames else np.zeros((rows.size, 3))
+    commanded = ep.commanded_pos[rows] if ep.commanded_pos is not None else np.full((rows.size, 3), np.nan)
     return Demonstrations(
         session=np.full(rows.size, s, dtype=np.int64),
         episode=np.full(rows.size, e, dtype=np.int64),
@@ -253,6 +311,14 @@ def _episode_frames(s: int, ref: SessionRef, e: int, whole_episode: bool) -> Dem
         executed=ep.executed[rows].astype(np.float64),
         target_pos=target_pos,
         target_quat=target_quat,
+        force=np.asarray(force, dtype=np.float64),
+        commanded=np.asarray(commanded, dtype=np.float64),
+        skill_target_pos=skill_pos,
+        skill_target_quat=skill_quat,
+        held_pos=held_pos,
+        held_quat=held_quat,
+        held_period=np.full(rows.size, held[1] if held is not None else 0.0),
+        true_target_pos=_true_poses(ep, name, rows),
     )
 
 

@@ -18,6 +18,7 @@ Usage::
 from __future__ import annotations
 
 import time
+import warnings
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -77,8 +78,138 @@ def cv_plot(model, title: str):
     return cv_results(np.array(mean), np.array(std), labels, title, best)
 
 
-def fit_skill(refs: list[SessionRef], demos: Demonstrations, job: SkillJob, vae: Trained, progress: bool = True) -> Trained:
-    """Fit the skill on the demonstrations' ``job.phases`` frames; the VAE becomes its part."""
+def observation_rows(demos: Demonstrations) -> np.ndarray:
+    """The skill observation row of every frame (:func:`patchdata.models.features.skill_observation`),
+    the touch-down latch replayed from the first frame of each episode's rows, as it runs live."""
+    from patchdata.models.features import TouchDown, held_yaw_error, skill_observation
+    from trainers.data import target_yaw
+
+    touch = np.zeros((len(demos), 2))
+    for g in np.unique(demos.groups):
+        rows = np.flatnonzero(demos.groups == g)
+        rows = rows[np.argsort(demos.frame_index[rows], kind="stable")]
+        touch[rows] = TouchDown.replay(demos.eef_pos[rows, 2], demos.contact[rows])
+    yaw = target_yaw(demos.skill_target_quat)
+    error = np.array([float(held_yaw_error(h, t, p)) for h, t, p in zip(target_yaw(demos.held_quat), yaw, demos.held_period)])
+    return skill_observation(demos.eef_pos, demos.eef_quat, demos.gripper, demos.contact, demos.force, touch,
+                             demos.skill_target_pos, yaw, error, demos.held_pos)
+
+
+def phase_errors(X: np.ndarray, y: np.ndarray, predicted: np.ndarray) -> dict:
+    """Held-out action error by the skill's sub-phase (:data:`patchdata.experts.observed.SEARCH_PHASES`):
+    translation RMSE (mm), yaw RMSE (degrees) and how often the gripper command's sign agrees."""
+    from patchdata.experts.observed import SEARCH_PHASES, SearchConfig, search_phase
+
+    cfg = SearchConfig()
+    phases = np.array([search_phase(row, cfg) for row in X])
+    out = {}
+    for phase in SEARCH_PHASES:
+        m = phases == phase
+        if not m.any():
+            continue
+        d = predicted[m] - y[m]
+        out[phase] = {"frames": int(m.sum()), "translation_rmse_mm": float(np.sqrt(np.mean(np.sum(d[:, :3] ** 2, axis=1))) * 1000),
+                      "yaw_rmse_deg": float(np.degrees(np.sqrt(np.mean(d[:, 3] ** 2)))),
+                      "gripper_agreement": float(np.mean(np.sign(predicted[m, 4]) == np.sign(y[m, 4])))}
+    return out
+
+
+def representation_metrics(X: np.ndarray, demos: Demonstrations, groups: np.ndarray, seed: int = 0) -> dict:
+    """How well the skill's inputs can know where the target truly is relative to the hand.
+
+    The label is the true target's horizontal position relative to the hand, in the frame of
+    the target the skill acts on (a training label: the true state never feeds the skill).
+    Reported: the RMS error (mm) of the skill's own frame (perceived target minus true), and the
+    grouped-by-episode R^2 and RMSE (mm) of a forest predicting the true relative position from
+    the skill's inputs -- R^2 near 1 means the inputs hold the information the expert acted on.
+    """
+    from sklearn.ensemble import RandomForestRegressor
+    from sklearn.metrics import r2_score
+    from sklearn.model_selection import GroupKFold, cross_val_predict
+
+    from patchdata.models.features import to_target_frame
+    from trainers.data import target_yaw
+
+    ok = np.all(np.isfinite(demos.true_target_pos), axis=1)
+    if ok.sum() < 10 or len(np.unique(groups[ok])) < 2:
+        return {}
+    yaw = target_yaw(demos.skill_target_quat)[ok]
+    true_rel = to_target_frame(demos.true_target_pos[ok] - demos.eef_pos[ok], yaw)[:, :2]
+    frame_error = to_target_frame(demos.skill_target_pos[ok] - demos.true_target_pos[ok], yaw)[:, :2]
+    folds = GroupKFold(n_splits=min(3, len(np.unique(groups[ok]))))
+    forest = RandomForestRegressor(n_estimators=50, min_samples_leaf=3, random_state=seed, n_jobs=1)
+    predicted = cross_val_predict(forest, X[ok], true_rel, groups=groups[ok], cv=folds)
+    return {
+        "frame_error_rms_mm": float(np.sqrt(np.mean(np.sum(frame_error ** 2, axis=1))) * 1000),
+        "true_target_r2": float(r2_score(true_rel, predicted)),
+        "true_target_rmse_mm": float(np.sqrt(np.mean(np.sum((predicted - true_rel) ** 2, axis=1))) * 1000),
+        "label": "true target position relative to the hand (x, y in the skill's target frame)",
+    }
+
+
+def _heldout(model, X: np.ndarray, y: np.ndarray, groups: np.ndarray, seed: int) -> np.ndarray | None:
+    """Grouped out-of-fold predictions with the grid search's best forest."""
+    from sklearn.base import clone
+    from sklearn.model_selection import GroupKFold
+
+    n = len(np.unique(groups))
+    if n < 2:
+        return None
+    out = np.zeros_like(y)
+    for train, test in GroupKFold(n_splits=min(3, n)).split(X, y, groups):
+        m = clone(model).set_params(param_grid={k: [v] for k, v in model.best_params_.items()})
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            out[test] = m.fit(X[train], y[train], groups=groups[train]).predict(X[test])
+    return out
+
+
+def fit_observation_skill(demos: Demonstrations, job: SkillJob, progress: bool = True) -> Trained:
+    """The ``observation`` formulation: the skill observation row -> the setpoint's lead."""
+    from patchdata.models.features import ACTION_COLUMNS, LEAD_ENCODING, SKILL_OBSERVATION_COLUMNS, lead_targets
+    from trainers.data import target_yaw
+    from patchdata.models.skill_spec import SkillSpec
+
+    rows = skill_rows(demos, job.phases)
+    if rows.size == 0:
+        raise DataError(f"the demonstrations hold no {'/'.join(job.phases)} frames; the skill needs demonstrations that reach the skill segment")
+    sub = demos.take(rows)
+    if not np.all(np.isfinite(sub.commanded)):
+        raise DataError("the skill's observation formulation needs the arm's setpoint in every frame, which sessions recorded before patchdata 0.2 lack; "
+                        "re-record the session, or train the paper's formulation with --skill-inputs paper")
+    X = observation_rows(sub)
+    y = lead_targets(sub.action, sub.commanded, sub.eef_pos, sub.eef_quat, target_yaw(sub.skill_target_quat))
+    started, cpu = time.perf_counter(), time.process_time()
+    model = fit_forest(X, y, sub.groups, job, progress, "skill")
+    fit_wall, fit_cpu = time.perf_counter() - started, time.process_time() - cpu
+    predicted = _heldout(model, X, y, sub.groups, job.seed)
+    metrics = {
+        "cv_score": float(model.cv_score_),
+        "cv_scoring": "R² per varying action dimension, averaged; folds grouped by episode",
+        "best_params": model.best_params_,
+        "cv_test_groups": model.cv_test_groups_,
+        "demonstrations": int(sub.n_episodes()),
+        "frames": int(len(X)),
+        "fit_wall_s": fit_wall,
+        "fit_cpu_s": fit_cpu,
+        "heldout_by_phase": phase_errors(X, y, predicted) if predicted is not None else {},
+        "representation": representation_metrics(X, sub, sub.groups, job.seed),
+    }
+    spec = SkillSpec(inputs="observation", columns=tuple(SKILL_OBSERVATION_COLUMNS), camera=None, image_size=None, frame="relative",
+                     action_encoding=LEAD_ENCODING, max_steps=job.max_steps)
+    config = {**job.to_dict(), "columns": list(SKILL_OBSERVATION_COLUMNS), "outputs": list(ACTION_COLUMNS), "action_encoding": LEAD_ENCODING,
+              "spec": spec.to_dict()}
+    fig = cv_plot(model, "skill grid search (observation formulation), folds grouped by episode")
+    return Trained("skill", model=model, config=config, metrics=metrics, plots={"skill_cv.png": fig} if fig else {})
+
+
+def fit_skill(refs: list[SessionRef], demos: Demonstrations, job: SkillJob, vae: Trained | None, progress: bool = True) -> Trained:
+    """Fit the skill on the demonstrations' ``job.phases`` frames in ``job.inputs``'s formulation;
+    the paper's formulation keeps its VAE as the part ``vae``."""
+    if job.inputs == "observation":
+        return fit_observation_skill(demos, job, progress)
+    if job.inputs != "paper":
+        raise DataError(f"unknown skill inputs {job.inputs!r}; use observation or paper")
     if vae.config.get("camera") != job.camera:
         raise DataError(f"the skill reads camera {job.camera!r} but its VAE was trained on {vae.config.get('camera')!r}; train them on one camera")
     rows = skill_rows(demos, job.phases)
@@ -103,8 +234,13 @@ def fit_skill(refs: list[SessionRef], demos: Demonstrations, job: SkillJob, vae:
         "fit_wall_s": time.perf_counter() - started,
         "fit_cpu_s": time.process_time() - cpu,
     }
+    from patchdata.models.skill_spec import SkillSpec
+
+    metrics["representation"] = representation_metrics(X, sub, sub.groups, job.seed)
+    spec = SkillSpec(inputs="paper", columns=tuple(skill_input_columns(z.shape[1], job.frame)), camera=job.camera,
+                     image_size=vae.config.get("image_size"), frame=job.frame, action_encoding=SKILL_ACTION_ENCODING, max_steps=job.max_steps)
     config = {**job.to_dict(), "columns": list(skill_input_columns(z.shape[1], job.frame)), "outputs": list(ACTION_COLUMNS),
-              "action_encoding": SKILL_ACTION_ENCODING, "image_size": vae.config.get("image_size"), "vae": "vae"}
+              "action_encoding": SKILL_ACTION_ENCODING, "image_size": vae.config.get("image_size"), "vae": "vae", "spec": spec.to_dict()}
     fig = cv_plot(model, f"skill grid search ({job.camera}, {job.frame} pose), folds grouped by episode")
     return Trained("skill", model=model, config=config, metrics=metrics, plots={"skill_cv.png": fig} if fig else {}, parts={"vae": vae})
 

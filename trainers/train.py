@@ -5,13 +5,15 @@ job            what it fits, from what
 =============  =================================================================================
 failure-map    GP on g(s_t) over every plan transition's start state (patch sessions)
 vae            the paper's VAE on the demonstrations' camera frames
-skill          random forest [z, eef pose] -> intended action on the ``expert_skill`` frames
-               (bundle holds its VAE as the part ``vae/``)
+skill          random forest on the ``expert_skill`` frames: the robot's own sensing -> the
+               setpoint's lead (``observation``, default) or the paper's [z, eef pose] ->
+               intended action (``paper``; the bundle holds its VAE as the part ``vae/``)
 initiation     N(mean, Σ) of the first ``expert_skill`` state of each demonstration
 dmp            goal-scaled DMP from one full-demo demonstration (transport and insertion)
 imitation      whole-task policy from full-demo sessions: ``forest`` (VAE z + eef pose -> RF)
                or lerobot's ``act`` / ``diffusion`` through lerobot's training script
-all            failure map + VAE + skill + initiation set (the hybrid), and the DMP and the
+all            failure map + VAE + skill + skill_paper (the paper's formulation) + initiation
+               set (the hybrid), and the DMP and the
                imitation policy when full-demo sessions are given: one bundle of sub-bundles
 =============  =================================================================================
 
@@ -81,7 +83,7 @@ def run_job(name: str, refs: list[SessionRef], jobs: Jobs, n_demos: int | None =
         return fit_vae(refs, demonstrations(refs, n_demos, what="the VAE", progress=progress), jobs.vae, progress)
     if name == "skill":
         demos = _patch_demos(refs, n_demos, "the skill", progress)
-        if vae is None:
+        if vae is None and jobs.skill.inputs == "paper":
             vae = fit_vae(refs, demos, replace(jobs.vae, camera=jobs.skill.camera), progress)
         return fit_skill(refs, demos, jobs.skill, vae, progress)
     if name == "initiation":
@@ -135,6 +137,8 @@ def train_all(refs: list[SessionRef], full_refs: list[SessionRef], jobs: Jobs, o
 
     parts["vae"] = _timed(timings, "vae", lambda: fit_vae(refs, demos, vae_job, progress))
     parts["skill"] = _timed(timings, "skill", lambda: fit_skill(refs, demos, jobs.skill, parts["vae"], progress))
+    if jobs.skill.inputs != "paper":  # the paper's formulation beside the default, for every comparison
+        parts["skill_paper"] = _timed(timings, "skill_paper", lambda: fit_skill(refs, demos, replace(jobs.skill, inputs="paper"), parts["vae"], progress))
     parts["initiation"] = _timed(timings, "initiation", lambda: fit_initiation(refs, demos, jobs.initiation, progress))
     if full_refs:
         parts["dmp"] = _timed(timings, "dmp", lambda: run_job("dmp", full_refs, jobs, None, progress))

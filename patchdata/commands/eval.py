@@ -125,7 +125,7 @@ def check_models(cells, config) -> None:
     try:
         for cell in cells:
             if cell.condition.needs_models:
-                check(cell.condition, Path(config.models), cell.task)
+                check(cell.condition, Path(config.models), cell.task, camera_size=config.camera_size)
     except ConditionError as exc:
         raise CliError(str(exc)) from None
 

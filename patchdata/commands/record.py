@@ -67,7 +67,10 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--episodes", type=int, default=21, help="number of episodes; they cycle through the trials in order (default: 21)")
     parser.add_argument("--out", type=Path, required=True, metavar="DIR", help="session directory, e.g. datasets/NAME")
     parser.add_argument("--obstacle", action="store_true", help="place the obstacle (shape-insertion)")
-    parser.add_argument("--expert", default="scripted", choices=("scripted", "keyboard", "spacemouse"), help="who finishes after a model failure (default: scripted)")
+    parser.add_argument("--expert", default=None, choices=("observed", "scripted", "keyboard", "spacemouse"),
+                        help="who finishes after a model failure: observed (a scripted demonstrator that acts only on what the learned skill "
+                             "observes: the default where the task has one, shape-insertion), scripted (the scripted expert on the true state: "
+                             "the default for the door), keyboard or spacemouse (a person)")
     parser.add_argument("--noise", type=float, default=0.005, metavar="BETA", help="DART noise: uniform in [-BETA, BETA] metres on each executed expert translation (default: 0.005, the authors' 5 mm)")
     parser.add_argument("--seed", type=int, default=0, help="session seed (default: 0)")
     parser.add_argument("--mode", default="patch", choices=("patch", "full-demo"), help="patch: expert only after a model failure (default); full-demo: expert from the grasp on")
@@ -106,10 +109,14 @@ def run(args: argparse.Namespace) -> int:
         raise CliError(f"--workers {args.workers} is invalid; use 1 or more")
     if args.ray is not None and args.viz is not None:
         raise CliError("--viz streams from local workers only; drop --ray, or drop --viz and view the episodes afterwards with `patchdata view`")
-    if args.ray is not None and args.expert != "scripted":
+    if args.expert is None:
+        args.expert = spec.default_expert
+    if args.ray is not None and args.expert not in ("scripted", "observed"):
         raise CliError(f"--expert {args.expert} needs a person at this machine; drop --ray (Ray workers run the scripted expert only)")
     if args.expert == "scripted" and spec.expert is None:
         raise CliError(f"{spec.id} has no scripted expert; record it with --expert keyboard or spacemouse")
+    if args.expert == "observed" and spec.observed_expert is None:
+        raise CliError(f"{spec.id} has no observation-only expert; record it with --expert scripted (or keyboard, spacemouse)")
     from patchdata.experts.teleop import TeleopConfig
     from recorders.config import RecorderConfig
 
@@ -121,7 +128,7 @@ def run(args: argparse.Namespace) -> int:
         )
     except ValueError as exc:
         raise CliError(str(exc)) from None
-    if args.expert != "scripted":
+    if args.expert not in ("scripted", "observed"):
         from patchdata.experts.teleop import check_device
 
         problem = check_device(args.expert)

@@ -3,11 +3,16 @@
 Jobs:
     failure-map   GP on g(s_t) over every plan transition (patch sessions)
     vae           the paper's VAE on the demonstrations' camera frames
-    skill         random forest [z, eef pose] -> action on the expert_skill frames (+ its VAE)
+    skill         random forest on the expert_skill frames: --skill-inputs observation (the
+                  default: the robot's own sensing -- pose relative to the perceived slot,
+                  gripper opening, contact, wrist force, depth below the touch-down, the
+                  carried piece's perceived turn and offset -> the setpoint's lead) or paper
+                  (the paper's formulation: VAE z of 5 + end-effector pose -> action, + its VAE)
     initiation    Gaussian initiation set of the skill's start states
     dmp           goal-scaled DMP from one full-demo demonstration (needs --mode full-demo data)
     imitation     whole-task policy from full-demo sessions: --policy forest | act | diffusion
-    all           failure map, VAE, skill and initiation set (the hybrid), plus the DMP and
+    all           failure map, VAE, skill, skill_paper (the paper's formulation, for the
+                  hybrid-paper condition) and initiation set (the hybrid), plus the DMP and
                   the imitation policy from --full-demo-session: one bundle of sub-bundles
 
 Examples:
@@ -51,6 +56,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=int, default=0, help="seed of every fit (default: 0)")
     parser.add_argument("--camera", default=None, help="camera of the VAE / skill / forest policy (default: wrist, see docs/training.md)")
     parser.add_argument("--frame", choices=("world", "relative"), default=None, help="frame of the skill's pose input and the initiation set (default: relative)")
+    parser.add_argument("--skill-inputs", choices=("observation", "paper"), default=None,
+                        help="the skill's formulation: observation (default; docs/training.md says why) or paper (VAE z + pose)")
     parser.add_argument("--features", default=None, help="failure-map feature set: absolute, relative, absolute+action, relative+action (default: relative)")
     parser.add_argument("--method", choices=("auto", "exact", "sparse"), default="auto", help="failure map: exact GP, sparse GP or by size (default: auto)")
     parser.add_argument("--epochs", type=int, default=None, help="VAE epochs")
@@ -78,6 +85,8 @@ def _jobs(args: argparse.Namespace):
     if args.frame:
         jobs = replace(jobs, skill=replace(jobs.skill, frame=args.frame), initiation=replace(jobs.initiation, frame=args.frame),
                        imitation=replace(jobs.imitation, frame=args.frame))
+    if args.skill_inputs:
+        jobs = replace(jobs, skill=replace(jobs.skill, inputs=args.skill_inputs))
     fm = jobs.failure_map
     if args.features:
         from patchdata.models.features import FEATURE_SETS

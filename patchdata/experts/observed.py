@@ -68,17 +68,19 @@ class SearchConfig(DictConfig):
     """``slide`` towards the perceived slot, or ``raster`` search around it."""
     half_box_m: float = 0.015
     """Half size of the searched box around the perceived slot centre (2 sigma of 7 mm)."""
-    lane_spacing_m: float = 0.005
+    lane_spacing_m: float = 0.003
     """Distance between raster strokes."""
     entry_margin_m: float = 0.012
     """How far outside the box, along the first stroke, the skill starts."""
-    slide_step_m: float = 0.002
-    """Lead along a stroke (and across, between strokes)."""
-    press_m: float = 0.004
-    """Lead below the hand while pressing the piece onto the board."""
+    slide_step_m: float = 0.005
+    """Lead along the slide or a stroke (and across, between strokes): the hand follows about
+    1 mm a step against the board's friction."""
+    press_m: float = 0.001
+    """Lead below the hand while pressing the piece onto the board (about 4 N): harder pressing
+    adds friction that stalls the slide and tips a piece that meets a slot's edge."""
     descend_m: float = 0.003
     """Lead below the hand before touch-down."""
-    seated_drop_m: float = 0.008
+    seated_drop_m: float = 0.010
     """Sink below the touch-down height that means the piece is in its slot (12 mm deep)."""
     caught_m: float = 0.003
     """Sink at which a stroke has tipped the piece part-way into the slot. The slot's walls then

@@ -16,6 +16,7 @@ register(
     supports_obstacle=True,
     planner="patchdata.planning.shape_insertion_planner:InsertionPlanner",
     expert="patchdata.experts.scripted:ScriptedInsertionExpert",
+    observed_expert="patchdata.experts.observed:ObservedInsertionExpert",
     outcome="patchdata.tasks.shape_insertion:judge",
     pick_phases=("approach", "descend", "grasp", "lift"),
     probe="patchdata.probes:open_loop_insertion",

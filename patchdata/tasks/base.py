@@ -77,6 +77,15 @@ class TaskConfig(DictConfig):
     """Largest distance of the commanded position from the measured one."""
     settle_steps: int = 10
     """Control steps run after a reset so that objects come to rest."""
+    gripper_kp: float = 3500.0
+    """Stiffness (N/m) of each finger's position servo. robosuite's 1000 N/m closes a finger on
+    a 12 mm knob with about 6 N, under which a piece pressed on the board turns and creeps in the
+    fingers; 3500 N/m gives about 20 N a finger, within the Panda hand's 70 N continuous grasp."""
+    gripper_force_limit_n: float = 35.0
+    """Largest force of one finger (the Panda hand: 70 N continuous for both)."""
+    noslip_iterations: int = 5
+    """MuJoCo's no-slip solver iterations: without them soft contacts let a grasped object
+    creep under a steady load (millimetres per second), which a real grasp does not."""
     perception: PerceptionConfig = field(default_factory=PerceptionConfig)
 
 
@@ -117,6 +126,7 @@ class Task(abc.ABC):
         self.config = config or TaskConfig()
         self.env = self._make_env()
         self.sim = self.env.sim
+        self._configure_physics()
         self.robot = self.env.robots[0]
         self.rng = np.random.default_rng(0)
         self.estimator = TagPoseEstimator(self.config.perception, (0, 0))
@@ -151,6 +161,19 @@ class Task(abc.ABC):
             "ignore_done": True,
             "hard_reset": False,
         }
+
+    def _configure_physics(self) -> None:
+        """Apply :class:`TaskConfig`'s grasp and contact settings to the MuJoCo model."""
+        import mujoco
+
+        model = self.sim.model._model
+        model.opt.noslip_iterations = int(self.config.noslip_iterations)
+        for i in range(model.nu):
+            name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_ACTUATOR, i) or ""
+            if name.startswith("gripper0_") and "finger_joint" in name:
+                model.actuator_gainprm[i][0] = self.config.gripper_kp
+                model.actuator_biasprm[i][1] = -self.config.gripper_kp
+                model.actuator_forcerange[i] = [-self.config.gripper_force_limit_n, self.config.gripper_force_limit_n]
 
     # -- to implement -------------------------------------------------------------------
     @abc.abstractmethod

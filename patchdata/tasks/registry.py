@@ -59,6 +59,10 @@ class TaskSpec:
     expert: str | None = None
     """Default scripted expert class, constructed as ``Expert(task, config=None)``; its
     ``actions()`` yields ``(intended action, segment)`` (see :mod:`patchdata.control`)."""
+    observed_expert: str | None = None
+    """An expert whose skill segment acts only on what the learned skill observes (constructed
+    like ``expert``); where a task has one it is the default demonstrator, because a skill can
+    imitate only what its inputs can explain."""
     outcome: str | None = None
     """Outcome classifier: a function ``judge(task) -> Outcome`` on the true state."""
     pick_phases: tuple[str, ...] = ()
@@ -94,6 +98,17 @@ class TaskSpec:
         if self.expert is None:
             raise ValueError(f"task {self.id} has no scripted expert")
         return load_entry_point(self.expert)(task, config)
+
+    @property
+    def default_expert(self) -> str:
+        """``observed`` where the task has such an expert, else ``scripted``."""
+        return "observed" if self.observed_expert is not None else "scripted"
+
+    def make_observed_expert(self, task, config=None):
+        """The task's observation-only expert on ``task``, or ValueError if it has none."""
+        if self.observed_expert is None:
+            raise ValueError(f"task {self.id} has no observation-only expert; use the scripted one")
+        return load_entry_point(self.observed_expert)(task, config)
 
     def judge(self, task):
         """The outcome of ``task``'s current true state."""

@@ -117,3 +117,32 @@ def test_free_space_motion_reads_no_contact_and_pressing_the_board_does(insertio
     pressed = []
     move_to(task, [cell[0], cell[1], surface - 0.03], down_quat(0.0), 1.0, step_m=0.005, max_steps=60, on_step=lambda a, o: pressed.append(o))
     assert any(o.contact for o in pressed)
+
+
+def test_close_range_error_grows_with_distance_and_needs_the_tag_in_view():
+    from patchdata.geometry import Pose
+    from patchdata.perception import CloseRangeConfig, CloseRangeTagEstimator
+
+    tag = Pose.of(np.array([0.0, 0.0, 0.8]))
+    down = np.array([0.0, 0.0, -1.0])
+
+    def error(height: float) -> float:
+        est = CloseRangeTagEstimator(CloseRangeConfig(), seed=(3, 1))
+        reading = est.estimate("slot/circle", tag, np.array([0.0, 0.04, 0.8 + height]), down, np.array([0.0, 0.04]))
+        return float(np.linalg.norm(reading.position[:2] - tag.position[:2]))
+
+    near, far = error(0.08), error(0.16)
+    ratio = math.hypot(0.04, 0.16) / math.hypot(0.04, 0.08)  # camera-to-tag distances
+    assert near > 0 and far == pytest.approx(ratio * near, rel=1e-6)
+    est = CloseRangeTagEstimator(CloseRangeConfig(), seed=(3, 1))
+    assert est.estimate("slot/circle", tag, np.array([0.0, 0.0, 1.2]), down, np.array([0.5, 0.5])) is None  # out of range
+    assert est.estimate("slot/circle", tag, np.array([0.0, 0.2, 0.9]), down, np.array([0.0, 0.2])) is None  # outside the view
+    seen = est.estimate("slot/circle", tag, np.array([0.0, 0.04, 0.9]), down, np.array([0.0, 0.04]))
+    hidden = est.estimate("slot/circle", tag, np.array([0.0, 0.005, 0.9]), down, np.array([0.0, 0.005]))
+    assert seen is not None and hidden is seen  # under the held piece: the last reading stays
+
+
+def test_the_task_reports_the_hand_cameras_close_readings(insertion_task):
+    obs = insertion_task.reset(trial=9, seed=0)
+    assert "close/slot/circle" not in obs.objects  # the hand starts far above the board
+    assert obs.commanded_pos is not None and np.allclose(obs.commanded_pos, obs.eef_pos)
