@@ -239,6 +239,17 @@ def describe(path: Path, indent: str = "") -> str:
         shown = ", ".join(f"{k}={_short(v)}" for k, v in metrics.items() if not isinstance(v, (dict, list)))
         if shown:
             lines.append(f"{indent}  metrics: {shown}")
+    if isinstance(config.get("spec"), dict):
+        spec = config["spec"]
+        lines.append(f"{indent}  skill spec: inputs={spec.get('inputs')}, camera={spec.get('camera') or 'none'}, image_size={spec.get('image_size') or '-'}, "
+                     f"frame={spec.get('frame')}, actions={spec.get('action_encoding')}, max_steps={spec.get('max_steps')}")
+    for phase, m in (metrics.get("heldout_by_phase") or {}).items():
+        lines.append(f"{indent}  held-out {phase}: {m['frames']} frames, translation RMSE {m['translation_rmse_mm']:.2f} mm, "
+                     f"yaw RMSE {m['yaw_rmse_deg']:.2f} deg, gripper agreement {m['gripper_agreement']:.2f}")
+    rep = metrics.get("representation") or {}
+    if rep:
+        lines.append(f"{indent}  what the inputs know of the true target: its frame errs {rep['frame_error_rms_mm']:.1f} mm RMS; "
+                     f"predicted from the inputs R2 {rep['true_target_r2']:.2f}, RMSE {rep['true_target_rmse_mm']:.1f} mm (grouped folds)")
     if doc.get("plots"):
         lines.append(f"{indent}  plots: {', '.join(doc['plots'])}")
     v = doc.get("versions", {})

@@ -60,10 +60,29 @@ def test_vae_round_trips(refs, vae_result, tmp_path):
     assert len(read_metrics(path)["latent_std"]) == 5
 
 
+def test_the_observation_skill_reads_its_spec_and_reports_its_phases(refs, tmp_path):
+    from patchdata.models.features import SKILL_OBSERVATION_COLUMNS
+    from patchdata.models.skill_spec import SkillSpec
+    from trainers.skill import observation_rows, skill_rows
+
+    result = run_job("skill", refs, TINY, progress=False)
+    path = result.save(tmp_path / "skill-observation", sessions(refs))
+    assert read_config(path)["parts"] == []  # no VAE: it reads no image
+    spec = SkillSpec.from_bundle_config(read_config(path)["config"])
+    assert spec.inputs == "observation" and spec.camera is None and spec.columns == SKILL_OBSERVATION_COLUMNS
+    demos = demonstrations(refs)
+    X = observation_rows(demos.take(skill_rows(demos, ("expert_skill",))))
+    assert np.array_equal(result.model.predict(X), load_model(path).predict(X))
+    metrics = read_metrics(path)
+    assert set(metrics["heldout_by_phase"]) <= {"approach", "slide", "release", "retreat"} and metrics["heldout_by_phase"]
+    assert metrics["representation"]["frame_error_rms_mm"] >= 0
+    assert "held-out" in describe(path) and "skill spec: inputs=observation" in describe(path)
+
+
 def test_skill_uses_grouped_folds_and_round_trips(refs, vae_result, tmp_path):
     from trainers.skill import latents, skill_inputs_of, skill_rows
 
-    result = run_job("skill", refs, TINY, vae=vae_result, progress=False)
+    result = run_job("skill", refs, replace(TINY, skill=replace(TINY.skill, inputs="paper")), vae=vae_result, progress=False)
     model = result.model
     demos = demonstrations(refs)
     groups = demos.take(skill_rows(demos, ("expert_skill",))).groups
@@ -148,11 +167,11 @@ def test_train_all_writes_one_bundle_of_parts(refs, full_refs, tmp_path):
     path, timings = train_all(refs, full_refs, TINY, tmp_path / "hybrid", progress=False, imitation=False)
     config = read_config(path)
     assert config["model_type"] == "hybrid"
-    assert config["parts"] == ["dmp", "failure_map", "initiation", "skill", "vae"]
+    assert config["parts"] == ["dmp", "failure_map", "initiation", "skill", "skill_paper", "vae"]
     parts = load_parts(path)
     assert set(parts) == set(config["parts"])
     assert read_config(path / "dmp")["sessions"][0]["mode"] == "full-demo"
     assert read_config(path / "skill")["sessions"][0]["mode"] == "patch"
     text = describe(path)
     assert "failure-map" in text and "trained on" in text and refs[0].fingerprint in text
-    assert set(timings) >= {"failure_map", "vae", "skill", "initiation", "dmp", "total"}
+    assert set(timings) >= {"failure_map", "vae", "skill", "skill_paper", "initiation", "dmp", "total"}
