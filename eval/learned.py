@@ -34,7 +34,8 @@ from patchdata.geometry import Pose
 from patchdata.planning.plan import Plan
 from patchdata.tasks.base import Observation, Task, down_quat
 
-HYBRID_PARTS = ("failure_map", "vae", "skill", "initiation")
+HYBRID_PARTS = ("failure_map", "skill", "initiation")
+"""The parts every hybrid needs (a skill that reads images also needs its VAE)."""
 MAX_STEP_M = 0.01
 """Largest translation a learned controller commands per step (the expert's free-motion step)."""
 
@@ -73,11 +74,16 @@ def check_models(condition: Condition, root: Path, task: str, extra: list[Path] 
     needed = {"hybrid": HYBRID_PARTS, "dmp": ("dmp",), "imitation": ("imitation",)}[condition.kind]
     if condition.variant == "paper":
         needed = tuple(p for p in HYBRID_PARTS if p != "skill") + ("skill_paper",)
+    if condition.kind == "hybrid" and "skill" in parts and "skill" in needed:
+        from patchdata.models.skill_spec import SkillSpec
+
+        if SkillSpec.from_bundle_config(_read(path / "skill")["config"]).reads_image and not (path / "skill" / "vae").exists():
+            needed = needed + ("vae",)
     missing = [p for p in needed if p not in parts]
     if missing:
         hint = " (train all with --full-demo-session DIR adds the DMP and imitation policy)" if condition.kind in ("dmp", "imitation") else ""
         if "skill_paper" in missing:
-            hint = " (train all writes it unless --skill-inputs observation-only was given; retrain the bundle)"
+            hint = " (train all writes it unless --no-paper-skill was given; retrain the bundle without it)"
         raise ConditionError(f"{path} has no {', '.join(missing)} part, which condition {condition.name} needs{hint}")
     trained_on = {s.get("task") for s in doc.get("sessions", []) if s.get("task")}
     if trained_on and task not in trained_on:

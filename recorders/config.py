@@ -8,7 +8,9 @@ from patchdata.config import DictConfig
 from patchdata.experts.teleop import TeleopConfig
 
 MODES = ("patch", "full-demo")
-EXPERTS = ("scripted", "keyboard", "spacemouse")
+EXPERTS = ("observed", "scripted", "keyboard", "spacemouse")
+SCRIPTED_EXPERTS = ("observed", "scripted")
+"""Experts that run without a person: the observation-only one and the true-state one."""
 
 
 @dataclass(frozen=True)

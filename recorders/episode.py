@@ -40,7 +40,7 @@ from patchdata.planning.executor import ExecutorConfig
 from patchdata.planning.plan import Plan
 from patchdata.rollout import EpisodeResult, Rollout, run_episode
 from patchdata.tasks.base import Observation, Task
-from recorders.config import RecorderConfig, episode_seed, episode_trial
+from recorders.config import SCRIPTED_EXPERTS, RecorderConfig, episode_seed, episode_trial
 
 if TYPE_CHECKING:
     from patchdata.viewer.live import LiveViewer
@@ -55,6 +55,9 @@ def make_expert(task: Task, config: RecorderConfig, handover: Handover | None = 
     """
     if config.expert == "scripted":
         expert = task.spec.make_expert(task)
+        return GeneratorController(expert.actions)
+    if config.expert == "observed":
+        expert = task.spec.make_observed_expert(task)
         return GeneratorController(expert.actions)
     from patchdata.experts.teleop import TeleopExpert
 
@@ -109,7 +112,7 @@ def record_episode(rollout: Rollout, trial: int, seed: int, config: RecorderConf
     return run_episode(
         rollout, trial, seed, rollout.task.spec.make_planner, executor,
         guard=hooks.guard, handover=hooks.handover, finisher=hooks.finisher,
-        finisher_max_steps=config.max_expert_steps if config.expert == "scripted" else None,
+        finisher_max_steps=config.max_expert_steps if config.expert in SCRIPTED_EXPERTS else None,
     )
 
 

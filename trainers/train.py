@@ -112,8 +112,11 @@ def _timed(timings: dict, name: str, fn):
 
 
 def train_all(refs: list[SessionRef], full_refs: list[SessionRef], jobs: Jobs, out: Path, n_demos: int | None = None,
-              progress: bool = True, imitation: bool = True) -> tuple[Path, dict]:
+              progress: bool = True, imitation: bool = True, paper_skill: bool = True) -> tuple[Path, dict]:
     """Everything the hybrid needs from ``refs`` (+ DMP and imitation from ``full_refs``).
+
+    With the observation skill, ``paper_skill`` False skips the paper's formulation and its VAE
+    (a sweep bundle that only the ``hybrid-N`` conditions read).
 
     Returns the bundle path and per-model timings: wall seconds and CPU seconds of this
     process and its workers (grid-search and fold processes, a lerobot subprocess).
@@ -132,12 +135,13 @@ def train_all(refs: list[SessionRef], full_refs: list[SessionRef], jobs: Jobs, o
     from trainers.skill import fit_initiation, fit_skill
     from trainers.vision import fit_vae, image_size
 
-    # decoded once here (or read from the session's cache); the VAE and the skill reuse it
-    _timed(timings, "frames", lambda: demos.images(refs, vae_job.camera, image_size(refs, vae_job), progress=progress))
-
-    parts["vae"] = _timed(timings, "vae", lambda: fit_vae(refs, demos, vae_job, progress))
-    parts["skill"] = _timed(timings, "skill", lambda: fit_skill(refs, demos, jobs.skill, parts["vae"], progress))
-    if jobs.skill.inputs != "paper":  # the paper's formulation beside the default, for every comparison
+    needs_vae = jobs.skill.inputs == "paper" or paper_skill
+    if needs_vae:
+        # decoded once here (or read from the session's cache); the VAE and the skill reuse it
+        _timed(timings, "frames", lambda: demos.images(refs, vae_job.camera, image_size(refs, vae_job), progress=progress))
+        parts["vae"] = _timed(timings, "vae", lambda: fit_vae(refs, demos, vae_job, progress))
+    parts["skill"] = _timed(timings, "skill", lambda: fit_skill(refs, demos, jobs.skill, parts.get("vae"), progress))
+    if jobs.skill.inputs != "paper" and paper_skill:  # the paper's formulation beside the default, for every comparison
         parts["skill_paper"] = _timed(timings, "skill_paper", lambda: fit_skill(refs, demos, replace(jobs.skill, inputs="paper"), parts["vae"], progress))
     parts["initiation"] = _timed(timings, "initiation", lambda: fit_initiation(refs, demos, jobs.initiation, progress))
     if full_refs:
@@ -159,7 +163,7 @@ def train_all(refs: list[SessionRef], full_refs: list[SessionRef], jobs: Jobs, o
         "failure_map_heldout_auc": parts["failure_map"].metrics.get("heldout_auc"),
         "skill_cv_score": parts["skill"].metrics.get("cv_score"),
         "initiation_heldout_inside": parts["initiation"].metrics.get("heldout_inside"),
-        "vae_final_loss": parts["vae"].metrics.get("final_loss"),
+        "vae_final_loss": parts["vae"].metrics.get("final_loss") if "vae" in parts else None,
         "timings": {**timings, "total": total},
     }
     result = Trained("hybrid", config=config, metrics=metrics, parts=parts)

@@ -70,6 +70,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--policy-set", type=_key_value, action="append", default=[], metavar="KEY=VALUE", help="lerobot policy: a --policy.KEY=VALUE setting (repeatable)")
     parser.add_argument("--episode", type=int, default=None, help="dmp: the full-demo episode to learn from (default: the paper's, rectangle from the oval cell)")
     parser.add_argument("--no-imitation", action="store_true", help="all: skip the imitation policy")
+    parser.add_argument("--no-paper-skill", action="store_true", help="all: skip the paper's skill formulation and its VAE (e.g. sweep bundles that only hybrid-N reads)")
     parser.add_argument("--threads", type=int, default=None, help="torch threads and processes of the grid searches and CV folds (default: the cores this process may use, at most 2)")
     parser.add_argument("--quiet", action="store_true", help="no progress bars")
 
@@ -151,7 +152,8 @@ def run(args: argparse.Namespace) -> int:
         if args.job == "all":
             from trainers.train import train_all
 
-            path, timings = train_all(refs, full_refs, jobs, args.out, args.demos, progress, imitation=not args.no_imitation)
+            path, timings = train_all(refs, full_refs, jobs, args.out, args.demos, progress, imitation=not args.no_imitation,
+                                      paper_skill=not args.no_paper_skill)
             total = timings["total"]
             print(f"wrote {path}  ({', '.join(f'{k} {v['wall_s']:.1f} s' for k, v in timings.items() if k != 'total')}; total {total['wall_s']:.1f} s wall, {total['cpu_s']:.1f} s CPU)")
         else:
