@@ -1,7 +1,7 @@
 """The end-to-end main job: record, train, evaluate, and print one results table.
 
 On its small default it records a patch session (Algorithm 1: the planner runs each trial and
-the scripted expert demonstrates, with DART noise, wherever the plan fails) over all 21
+the observation-only expert demonstrates, with DART noise, wherever the plan fails) over all 21
 shape-insertion trials and a short full-demo session with the obstacle (for the DMP and
 imitation baselines), trains everything offline from those sessions (`patchdata train
 all`: failure map, VAE, skill, initiation set, DMP, imitation policy), then evaluates the
@@ -78,8 +78,9 @@ def run(args: argparse.Namespace) -> int:
 
     patch, full = out / "sessions" / "patch", out / "sessions" / "full-demo"
     t = _step(f"1/3 record: {args.episodes} patch episodes, {args.full_demo_episodes} full-demo episodes with the obstacle")
-    for root, config in ((patch, RecorderConfig(task=task.id, episodes=args.episodes, camera_size=args.camera_size, seed=args.seed)),
-                         (full, RecorderConfig(task=task.id, episodes=args.full_demo_episodes, obstacle=True, mode="full-demo", camera_size=args.camera_size, seed=args.seed))):
+    for root, config in ((patch, RecorderConfig(task=task.id, episodes=args.episodes, camera_size=args.camera_size, seed=args.seed, expert=task.default_expert)),
+                         (full, RecorderConfig(task=task.id, episodes=args.full_demo_episodes, obstacle=True, mode="full-demo", camera_size=args.camera_size, seed=args.seed,
+                                               expert=task.default_expert))):
         if config.episodes == 0:
             continue
         bar = tqdm(total=config.episodes, unit="episode", desc=f"record {root.name}")
@@ -103,7 +104,7 @@ def run(args: argparse.Namespace) -> int:
     limit_threads(2)
     refs = open_sessions([patch])
     full_refs = open_sessions([full]) if args.full_demo_episodes else []
-    models, timings = train_all(refs, full_refs, Jobs().with_seed(args.seed), out / "models")
+    models, timings = train_all(refs, full_refs, Jobs().with_seed(args.seed), out / "models", paper_skill="hybrid-paper" in conditions)
     print(f"trained {models} in {time.perf_counter() - t:.0f} s ({', '.join(f'{k} {v['wall_s']:.0f} s' for k, v in timings.items() if k != 'total')})")
 
     t = _step(f"3/3 evaluate {', '.join(conditions)} on trials {','.join(map(str, trials))}, seeds {','.join(map(str, seeds))}")
@@ -121,6 +122,12 @@ def run(args: argparse.Namespace) -> int:
     write_results(out / "eval", rows, config.to_dict())
     print(f"evaluated in {time.perf_counter() - t:.0f} s\n")
     print(results_table(rows))
+    from eval.metrics import wilson
+
+    n = len(trials) * len(seeds)
+    lo, hi = wilson(n // 2, n)
+    print(f"\n{n} episodes a cell: a 95 % interval is about {100 * (hi - lo) / 2:.0f} points either side of a rate near 50 % "
+          f"({n // 2}/{n} is {100 * lo:.0f}-{100 * hi:.0f} %); cells whose intervals overlap are not told apart by this run.")
     print(f"\ndemo finished in {(time.perf_counter() - started) / 60:.1f} min: {out}/eval/results.md; inspect an episode with "
           f"`patchdata view {out / 'eval' / rows[0]['key']} --save runs/episode.rrd`")
     return 0
