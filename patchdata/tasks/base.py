@@ -77,6 +77,13 @@ class TaskConfig(DictConfig):
     """Largest distance of the commanded position from the measured one."""
     settle_steps: int = 10
     """Control steps run after a reset so that objects come to rest."""
+    render_mesh_cell_m: float = 0.004
+    """Cameras draw the robot's visual meshes coarsened by vertex clustering to this cell size
+    (0: robosuite's full meshes, 167k triangles); physics is unaffected
+    (:mod:`patchdata.render_model`)."""
+    antialiasing: str = "supersample"
+    """``supersample`` (render at twice the size, average 2 x 2 blocks) or ``multisample``
+    (MuJoCo's 4x MSAA, what sessions recorded before had; :mod:`patchdata.rendering`)."""
     perception: PerceptionConfig = field(default_factory=PerceptionConfig)
 
 
@@ -125,11 +132,21 @@ class Task(abc.ABC):
             self.sim.data._data,
             {name: (self.config.camera_height, self.config.camera_width) for name in CAMERAS},
             sources=CAMERA_SOURCES,
+            render_copy=self._render_copy(),
+            antialiasing=self.config.antialiasing,
         )
         self._setpoint = np.zeros(3)
         self.trial_index: int | None = None
         self.seed: int | None = None
         self._force_site = self._find_force_site()
+
+    def _render_copy(self):
+        """The coarse render-only model the cameras draw (None: they draw the physics model)."""
+        if self.config.render_mesh_cell_m <= 0:
+            return None
+        from patchdata.render_model import RenderCopy
+
+        return RenderCopy(self.sim.model._model, self.sim.data._data, self.env.model.get_xml(), self.config.render_mesh_cell_m)
 
     def _env_kwargs(self) -> dict:
         """robosuite settings every task shares: Panda, absolute world-frame OSC, no
