@@ -13,7 +13,8 @@ episode the session's derived files (the LeRobot build apart). ``other`` is ever
 category claims. Beside it: the *bare-MuJoCo floor*, ``mj_step`` alone for the same number of
 substeps from the same states.
 
-``--compare`` runs every episode twice in one process, first on the reference paths (every
+Each condition runs its first trial once unmeasured first: a worker pays for imports and
+first calls once, not per episode. ``--compare`` runs every episode twice in one process, first on the reference paths (every
 exact speed-up off, :func:`patchdata.speed.reference`, and full-detail robot meshes) and then
 as shipped, and prints the two totals side by side with their ratio: the before/after table.
 
@@ -41,10 +42,11 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from cpu_account import CpuAccount  # noqa: E402
 
-from patchdata._runtime import limit_threads, prepare  # noqa: E402
+from patchdata._runtime import import_robosuite, limit_threads, prepare  # noqa: E402
 
 prepare()
 limit_threads(1)
+import_robosuite()  # quietly, before anything imports it
 
 
 def instrument(account: CpuAccount) -> None:
@@ -283,6 +285,8 @@ def main() -> None:
                 task = make("shape-insertion", **task_kwargs)
                 try:
                     for condition in conditions:
+                        # warm-up: first calls import modules and initialise torch and sklearn
+                        evaluate_one(task, condition, args.models, trials[0], scratch / variant / "warmup" / condition)
                         for trial in trials:
                             label = f"evaluated episode, {condition}, trial {trial}"
                             out = scratch / variant / "eval" / f"{condition}-{trial}"

@@ -6,10 +6,13 @@ used at the boundary with the simulator (:func:`quat_wxyz`, :func:`quat_xyzw`).
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
 from scipy.spatial.transform import Rotation
+
+from patchdata.rotations import angle_between
 
 
 def quat_xyzw(wxyz: np.ndarray) -> np.ndarray:
@@ -36,7 +39,7 @@ def quat_yaw(quat: np.ndarray) -> float:
 
 def quat_angle(q1: np.ndarray, q2: np.ndarray) -> float:
     """Angle in radians of the rotation between two (x, y, z, w) quaternions."""
-    return float((Rotation.from_quat(q1).inv() * Rotation.from_quat(q2)).magnitude())
+    return angle_between(q1, q2)
 
 
 def quat_distance(q1: np.ndarray, q2: np.ndarray) -> float:
@@ -62,17 +65,17 @@ class Pose:
     @classmethod
     def of(cls, pos: np.ndarray, quat: np.ndarray | None = None) -> "Pose":
         """Build a pose from arrays."""
-        q = (0.0, 0.0, 0.0, 1.0) if quat is None else tuple(float(v) for v in quat)
-        return cls(tuple(float(v) for v in pos), q)  # type: ignore[arg-type]
+        q = (0.0, 0.0, 0.0, 1.0) if quat is None else tuple(np.asarray(quat, dtype=float).tolist())
+        return cls(tuple(np.asarray(pos, dtype=float).tolist()), q)  # type: ignore[arg-type]
 
     @property
     def position(self) -> np.ndarray:
         """The position as an array."""
         return np.array(self.pos)
 
-    @property
+    @functools.cached_property
     def rotation(self) -> Rotation:
-        """The orientation as a scipy rotation."""
+        """The orientation as a scipy rotation (built once per pose; treat it as read-only)."""
         return Rotation.from_quat(self.quat)
 
     @property

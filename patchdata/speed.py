@@ -26,11 +26,13 @@ class SpeedSettings:
 
     cull_cameras: bool = True
     """Cameras skip the geoms wholly outside their view (:mod:`patchdata.render_model`)."""
+    lean_substeps: bool = True
+    """Tasks step robosuite's controller with fewer Python layers (:mod:`patchdata.tasks.substeps`)."""
 
 
 SHIPPED = SpeedSettings()
 """What patchdata runs."""
-REFERENCE = SpeedSettings(cull_cameras=False)
+REFERENCE = SpeedSettings(cull_cameras=False, lean_substeps=False)
 """Every exact speed-up off: the paths the speed-ups are checked against."""
 
 _current = SHIPPED

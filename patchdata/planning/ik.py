@@ -15,12 +15,14 @@ Usage::
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 
 from patchdata.geometry import Pose
+from patchdata.rotations import angle_between, relative_rotvec
 from patchdata.planning.world_model import WorldModel
 from patchdata.config import DictConfig
 
@@ -45,24 +47,33 @@ class IKConfig(DictConfig):
 def pose_error(current: Pose, target: Pose) -> tuple[np.ndarray, np.ndarray]:
     """Position error (m) and rotation-vector error (rad), world frame, target minus current."""
     dp = target.position - current.position
-    dr = (target.rotation * current.rotation.inv()).as_rotvec()
+    dr = relative_rotvec(target.quat, current.quat)
     return dp, dr
+
+
+_EYE6 = np.eye(6)
+
+
+def _norm(v: np.ndarray) -> float:
+    """``np.linalg.norm`` of a 1-d float vector, without its dispatch (the same number)."""
+    return math.sqrt(v.dot(v))
 
 
 def _attempt(world: WorldModel, target: Pose, q: np.ndarray, q_ref: np.ndarray, cfg: IKConfig) -> np.ndarray | None:
     lo, hi = world.limits[:, 0], world.limits[:, 1]
     q = np.clip(np.array(q, dtype=float), lo, hi)
     lam2 = cfg.damping**2
+    eye_q = np.eye(q.size)
     for _ in range(cfg.max_iterations):
         pose, jac = world.site_jacobian(q)
         dp, dr = pose_error(pose, target)
-        if np.linalg.norm(dp) < cfg.pos_tol_m and np.linalg.norm(dr) < cfg.rot_tol_rad:
+        if _norm(dp) < cfg.pos_tol_m and _norm(dr) < cfg.rot_tol_rad:
             return q
         err = np.concatenate([dp, dr])
         jjt = jac @ jac.T
-        dq = jac.T @ np.linalg.solve(jjt + lam2 * np.eye(6), err)
-        j_pinv = jac.T @ np.linalg.inv(jjt + 1e-6 * np.eye(6))
-        dq += (np.eye(q.size) - j_pinv @ jac) @ (cfg.nullspace_gain * (q_ref - q))
+        dq = jac.T @ np.linalg.solve(jjt + lam2 * _EYE6, err)
+        j_pinv = jac.T @ np.linalg.inv(jjt + 1e-6 * _EYE6)
+        dq += (eye_q - j_pinv @ jac) @ (cfg.nullspace_gain * (q_ref - q))
         biggest = np.max(np.abs(dq))
         if biggest > cfg.max_step_rad:
             dq *= cfg.max_step_rad / biggest
@@ -114,7 +125,7 @@ def ik_error(world: WorldModel, q: np.ndarray, target: Pose) -> tuple[float, flo
 
 def rotation_between(a: Pose, b: Pose) -> float:
     """Angle in radians between two poses' orientations."""
-    return float((a.rotation.inv() * b.rotation).magnitude())
+    return angle_between(a.quat, b.quat)
 
 
 __all__ = ["IKConfig", "ik_error", "pose_error", "rotation_between", "solve_ik"]

@@ -30,6 +30,7 @@ from patchdata.planning.ik import IKConfig, solve_ik
 from patchdata.planning.plan import NoPlanError
 from patchdata.planning.rrt import edge_free, interpolate
 from patchdata.planning.world_model import WorldModel
+from patchdata.rotations import angle_between
 
 
 @dataclass(frozen=True)
@@ -99,7 +100,7 @@ def cartesian_line(
     ik_cfg = IKConfig(restarts=2, restart_noise_rad=0.05) if ik is None else ik
     collide = world.in_collision if in_collision is None else in_collision
     dist = float(np.linalg.norm(goal.position - start.position))
-    angle = float((start.rotation.inv() * goal.rotation).magnitude())
+    angle = angle_between(start.quat, goal.quat)
     n = max(1, int(np.ceil(max(dist / step_m, angle / step_rad))))
     out: list[PathPoint] = []
     q_prev = np.asarray(q_start, dtype=float)
@@ -128,7 +129,7 @@ def path_waypoints(world: WorldModel, path: list[np.ndarray], spacing_m: float =
     for q in fine[1:]:
         pose = world.grip_pose(q)
         moved = np.linalg.norm(pose.position - last.position)
-        turned = (last.rotation.inv() * pose.rotation).magnitude()
+        turned = angle_between(last.quat, pose.quat)
         if (moved > spacing_m or turned > rotation_rad) and previous is not None:
             out.append(previous)
             last = previous.pose

@@ -35,6 +35,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from patchdata.geometry import Pose, quat_wxyz
+from patchdata.rotations import matrix_to_quat
 
 ARM_DOF = 7
 GRIP_SITE = "gripper0_right_grip_site"
@@ -240,7 +241,7 @@ class WorldModel:
     def _site_pose(self) -> Pose:
         d = self.data
         mat = np.array(d.site_xmat[self.site_id]).reshape(3, 3)
-        return Pose.of(np.array(d.site_xpos[self.site_id]), Rotation.from_matrix(mat).as_quat())
+        return Pose.of(np.array(d.site_xpos[self.site_id]), matrix_to_quat(mat))
 
     def site_jacobian(self, q: np.ndarray) -> tuple[Pose, np.ndarray]:
         """Grip-site pose and its 6 x 7 Jacobian (linear rows first) at ``q``."""

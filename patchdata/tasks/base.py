@@ -34,12 +34,14 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from patchdata import rotations, speed
 from patchdata._runtime import import_robosuite
 from patchdata.geometry import Pose, quat_xyzw
 from patchdata.perception import ContactSensor, PerceptionConfig, TagPoseEstimator
 from patchdata.rendering import CameraRig
 from patchdata.spaces import ACTION_NAMES, CAMERA_SOURCES, CAMERAS, STATE_NAMES  # noqa: F401  (re-exported)
 from patchdata.tasks.outcome import Outcome
+from patchdata.tasks.substeps import SubstepLoop
 from patchdata.config import DictConfig
 
 TABLE_TOP_Z = 0.8
@@ -120,6 +122,7 @@ class Task(abc.ABC):
             raise ValueError(f"{type(self).__name__} is not a registered task; register it (patchdata.tasks.register) and build it with make()")
         self.config = config or TaskConfig()
         self.env = self._make_env()
+        self._substeps = SubstepLoop(self.env)
         self.sim = self.env.sim
         self.robot = self.env.robots[0]
         self.rng = np.random.default_rng(0)
@@ -243,18 +246,21 @@ class Task(abc.ABC):
         if np.linalg.norm(lead) > self.config.max_lead_m:
             target = measured + lead * (self.config.max_lead_m / np.linalg.norm(lead))
         self._setpoint = target
-        rotvec = Rotation.from_quat(action[3:7]).as_rotvec()
+        rotvec = rotations.rotvec(action[3:7])
         self._raw_step(np.concatenate([target, rotvec, [np.clip(action[7], -1.0, 1.0)]]))
         self.steps += 1
         return self.observe()
 
     def _raw_step(self, raw: np.ndarray) -> None:
-        self.env.step(raw)
+        if speed.current().lean_substeps and self._substeps.applies():
+            self._substeps.step(raw)
+        else:
+            self.env.step(raw)
         self._after_step()
 
     def _hold_raw(self) -> np.ndarray:
         pose = self.eef_pose()
-        return np.concatenate([pose.position, pose.rotation.as_rotvec(), [-1.0]])
+        return np.concatenate([pose.position, rotations.rotvec(pose.quat), [-1.0]])
 
     def hold_action(self, gripper: float = -1.0) -> np.ndarray:
         """An action that keeps the commanded pose where it is."""
@@ -269,7 +275,7 @@ class Task(abc.ABC):
         """True end-effector (grip site) pose; the robot's own kinematics measure it exactly."""
         site = self.robot.eef_site_id["right"]
         pos = np.array(self.sim.data.site_xpos[site])
-        quat = Rotation.from_matrix(np.array(self.sim.data.site_xmat[site]).reshape(3, 3)).as_quat()
+        quat = rotations.matrix_to_quat(np.array(self.sim.data.site_xmat[site]).reshape(3, 3))
         return Pose.of(pos, quat)
 
     def gripper_width(self) -> float:
