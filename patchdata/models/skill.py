@@ -47,6 +47,7 @@ from sklearn.metrics import r2_score
 from sklearn.model_selection import GridSearchCV, GroupKFold
 from sklearn.utils.validation import check_is_fitted, validate_data
 
+from patchdata.models.forest_predict import forest_mean
 from patchdata.models.io import load_arrays, load_sklearn, read_params, save_arrays, save_sklearn, write_params
 
 FOREST_FILE = "forest.skops"
@@ -178,7 +179,7 @@ class ForestSkill(RegressorMixin, BaseEstimator):
         """Actions for the rows of ``X`` (in the units the forest was fit in)."""
         check_is_fitted(self)
         X = validate_data(self, X, reset=False, dtype=np.float64)
-        pred = self.forest_.predict(X).reshape(len(X), -1) * self.y_scale_ + self.y_mean_
+        pred = forest_mean(self.forest_, X).reshape(len(X), -1) * self.y_scale_ + self.y_mean_
         return pred[:, 0] if self._y_1d else pred
 
     # -- persistence ---------------------------------------------------------------------
