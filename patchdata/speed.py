@@ -28,11 +28,14 @@ class SpeedSettings:
     """Cameras skip the geoms wholly outside their view (:mod:`patchdata.render_model`)."""
     lean_substeps: bool = True
     """Tasks step robosuite's controller with fewer Python layers (:mod:`patchdata.tasks.substeps`)."""
+    skip_empty_embedding: bool = True
+    """lerobot's writer skips its per-frame image embedding when no column holds images
+    (:mod:`patchdata.dataset.lerobot_embed`)."""
 
 
 SHIPPED = SpeedSettings()
 """What patchdata runs."""
-REFERENCE = SpeedSettings(cull_cameras=False, lean_substeps=False)
+REFERENCE = SpeedSettings(cull_cameras=False, lean_substeps=False, skip_empty_embedding=False)
 """Every exact speed-up off: the paths the speed-ups are checked against."""
 
 _current = SHIPPED

@@ -235,6 +235,9 @@ def build_lerobot(session: Session, episodes: list[EpisodeData], use_videos: boo
     """
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
+    from patchdata.dataset import lerobot_embed
+
+    lerobot_embed.install()
     if session.lerobot_root.exists():
         shutil.rmtree(session.lerobot_root)
     sized = [ep for ep in episodes if ep.n_frames]
