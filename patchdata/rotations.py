@@ -6,7 +6,8 @@ backend, ``_rotation_cy``, does the arithmetic. The planner and the executor cal
 thousands of times an episode. These functions call the same compiled routines in the same
 order the public methods do, so every result is bit for bit the public API's
 (tests/patchdata/test_rotations.py checks it on random inputs); where that backend is missing
-(another scipy), the public API is used.
+(another scipy) or :data:`patchdata.speed.SpeedSettings.fast_rotations` is off, the public API
+is used.
 
 Usage::
 
@@ -20,6 +21,8 @@ from __future__ import annotations
 
 import numpy as np
 from scipy.spatial.transform import Rotation
+
+from patchdata import speed
 
 try:
     from scipy.spatial.transform import _rotation_cy as _cy
@@ -44,7 +47,7 @@ def _clearly_a_rotation(m: np.ndarray) -> bool:
 
 def matrix_to_quat(matrix) -> np.ndarray:
     """``Rotation.from_matrix(matrix).as_quat()`` for one 3 x 3 matrix."""
-    if _cy is None:
+    if _cy is None or not speed.current().fast_rotations:
         return Rotation.from_matrix(matrix).as_quat()
     m = np.asarray(matrix, dtype=np.float64)
     quat = _cy._from_matrix_orthogonal(m) if _clearly_a_rotation(m) else _cy.from_matrix(m, assume_valid=False)
@@ -53,7 +56,7 @@ def matrix_to_quat(matrix) -> np.ndarray:
 
 def relative_rotvec(target, current) -> np.ndarray:
     """``(Rotation.from_quat(target) * Rotation.from_quat(current).inv()).as_rotvec()``."""
-    if _cy is None:
+    if _cy is None or not speed.current().fast_rotations:
         return (Rotation.from_quat(target) * Rotation.from_quat(current).inv()).as_rotvec()
     composed = _cy.compose_quat(_normalized(target), _cy.inv(_normalized(current)))
     return _cy.as_rotvec(_cy.from_quat(composed, normalize=True, copy=False, scalar_first=False), degrees=False)[0]
@@ -61,7 +64,7 @@ def relative_rotvec(target, current) -> np.ndarray:
 
 def angle_between(first, second) -> float:
     """``(Rotation.from_quat(first).inv() * Rotation.from_quat(second)).magnitude()``."""
-    if _cy is None:
+    if _cy is None or not speed.current().fast_rotations:
         return float((Rotation.from_quat(first).inv() * Rotation.from_quat(second)).magnitude())
     composed = _cy.compose_quat(_cy.inv(_normalized(first)), _normalized(second))
     return float(_cy.magnitude(_cy.from_quat(composed, normalize=True, copy=False, scalar_first=False))[0])
@@ -69,6 +72,6 @@ def angle_between(first, second) -> float:
 
 def rotvec(quat) -> np.ndarray:
     """``Rotation.from_quat(quat).as_rotvec()``."""
-    if _cy is None:
+    if _cy is None or not speed.current().fast_rotations:
         return Rotation.from_quat(quat).as_rotvec()
     return _cy.as_rotvec(_normalized(quat), degrees=False)[0]

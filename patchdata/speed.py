@@ -28,6 +28,10 @@ class SpeedSettings:
     """Cameras skip the geoms wholly outside their view (:mod:`patchdata.render_model`)."""
     lean_substeps: bool = True
     """Tasks step robosuite's controller with fewer Python layers (:mod:`patchdata.tasks.substeps`)."""
+    fast_rotations: bool = True
+    """Single rotations skip scipy's array-API layer (:mod:`patchdata.rotations`)."""
+    fast_forest: bool = True
+    """Forests average their trees directly (:mod:`patchdata.models.forest_predict`)."""
     skip_empty_embedding: bool = True
     """lerobot's writer skips its per-frame image embedding when no column holds images
     (:mod:`patchdata.dataset.lerobot_embed`)."""
@@ -35,7 +39,7 @@ class SpeedSettings:
 
 SHIPPED = SpeedSettings()
 """What patchdata runs."""
-REFERENCE = SpeedSettings(cull_cameras=False, lean_substeps=False, skip_empty_embedding=False)
+REFERENCE = SpeedSettings(cull_cameras=False, lean_substeps=False, fast_rotations=False, fast_forest=False, skip_empty_embedding=False)
 """Every exact speed-up off: the paths the speed-ups are checked against."""
 
 _current = SHIPPED

@@ -44,6 +44,10 @@ class _Arm:
         self.actuators = actuators
         self.low = model.actuator_ctrlrange[actuators, 0]
         self.high = model.actuator_ctrlrange[actuators, 1]
+        # integer arrays select what robosuite's index lists select, with less overhead
+        self.qpos_index = np.asarray(controller.qpos_index)
+        self.qvel_index = np.asarray(controller.qvel_index)
+        self.gripper_scaling: tuple[np.ndarray, np.ndarray] | None = None
 
 
 def _plain(controller, cls) -> bool:
@@ -65,14 +69,15 @@ def _osc_torques(arm: _Arm, m, d) -> np.ndarray:
         c.ref_ori_mat[:, :] = d.site_xmat[arm.site].reshape([3, 3])
         c.ref_pos_vel[:] = np.dot(jacp, d.qvel)
         c.ref_ori_vel[:] = np.dot(jacr, d.qvel)
-        c.J_pos[:, :] = jacp[:, c.qvel_index]
-        c.J_ori[:, :] = jacr[:, c.qvel_index]
-        c.J_full[:, :] = np.vstack([c.J_pos, c.J_ori])
-        c.joint_pos = np.array(d.qpos[c.qpos_index])
-        c.joint_vel = np.array(d.qvel[c.qvel_index])
+        c.J_pos[:, :] = jacp[:, arm.qvel_index]
+        c.J_ori[:, :] = jacr[:, arm.qvel_index]
+        c.J_full[:3] = c.J_pos
+        c.J_full[3:] = c.J_ori
+        c.joint_pos = d.qpos[arm.qpos_index]
+        c.joint_vel = d.qvel[arm.qvel_index]
         mass_matrix = np.ndarray(shape=(nv, nv), dtype=np.float64, order="C")
         mujoco.mj_fullM(m, mass_matrix, d.qM)
-        c.mass_matrix = mass_matrix[c.qvel_index, :][:, c.qvel_index]
+        c.mass_matrix = mass_matrix[arm.qvel_index, :][:, arm.qvel_index]  # F-ordered, as robosuite's
         c.new_update = False
     ori_error = orientation_error(c.goal_ori, c.ref_ori_mat)
     position_error = c.goal_pos - c.ref_pos
@@ -87,7 +92,7 @@ def _osc_torques(arm: _Arm, m, d) -> np.ndarray:
         wrench = np.concatenate([np.dot(lambda_pos, desired_force), np.dot(lambda_ori, desired_torque)])
     else:
         wrench = np.dot(lambda_full, np.concatenate([desired_force, desired_torque]))
-    c.torques = np.dot(c.J_full.T, wrench) + d.qfrc_bias[c.qvel_index]
+    c.torques = np.dot(c.J_full.T, wrench) + d.qfrc_bias[arm.qvel_index]
     c.torques += nullspace_torques(c.mass_matrix, nullspace_matrix, c.initial_joint, c.joint_pos, c.joint_vel)
     c.new_update = True
     return c.torques
@@ -97,15 +102,16 @@ def _gripper_velocities(arm: _Arm, d) -> np.ndarray:
     """robosuite's ``SimpleGripController.run_controller`` once its goal is set (no interpolator)."""
     g = arm.controller
     if g.new_update:
-        g.joint_pos = np.array(d.qpos[g.qpos_index])
-        g.joint_vel = np.array(d.qvel[g.qvel_index])
+        g.joint_pos = d.qpos[arm.qpos_index]
+        g.joint_vel = d.qvel[arm.qvel_index]
         g.new_update = False
     desired_qvel = np.array(g.goal_qvel)
     g.vels = desired_qvel
     if g.use_action_scaling:
-        ctrl_range = np.stack([g.actuator_min, g.actuator_max], axis=-1)
-        bias = 0.5 * (ctrl_range[:, 1] + ctrl_range[:, 0])
-        weight = 0.5 * (ctrl_range[:, 1] - ctrl_range[:, 0])
+        if arm.gripper_scaling is None:  # constant: robosuite computes it from the actuator range every call
+            ctrl_range = np.stack([g.actuator_min, g.actuator_max], axis=-1)
+            arm.gripper_scaling = (0.5 * (ctrl_range[:, 1] + ctrl_range[:, 0]), 0.5 * (ctrl_range[:, 1] - ctrl_range[:, 0]))
+        bias, weight = arm.gripper_scaling
         g.vels = bias + weight * desired_qvel
     g.new_update = True
     return g.vels

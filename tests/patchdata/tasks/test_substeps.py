@@ -22,7 +22,8 @@ def _trace(task, trial: int, settings) -> list:
             action[:3] = [0.004, -0.002, -0.012 if step < 24 else 0.01]
             task.step(action)
             arm = task.robot.part_controllers["right"]
-            out.append([np.array(getattr(d, f)) for f in FIELDS] + [np.array(arm.torques), np.array(arm.joint_pos), task.env.timestep, task.env.cur_time])
+            layout = (arm.mass_matrix.flags["C_CONTIGUOUS"], arm.mass_matrix.flags["F_CONTIGUOUS"], arm.J_full.flags["C_CONTIGUOUS"])
+            out.append([np.array(getattr(d, f)) for f in FIELDS] + [np.array(arm.torques), np.array(arm.joint_pos), np.array(arm.mass_matrix), layout, task.env.timestep, task.env.cur_time])
     return out
 
 
@@ -41,5 +42,5 @@ def test_lean_substeps_reproduce_robosuite_bit_for_bit(fixture, request):
     assert task._substeps.applies()
     reference, lean = _trace(task, 3, speed.REFERENCE), _trace(task, 3, speed.SHIPPED)
     for step, (a, b) in enumerate(zip(reference, lean)):
-        for name, x, y in zip((*FIELDS, "torques", "joint_pos", "timestep", "cur_time"), a, b):
+        for name, x, y in zip((*FIELDS, "torques", "joint_pos", "mass_matrix", "array layout", "timestep", "cur_time"), a, b):
             assert np.array_equal(x, y), f"step {step}: {name} differs"
