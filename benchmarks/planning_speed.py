@@ -8,7 +8,12 @@ both raw (random configurations against one scene) and inside planning (checks o
 planning time, which is mostly inverse kinematics of the 24 grasp candidates' key poses and
 the model's compilation, so it reads far lower than the raw rate).
 
-    uv run python benchmarks/planning_speed.py [--seeds 1] [--trials all]
+``--compare`` plans every query twice in the same run, first on the reference paths (every
+exact speed-up off, :mod:`patchdata.speed`) and then as shipped, prints both medians and their
+ratio, and checks that the two plans are the same waypoint for waypoint (CPU seconds, with the
+load average).
+
+    uv run python benchmarks/planning_speed.py [--seeds 1] [--trials all] [--compare]
 """
 
 from __future__ import annotations
@@ -45,7 +50,11 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--seeds", type=int, default=1, help="seeds per trial (default: 1)")
     parser.add_argument("--trials", default="all", help="'all' or a list like 0,3,7")
+    parser.add_argument("--compare", action="store_true", help="also plan each query on the reference paths (before/after, CPU s)")
     args = parser.parse_args()
+    if args.compare:
+        compare(args)
+        return
 
     from patchdata.planning.plan import NoPlanError
     from patchdata.planning.shape_insertion_planner import InsertionPlanner
@@ -87,6 +96,48 @@ def main() -> None:
     for obstacle, planned, failed, cps, median_checks in rows:
         print(f"{'obstacle' if obstacle else 'free':<10} {len(planned):>5} {_percentiles(planned)}   {len(failed):>7} {_percentiles(failed)}   {median_checks:>12,} {cps:>21,.0f}")
     print(f"raw collision checks per second (random configurations, one scene): {raw:,.0f}")
+
+
+def _plan_cpu(task, trial: int, seed: int, settings):
+    from patchdata import speed
+    from patchdata.planning.plan import NoPlanError
+    from patchdata.rollout import planner_seed
+
+    obs = task.reset(trial=trial, seed=seed)
+    with speed.using(settings):
+        t0 = time.process_time()
+        try:
+            plan = task.spec.make_planner(planner_seed(seed, trial)).plan(obs)
+        except NoPlanError as exc:
+            return time.process_time() - t0, exc.reason
+    return time.process_time() - t0, [(wp.phase, tuple(np.asarray(wp.q).tolist()), wp.target.pos, wp.target.quat) for wp in plan.waypoints]
+
+
+def compare(args) -> None:
+    """Each query planned on the reference paths and as shipped, in one run."""
+    import os
+
+    from patchdata import speed
+    from patchdata.tasks import make
+
+    trials = list(range(21)) if args.trials == "all" else [int(t) for t in args.trials.split(",")]
+    print(f"load average {os.getloadavg()[0]:.2f} at start; CPU seconds per query (planner seed as the evaluator's, evaluation seeds 1000000+)")
+    print(f"{'scene':<10} {'queries':>7} {'reference median':>16} {'shipped median':>14} {'ratio':>6} {'shipped p95':>11} {'same plans':>10}")
+    for obstacle in (False, True):
+        task = make("shape-insertion", obstacle=obstacle, camera_height=16, camera_width=16)
+        before, after, same = [], [], 0
+        try:
+            for seed in range(1_000_000, 1_000_000 + args.seeds):
+                for trial in trials:
+                    b, plan_b = _plan_cpu(task, trial, seed, speed.REFERENCE)
+                    a, plan_a = _plan_cpu(task, trial, seed, speed.SHIPPED)
+                    before.append(b)
+                    after.append(a)
+                    same += plan_a == plan_b
+        finally:
+            task.close()
+        print(f"{'obstacle' if obstacle else 'free':<10} {len(after):>7} {np.median(before):16.3f} {np.median(after):14.3f} {np.median(before) / np.median(after):5.2f}x {np.percentile(after, 95):11.3f} {same:>6}/{len(after)}")
+    print(f"load average {os.getloadavg()[0]:.2f} at the end")
 
 
 if __name__ == "__main__":
