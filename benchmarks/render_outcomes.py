@@ -127,7 +127,7 @@ def compare_outcomes(models: Path, conditions: list[str], trials: list[int], siz
             changed = [t for t in trials if outcomes["before"][t] != outcomes["after"][t]]
             for label in ("before", "after"):
                 c = Counter(outcomes[label].values())
-                print(f"{name:<10} {label:<7} success {c['success']:>2}  partial {c['partial']:>2}  failure {c['failure']:>2}   (trials {trials[0]}-{trials[-1]}, eval seed 0)")
+                print(f"{name:<10} {label:<7} success {c['success']:>2}  partial {c['partial']:>2}  failure {c['failure']:>2}   (trials {','.join(map(str, trials))}, eval seed 0)")
             print(f"{name:<10} changed: {', '.join(f'trial {t}: {outcomes['before'][t]} -> {outcomes['after'][t]}' for t in changed) or 'none'}")
     finally:
         shutil.rmtree(scratch, ignore_errors=True)
