@@ -69,9 +69,6 @@ def coarse_render_model(model, xml: str, cell: float):
     prepare()
     import mujoco
 
-    spec = mujoco.MjSpec.from_string(xml)
-    meshes = {m.name: m for m in spec.meshes}
-    kept: set[str] = set()
     replaced: dict[str, tuple[np.ndarray, np.ndarray]] = {}
     for mid in sorted(_visual_only_meshes(model)):
         va, vn = model.mesh_vertadr[mid], model.mesh_vertnum[mid]
@@ -86,33 +83,40 @@ def coarse_render_model(model, xml: str, cell: float):
         if model.geom_type[g] == mujoco.mjtGeom.mjGEOM_MESH:
             geoms_of.setdefault(model.mesh(int(model.geom_dataid[g])).name, []).append(g)
     while True:
-        edit = mujoco.MjSpec.from_string(xml) if kept else spec
-        meshes = {m.name: m for m in edit.meshes}
-        for name, (v, f) in replaced.items():
-            if name in kept:
-                continue
-            mesh = meshes[name]
-            mesh.file = ""
-            mesh.scale = [1.0, 1.0, 1.0]
-            mesh.uservert = v.astype(np.float32).ravel().tolist()
-            mesh.userface = f.astype(np.int32).ravel().tolist()
-            mesh.usernormal = []
-            for g in geoms_of.get(name, ()):
-                geom = edit.geom(model.geom(g).name)
-                geom.pos = model.geom_pos[g].tolist()
-                geom.quat = model.geom_quat[g].tolist()
-        try:
-            coarse = edit.compile()
-        except ValueError as exc:
-            bad = re.search(r"Element name '([^']+)'", str(exc))
-            if bad is None or bad.group(1) not in replaced or bad.group(1) in kept:
-                raise
-            kept.add(bad.group(1))
-            continue
-        break
+        coarse, refused = _compile_with(xml, model, replaced, geoms_of)
+        if refused is None:
+            break
+        del replaced[refused]  # MuJoCo refused its clustered form: keep the original
     if (coarse.nq, coarse.nbody, coarse.ngeom, coarse.ncam, coarse.nmocap) != (model.nq, model.nbody, model.ngeom, model.ncam, model.nmocap):
         raise RuntimeError("the render copy of the model does not match the physics model")
     return coarse
+
+
+def _compile_with(xml: str, model, replaced: dict, geoms_of: dict) -> tuple[object, str | None]:
+    """``xml`` compiled with the ``replaced`` meshes; (model, None), or (None, the name of a
+    replaced mesh MuJoCo refused)."""
+    import mujoco
+
+    spec = mujoco.MjSpec.from_string(xml)
+    meshes = {m.name: m for m in spec.meshes}
+    for name, (v, f) in replaced.items():
+        mesh = meshes[name]
+        mesh.file = ""
+        mesh.scale = [1.0, 1.0, 1.0]
+        mesh.uservert = v.astype(np.float32).ravel().tolist()
+        mesh.userface = f.astype(np.int32).ravel().tolist()
+        mesh.usernormal = []
+        for g in geoms_of.get(name, ()):
+            geom = spec.geom(model.geom(g).name)
+            geom.pos = model.geom_pos[g].tolist()
+            geom.quat = model.geom_quat[g].tolist()
+    try:
+        return spec.compile(), None
+    except ValueError as exc:
+        bad = re.search(r"Element name '([^']+)'", str(exc))
+        if bad is None or bad.group(1) not in replaced:
+            raise
+        return None, bad.group(1)
 
 
 class RenderCopy:
