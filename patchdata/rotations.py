@@ -28,6 +28,9 @@ try:
     from scipy.spatial.transform import _rotation_cy as _cy
 except ImportError:  # pragma: no cover - another scipy: the public API below
     _cy = None
+_ROUTINES = ("from_quat", "from_matrix", "_from_matrix_orthogonal", "as_quat", "as_rotvec", "compose_quat", "inv", "magnitude")
+if _cy is not None and not all(hasattr(_cy, name) for name in _ROUTINES):  # pragma: no cover
+    _cy = None
 
 
 def _normalized(quat) -> np.ndarray:
