@@ -34,12 +34,14 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from patchdata import rotations, speed
 from patchdata._runtime import import_robosuite
 from patchdata.geometry import Pose, quat_xyzw
 from patchdata.perception import CLOSE_PREFIX, CloseRangeTagEstimator, ContactSensor, PerceptionConfig, TagPoseEstimator
 from patchdata.rendering import CameraRig
 from patchdata.spaces import ACTION_NAMES, CAMERA_SOURCES, CAMERAS, STATE_NAMES  # noqa: F401  (re-exported)
 from patchdata.tasks.outcome import Outcome
+from patchdata.tasks.substeps import SubstepLoop
 from patchdata.config import DictConfig
 
 TABLE_TOP_Z = 0.8
@@ -86,6 +88,13 @@ class TaskConfig(DictConfig):
     noslip_iterations: int = 5
     """MuJoCo's no-slip solver iterations: without them soft contacts let a grasped object
     creep under a steady load (millimetres per second), which a real grasp does not."""
+    render_mesh_cell_m: float = 0.004
+    """Cameras draw the robot's visual meshes coarsened by vertex clustering to this cell size
+    (0: robosuite's full meshes, 167k triangles); physics is unaffected
+    (:mod:`patchdata.render_model`)."""
+    antialiasing: str = "supersample"
+    """``supersample`` (render at twice the size, average 2 x 2 blocks) or ``multisample``
+    (MuJoCo's 4x MSAA, what sessions recorded before had; :mod:`patchdata.rendering`)."""
     perception: PerceptionConfig = field(default_factory=PerceptionConfig)
 
 
@@ -125,6 +134,7 @@ class Task(abc.ABC):
             raise ValueError(f"{type(self).__name__} is not a registered task; register it (patchdata.tasks.register) and build it with make()")
         self.config = config or TaskConfig()
         self.env = self._make_env()
+        self._substeps = SubstepLoop(self.env)
         self.sim = self.env.sim
         self._configure_physics()
         self.robot = self.env.robots[0]
@@ -139,11 +149,21 @@ class Task(abc.ABC):
             self.sim.data._data,
             {name: (self.config.camera_height, self.config.camera_width) for name in CAMERAS},
             sources=CAMERA_SOURCES,
+            render_copy=self._render_copy(),
+            antialiasing=self.config.antialiasing,
         )
         self._setpoint = np.zeros(3)
         self.trial_index: int | None = None
         self.seed: int | None = None
         self._force_site = self._find_force_site()
+
+    def _render_copy(self):
+        """The coarse render-only model the cameras draw (None: they draw the physics model)."""
+        if self.config.render_mesh_cell_m <= 0:
+            return None
+        from patchdata.render_model import RenderCopy
+
+        return RenderCopy(self.sim.model._model, self.sim.data._data, self.env.model.get_xml(), self.config.render_mesh_cell_m)
 
     def _env_kwargs(self) -> dict:
         """robosuite settings every task shares: Panda, absolute world-frame OSC, no
@@ -259,18 +279,21 @@ class Task(abc.ABC):
         if np.linalg.norm(lead) > self.config.max_lead_m:
             target = measured + lead * (self.config.max_lead_m / np.linalg.norm(lead))
         self._setpoint = target
-        rotvec = Rotation.from_quat(action[3:7]).as_rotvec()
+        rotvec = rotations.rotvec(action[3:7])
         self._raw_step(np.concatenate([target, rotvec, [np.clip(action[7], -1.0, 1.0)]]))
         self.steps += 1
         return self.observe()
 
     def _raw_step(self, raw: np.ndarray) -> None:
-        self.env.step(raw)
+        if speed.current().lean_substeps and self._substeps.applies():
+            self._substeps.step(raw)
+        else:
+            self.env.step(raw)
         self._after_step()
 
     def _hold_raw(self) -> np.ndarray:
         pose = self.eef_pose()
-        return np.concatenate([pose.position, pose.rotation.as_rotvec(), [-1.0]])
+        return np.concatenate([pose.position, rotations.rotvec(pose.quat), [-1.0]])
 
     def hold_action(self, gripper: float = -1.0) -> np.ndarray:
         """An action that keeps the commanded pose where it is."""
@@ -285,7 +308,7 @@ class Task(abc.ABC):
         """True end-effector (grip site) pose; the robot's own kinematics measure it exactly."""
         site = self.robot.eef_site_id["right"]
         pos = np.array(self.sim.data.site_xpos[site])
-        quat = Rotation.from_matrix(np.array(self.sim.data.site_xmat[site]).reshape(3, 3)).as_quat()
+        quat = rotations.matrix_to_quat(np.array(self.sim.data.site_xmat[site]).reshape(3, 3))
         return Pose.of(pos, quat)
 
     def gripper_width(self) -> float:
