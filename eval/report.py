@@ -50,6 +50,15 @@ def _paper_cell(p: dict | None, k: str) -> str:
     return f"{p[k]}/{p['n']}"
 
 
+def cell_label(row: dict) -> str:
+    """A row's name, marked where a scripted expert acts (not learned) or reads the true state."""
+    if row.get("deployable") is False:
+        return f"{row['key']} (diagnostic: reads the true state, not deployable)"
+    if row.get("learned") is False:
+        return f"{row['key']} (diagnostic: scripted, not learned)"
+    return row["key"]
+
+
 def results_table(rows: list[dict]) -> str:
     """The markdown table: ours (counts with 95 % Wilson intervals) beside the paper's."""
     head = ("| cell | success | partial | failure | hit obstacle | unexpected | predicted / hand-overs | s/episode "
@@ -58,7 +67,7 @@ def results_table(rows: list[dict]) -> str:
     for row in rows:
         s, p = row["summary"], paper_row(row)
         lines.append(
-            f"| {row['key']} | {_count(s, 'success')} | {_count(s, 'partial')} | {_count(s, 'failure')} "
+            f"| {cell_label(row)} | {_count(s, 'success')} | {_count(s, 'partial')} | {_count(s, 'failure')} "
             f"| {s['hit_obstacle']} | {s['unexpected_transitions']} | {s['predicted_failures']} / {s['handovers']} "
             f"| {s['mean_time_s'] if s['mean_time_s'] is not None else '-'} "
             f"| {_paper_cell(p, 'success')} | {_paper_cell(p, 'partial')} | {_paper_cell(p, 'failure')} | {_paper_cell(p, 'hit_obstacle')} |"
@@ -73,7 +82,7 @@ def write_results(out: Path, rows: list[dict], config_doc: dict, notes: str = ""
     doc = {"config": config_doc, "cells": [{k: v for k, v in row.items() if k != "episodes"} | {"paper": paper_row(row)} for row in rows],
            "episodes": {row["key"]: row["episodes"] for row in rows}}
     (out / "results.json").write_text(json.dumps(doc, indent=1, default=str))
-    fields = ["key", "task", "obstacle", "condition", "kind", "demos", "episodes", "success", "partial", "failure",
+    fields = ["key", "task", "obstacle", "condition", "kind", "demos", "variant", "learned", "deployable", "episodes", "success", "partial", "failure",
               "success_rate", "success_ci95_lo", "success_ci95_hi", "hit_obstacle", "no_plan", "unexpected_transitions",
               "handovers", "predicted_failures", "mean_time_s", "paper_success", "paper_partial", "paper_failure", "paper_hit_obstacle"]
     with open(out / "results.csv", "w", newline="") as f:
@@ -83,7 +92,8 @@ def write_results(out: Path, rows: list[dict], config_doc: dict, notes: str = ""
             s, p = row["summary"], paper_row(row) or {}
             writer.writerow({
                 "key": row["key"], "task": row["task"], "obstacle": row["obstacle"], "condition": row["condition"],
-                "kind": row["kind"], "demos": row["demos"], "episodes": s["episodes"], "success": s["success"],
+                "kind": row["kind"], "demos": row["demos"], "variant": row.get("variant"), "learned": row.get("learned", True),
+                "deployable": row.get("deployable", True), "episodes": s["episodes"], "success": s["success"],
                 "partial": s["partial"], "failure": s["failure"], "success_rate": s["success_rate"],
                 "success_ci95_lo": s["success_ci95"][0], "success_ci95_hi": s["success_ci95"][1],
                 "hit_obstacle": s["hit_obstacle"], "no_plan": s["no_plan"], "unexpected_transitions": s["unexpected_transitions"],

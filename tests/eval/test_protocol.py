@@ -65,6 +65,7 @@ def test_results_files_agree(planner_run):
         (["eval", "--conditions", "hybrid", "--trials", "0"], "need trained models: pass --models"),
         (["eval", "--conditions", "hybrid", "--models", "/nonexistent/models"], "is not a model bundle"),
         (["eval", "--conditions", "planer"], "unknown condition 'planer'"),
+        (["eval", "--conditions", "expert-true"], "need trained models: pass --models"),
         (["eval", "--seeds", "3-1"], "runs backwards"),
         (["eval", "--task", "door-opening", "--obstacle"], "--obstacle is not an option"),
     ],
@@ -75,6 +76,18 @@ def test_bad_options_give_one_line_and_exit_2(argv, message, tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and message in err[0], err
     assert not (out / "results.md").exists()
+
+
+def test_diagnostic_conditions_are_marked_in_the_results():
+    from eval.conditions import parse_condition
+    from eval.protocol import Cell
+
+    assert parse_condition("hybrid-paper").variant == "paper" and parse_condition("hybrid-paper").learned
+    true = parse_condition("expert-true")
+    assert true.kind == "hybrid" and not true.learned and not true.deployable
+    observed = Cell("shape-insertion-v0", False, parse_condition("expert-observed")).to_dict()
+    assert observed["learned"] is False and observed["deployable"] is True
+    assert Cell("shape-insertion-v0", False, parse_condition("hybrid-5")).to_dict()["demos"] == 5
 
 
 def test_a_bundle_of_the_wrong_kind_is_refused(tmp_path, capsys):
