@@ -197,8 +197,9 @@ class ObservationSkillController(Controller):
 
     cameras: tuple[str, ...] = ()
 
-    def __init__(self, forest, phase: str = "skill", max_steps: int = 600) -> None:
+    def __init__(self, forest, phase: str = "skill", max_steps: int = 600, action_encoding: str | None = None) -> None:
         self.forest = forest
+        self.action_encoding = action_encoding
         self.phase = phase
         self.max_steps = max_steps
         self._steps = 0
@@ -217,7 +218,7 @@ class ObservationSkillController(Controller):
     def act(self, obs: Observation, images: dict[str, np.ndarray]) -> Command | None:
         """The forest's lead for the current observation, as an action."""
         from patchdata.experts.observed import SearchConfig, observation_row, search_done, skill_target
-        from patchdata.models.features import lead_action
+        from patchdata.models.features import TOWARD_ENCODING, from_toward_frame, lead_action
 
         if self._steps >= self.max_steps:
             return None
@@ -225,6 +226,8 @@ class ObservationSkillController(Controller):
         if search_done(row, SearchConfig()):
             return None
         out = np.asarray(self.forest.predict(row[None])).reshape(1, -1)
+        if self.action_encoding == TOWARD_ENCODING:
+            out = from_toward_frame(out, row[None])
         target = skill_target(obs, self._key)
         action = lead_action(out, np.asarray(obs.eef_pos)[None], np.asarray(obs.eef_quat)[None], np.asarray(obs.commanded_pos)[None], np.array([target.yaw]))[0]
         self._steps += 1
@@ -333,7 +336,7 @@ class HybridModels:
         if self.expert is not None:
             return ExpertSkill(self.expert, self.skill_steps)
         if self.spec is not None and self.spec.inputs == "observation":
-            return ObservationSkillController(self.forest, "skill", self.skill_steps)
+            return ObservationSkillController(self.forest, "skill", self.skill_steps, self.action_encoding)
         return ForestController(self.vae, self.forest, self.camera, self.image_size, self.skill_frame, "skill", self.skill_steps,
                                 action_encoding=self.action_encoding)
 

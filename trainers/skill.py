@@ -166,7 +166,7 @@ def _heldout(model, X: np.ndarray, y: np.ndarray, groups: np.ndarray, seed: int)
 
 def fit_observation_skill(demos: Demonstrations, job: SkillJob, progress: bool = True) -> Trained:
     """The ``observation`` formulation: the skill observation row -> the setpoint's lead."""
-    from patchdata.models.features import ACTION_COLUMNS, LEAD_ENCODING, SKILL_OBSERVATION_COLUMNS, lead_targets
+    from patchdata.models.features import ACTION_COLUMNS, SKILL_OBSERVATION_COLUMNS, TOWARD_ENCODING, lead_targets, to_toward_frame
     from trainers.data import target_yaw
     from patchdata.models.skill_spec import SkillSpec
 
@@ -178,7 +178,7 @@ def fit_observation_skill(demos: Demonstrations, job: SkillJob, progress: bool =
         raise DataError("the skill's observation formulation needs the arm's setpoint in every frame, which sessions recorded before patchdata 0.2 lack; "
                         "re-record the session, or train the paper's formulation with --skill-inputs paper")
     X = observation_rows(sub)
-    y = lead_targets(sub.action, sub.commanded, sub.eef_pos, sub.eef_quat, target_yaw(sub.skill_target_quat))
+    y = to_toward_frame(lead_targets(sub.action, sub.commanded, sub.eef_pos, sub.eef_quat, target_yaw(sub.skill_target_quat)), X)
     started, cpu = time.perf_counter(), time.process_time()
     model = fit_forest(X, y, sub.groups, job, progress, "skill")
     fit_wall, fit_cpu = time.perf_counter() - started, time.process_time() - cpu
@@ -196,8 +196,8 @@ def fit_observation_skill(demos: Demonstrations, job: SkillJob, progress: bool =
         "representation": representation_metrics(X, sub, sub.groups, job.seed),
     }
     spec = SkillSpec(inputs="observation", columns=tuple(SKILL_OBSERVATION_COLUMNS), camera=None, image_size=None, frame="relative",
-                     action_encoding=LEAD_ENCODING, max_steps=job.max_steps)
-    config = {**job.to_dict(), "columns": list(SKILL_OBSERVATION_COLUMNS), "outputs": list(ACTION_COLUMNS), "action_encoding": LEAD_ENCODING,
+                     action_encoding=TOWARD_ENCODING, max_steps=job.max_steps)
+    config = {**job.to_dict(), "columns": list(SKILL_OBSERVATION_COLUMNS), "outputs": list(ACTION_COLUMNS), "action_encoding": TOWARD_ENCODING,
               "spec": spec.to_dict()}
     fig = cv_plot(model, "skill grid search (observation formulation), folds grouped by episode")
     return Trained("skill", model=model, config=config, metrics=metrics, plots={"skill_cv.png": fig} if fig else {})

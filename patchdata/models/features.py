@@ -285,14 +285,15 @@ def skill_inputs(
 SKILL_OBSERVATION_COLUMNS = (
     "rel_x", "rel_y", "rel_z", "rel_yaw_c2", "rel_yaw_s2", "tilt",
     "gripper_width", "contact", "force_x", "force_y", "force_z", "touched", "sink", "held_yaw_error",
-    "held_dx", "held_dy",
+    "held_dx", "held_dy", "held_distance",
 )
 """Columns of :func:`skill_observation`: the hand's pose relative to the perceived target, the
 gripper's opening (m), binary contact, the wrist force (N, in the target's frame), whether the
 hand has touched something since the skill began and how far it has sunk since (m, negative
 below the touch-down height; 0 before touch-down), how far the perceived held object is
-turned from the perceived target modulo the object's symmetry (radians), and where the held
-object's centre sits relative to the hand (m, in the target's frame). Every column comes
+turned from the perceived target modulo the object's symmetry (radians), where the held
+object's centre sits relative to the hand (m, in the target's frame) and how far that centre is
+from the target's, horizontally (m). Every column comes
 from the robot's own sensing -- its kinematics, gripper, wrist force sensor and the perceived
 poses -- never from the simulator's true state."""
 SKILL_COLUMN = {name: i for i, name in enumerate(SKILL_OBSERVATION_COLUMNS)}
@@ -362,7 +363,43 @@ def skill_observation(
     offset = to_target_frame(_rows("held_pos", held_pos, 3) - _rows("pos", pos, 3), target_yaw)[:, :2]
     if not (width.shape[0] == c.shape[0] == f.shape[0] == t.shape[0] == h.shape[0] == offset.shape[0] == n):
         raise ValueError(f"skill_observation needs {n} rows of every input")
-    return np.column_stack([pose, width, c, f, t, h, offset])
+    distance = np.linalg.norm(pose[:, :2] + offset, axis=1)
+    return np.column_stack([pose, width, c, f, t, h, offset, distance])
+
+
+def toward_axes(rows: np.ndarray) -> np.ndarray:
+    """Per observation row, the unit vector (target frame, horizontal) from the held object's
+    centre towards the target's: the first axis of :data:`TOWARD_ENCODING`'s frame ((1, 0)
+    where the two coincide)."""
+    r = np.atleast_2d(rows)
+    to_target = -(r[:, [SKILL_COLUMN["rel_x"], SKILL_COLUMN["rel_y"]]] + r[:, [SKILL_COLUMN["held_dx"], SKILL_COLUMN["held_dy"]]])
+    norm = np.linalg.norm(to_target, axis=1, keepdims=True)
+    return np.where(norm > 1e-6, to_target / np.maximum(norm, 1e-12), np.array([[1.0, 0.0]]))
+
+
+TOWARD_ENCODING = "lead-toward-target,yaw-change,gripper"
+""":data:`LEAD_ENCODING` with the lead's horizontal part in the frame that points from the held
+object towards the target (towards, to its left): "slide 5 mm towards the slot" is then one
+value wherever the piece is, where in the target's frame it is a direction that a forest can
+only know where demonstrations went (docs/training.md)."""
+
+
+def to_toward_frame(outputs: np.ndarray, rows: np.ndarray) -> np.ndarray:
+    """Skill outputs (target frame) with the lead's horizontal part turned into the toward frame."""
+    o = np.array(np.atleast_2d(outputs), dtype=float)
+    a = toward_axes(rows)
+    x, y = o[:, 0].copy(), o[:, 1].copy()
+    o[:, 0], o[:, 1] = a[:, 0] * x + a[:, 1] * y, -a[:, 1] * x + a[:, 0] * y
+    return o
+
+
+def from_toward_frame(outputs: np.ndarray, rows: np.ndarray) -> np.ndarray:
+    """Inverse of :func:`to_toward_frame`."""
+    o = np.array(np.atleast_2d(outputs), dtype=float)
+    a = toward_axes(rows)
+    u, v = o[:, 0].copy(), o[:, 1].copy()
+    o[:, 0], o[:, 1] = a[:, 0] * u - a[:, 1] * v, a[:, 1] * u + a[:, 0] * v
+    return o
 
 
 LEAD_ENCODING = "lead-in-frame,yaw-change,gripper"

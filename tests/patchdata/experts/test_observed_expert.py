@@ -154,3 +154,14 @@ def test_the_observed_demonstrator_inserts_from_a_model_failure(insertion_task):
     result = run_episode(rollout, 9, 9, task.spec.make_planner, handover=lambda t: t.unexpected, finisher=finisher, finisher_max_steps=600)
     assert result.finisher == "handover"
     assert result.outcome.outcome == "success"
+
+
+def test_the_toward_frame_turns_the_slide_into_one_value():
+    from patchdata.models.features import from_toward_frame, to_toward_frame
+
+    cfg = SearchConfig()
+    rows = np.array([_row(touched=1, rel_x=x, rel_y=y) for x, y in [(0.03, 0.0), (0.0, -0.02), (-0.01, 0.012)]])
+    outs = np.array([search_output(r, cfg) for r in rows])
+    toward = to_toward_frame(outs, rows)
+    assert np.allclose(toward[:, 0], cfg.slide_step_m) and np.allclose(toward[:, 1], 0.0)
+    assert np.allclose(from_toward_frame(toward, rows), outs)
