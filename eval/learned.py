@@ -321,7 +321,7 @@ class HybridModels:
 
     def sample_goal(self, obs: Observation, target_key: str, rng: np.random.Generator) -> Pose:
         """A grip-site pose sampled from the initiation set, in the world."""
-        state = np.asarray(self.initiation.sample(1, rng))[0]
+        state = np.asarray(self.initiation.sample_covered(rng)) if hasattr(self.initiation, "sample_covered") else np.asarray(self.initiation.sample(1, rng))[0]
         if self.init_frame == "relative":
             target_pos, yaw = _target(obs, target_key)
             turn = Rotation.from_euler("z", yaw)

@@ -121,6 +121,11 @@ class InitiationJob(_Config):
     shrinkage: str = "ledoit-wolf"
     min_std: tuple[float, ...] = (0.004, 0.004, 0.004, 0.02, 0.02, 0.02, 0.02, 0.1)
     """Variance floor per column (x, y, z m; qx, qy, qz, qw; contact)."""
+    support_radius_m: float | None = 0.015
+    """A sampled start counts only within this distance of a demonstrated one (None: any
+    sample of the Gaussian). Starts demonstrated on two sides of the slot make the Gaussian
+    span the gap between them; measured: starts drawn there, 6-9 cm from the slot, left the
+    skill where no demonstration had been (docs/evaluation.md)."""
     seed: int = 0
 
 

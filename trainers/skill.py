@@ -291,7 +291,7 @@ def make_initiation(job: InitiationJob, n_demos: int = 3):
     from patchdata.models import InitiationSet
 
     return InitiationSet(shrinkage=shrinkage_for(job, n_demos), chi2_quantile=job.chi2_quantile, min_std=tuple(job.min_std),
-                         quaternion_columns=(3, 4, 5, 6), random_state=job.seed)
+                         quaternion_columns=(3, 4, 5, 6), random_state=job.seed, support_radius=job.support_radius_m)
 
 
 def gaussian_loglik(model, X: np.ndarray) -> np.ndarray:

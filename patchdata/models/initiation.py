@@ -24,6 +24,11 @@ Decisions:
   columns of a quaternion, each row's quaternion is flipped to the hemisphere of a reference
   (the principal eigenvector of the fitted quaternions' scatter matrix, i.e. their average
   rotation) before fitting and before every query; sampled quaternions are renormalised.
+- **Support.** A Gaussian spans the gap between starts demonstrated on two sides of the slot,
+  where no demonstration began. With ``support_radius`` the fitted start states are kept and
+  :meth:`InitiationSet.covered` tells whether a state's first three columns (its position) lie
+  within that distance of one of them: the skill should start only where it was shown to
+  (:meth:`InitiationSet.sample_covered`).
 
 Usage::
 
@@ -58,7 +63,9 @@ class InitiationSet(BaseEstimator):
         min_std: float | tuple[float, ...] = 1e-3,
         quaternion_columns: tuple[int, int, int, int] | None = None,
         random_state: int | None = 0,
+        support_radius: float | None = None,
     ) -> None:
+        self.support_radius = support_radius
         self.shrinkage = shrinkage
         self.chi2_quantile = chi2_quantile
         self.min_std = min_std
@@ -138,6 +145,7 @@ class InitiationSet(BaseEstimator):
         self.constant_columns_ = std < floor
         self.threshold_ = float(chi2.ppf(self.chi2_quantile, df=d))
         self.n_samples_fit_ = n
+        self.support_ = np.array(X[:, :3], dtype=float)
         return self
 
     # -- queries -------------------------------------------------------------------------
@@ -151,6 +159,31 @@ class InitiationSet(BaseEstimator):
     def contains(self, X: np.ndarray) -> np.ndarray:
         """Whether each row of ``X`` lies inside the chi-square bound (bool array)."""
         return self.mahalanobis(X) <= self.threshold_
+
+    def covered(self, X: np.ndarray) -> np.ndarray:
+        """Whether each row's position (first three columns) lies within ``support_radius`` of a
+        demonstrated start (all True without a radius, or for a set saved without its starts)."""
+        check_is_fitted(self)
+        X = np.atleast_2d(np.asarray(X, dtype=float))
+        support = getattr(self, "support_", None)
+        if self.support_radius is None or support is None or not len(support):
+            return np.ones(len(X), dtype=bool)
+        d = np.linalg.norm(X[:, None, :3] - support[None, :, :3], axis=2)
+        return d.min(axis=1) <= self.support_radius
+
+    def sample_covered(self, rng: np.random.Generator, tries: int = 200) -> np.ndarray:
+        """One start state from N(mean, Sigma) that :meth:`covered` accepts; after ``tries``
+        draws without one, the nearest-to-the-mean demonstrated start's position with a drawn
+        orientation and contact."""
+        draws = self.sample(tries, rng)
+        ok = np.flatnonzero(self.covered(draws))
+        if ok.size:
+            return draws[ok[0]]
+        out = draws[0].copy()
+        support = getattr(self, "support_", None)
+        if support is not None and len(support):
+            out[:3] = support[np.argmin(np.linalg.norm(support - self.mean_[:3], axis=1))]
+        return out
 
     def score_samples(self, X: np.ndarray) -> np.ndarray:
         """Negative squared Mahalanobis distance (higher is deeper inside)."""
@@ -180,6 +213,8 @@ class InitiationSet(BaseEstimator):
         arrays = {"mean": self.mean_, "covariance": self.covariance_, "constant_columns": self.constant_columns_}
         if self.quaternion_columns is not None:
             arrays["quaternion_reference"] = self.quaternion_reference_
+        if getattr(self, "support_", None) is not None:
+            arrays["support"] = self.support_
         save_arrays(directory / WEIGHTS_FILE, **arrays)
 
     @classmethod
@@ -194,6 +229,8 @@ class InitiationSet(BaseEstimator):
         model.constant_columns_ = arrays["constant_columns"]
         if "quaternion_reference" in arrays:
             model.quaternion_reference_ = arrays["quaternion_reference"]
+        if "support" in arrays:
+            model.support_ = arrays["support"]
         model.n_features_in_ = int(fitted["n_features_in_"])
         model.n_samples_fit_ = int(fitted["n_samples_fit_"])
         model.shrinkage_ = float(fitted["shrinkage_"])

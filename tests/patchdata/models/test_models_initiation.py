@@ -86,3 +86,21 @@ def test_save_load_identical(tmp_path):
 @parametrize_with_checks([InitiationSet()])
 def test_sklearn_estimator_checks(estimator, check):
     check(estimator)
+
+
+def test_samples_are_kept_to_the_demonstrated_starts(tmp_path):
+    """Starts on two sides of a slot: the Gaussian spans the gap, the support does not."""
+    from patchdata.models import InitiationSet
+
+    rng = np.random.default_rng(0)
+    left = np.column_stack([rng.normal(-0.05, 0.003, (6, 1)), rng.normal(0, 0.003, (6, 2))])
+    right = np.column_stack([rng.normal(0.05, 0.003, (6, 1)), rng.normal(0, 0.003, (6, 2))])
+    starts = np.vstack([left, right])
+    iset = InitiationSet(min_std=1e-3, support_radius=0.015).fit(starts)
+    assert iset.covered(starts).all() and not iset.covered(np.zeros((1, 3)))[0]
+    gen = np.random.default_rng(1)
+    picks = np.array([iset.sample_covered(gen) for _ in range(20)])
+    assert iset.covered(picks).all() and (np.abs(picks[:, 0]) > 0.03).all()
+    iset.save(tmp_path / "i")
+    assert np.array_equal(InitiationSet.load(tmp_path / "i").covered(picks), iset.covered(picks))
+    assert InitiationSet(min_std=1e-3).fit(starts).covered(np.zeros((1, 3)))[0]  # no radius: any sample
