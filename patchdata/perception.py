@@ -68,8 +68,9 @@ class CloseRangeConfig(DictConfig):
     min_std_m: float = 0.0003
     max_range_m: float = 0.25
     """Farther than this the wrist camera does not resolve the tag."""
-    half_fov_deg: float = 30.0
-    """The tag must lie within this angle of the camera's optical axis (its field of view is 75 degrees)."""
+    half_fov_deg: float = 35.0
+    """The tag must lie within this angle of the camera's optical axis: the hand camera's field
+    of view is 75 degrees (37.5 either side), less the tag's own extent."""
     occluded_radius_m: float = 0.03
     """The held piece hides a tag less than this far (horizontally) from the hand."""
 
