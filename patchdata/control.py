@@ -38,6 +38,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 if TYPE_CHECKING:
+    from patchdata.experts.dart import DartNoise
     from patchdata.planning.plan import Waypoint
     from patchdata.tasks.base import Observation, Task
 
@@ -95,6 +96,14 @@ class Controller:
     def summary(self) -> dict[str, Any]:
         """What this controller wants recorded in the episode summary."""
         return {}
+
+    def execute(self, action: np.ndarray, noise: "DartNoise | None") -> np.ndarray:
+        """The action the loop executes for the intended ``action``: with the episode's DART
+        noise when :attr:`noisy`. A controller may bound it (the teleoperated expert scales
+        the noise to the operator's step and limits how far the hand presses down)."""
+        if self.noisy and noise is not None:
+            return noise.apply(action)
+        return np.asarray(action, dtype=float)
 
 
 class GeneratorController(Controller):

@@ -416,7 +416,7 @@ class Rollout:
                     result.handover = transition
                     break
                 continue
-            executed = self._noise.apply(out.action) if controller.noisy and self._noise is not None else np.asarray(out.action, dtype=float)
+            executed = controller.execute(out.action, self._noise)
             self._enter_phase(out.phase)
             if self.writer is not None:
                 # the frame is the state before the action: its images, poses and simulator

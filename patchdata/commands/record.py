@@ -30,7 +30,12 @@ new actor, and a line says so. This process killed, --resume records only the mi
 episodes. docs/scaling.md has the cluster set-up and what to expect at scale.
 
 A human session (--expert keyboard or spacemouse) opens MuJoCo's viewer at each hand-over
-and prints the keys (docs/recording.md, "Giving a demonstration"):
+and prints the keys (docs/recording.md, "Giving a demonstration"). The view frames the piece
+and the goal from the side (chosen from the perceived poses), with a side view inset at a
+right angle; the panel shows the recorder's outcome check live (in the slot, partly, not) and
+what to do next. DART noise on a key step is --teleop-noise-fraction of the step (at most
+--noise), so a 1 mm fine step stays about 1 mm; pressing down stops --teleop-press-depth below
+the contact (no wind-up).
     patchdata record --expert keyboard --episodes 3 --out datasets/human-3
     patchdata record --expert keyboard --mode full-demo --obstacle --episodes 1 --teleop-step 0.005 --out datasets/human-dmp
 
@@ -79,7 +84,13 @@ def configure(parser: argparse.ArgumentParser) -> None:
     teleop.add_argument("--teleop-step", type=float, default=0.01, metavar="M", help="hand translation of one key tap or of a full SpaceMouse deflection per step, metres (default: 0.01)")
     teleop.add_argument("--teleop-fine-step", type=float, default=0.001, metavar="M", help="the same with Ctrl held (default: 0.001)")
     teleop.add_argument("--teleop-time", type=float, default=120.0, metavar="S", help="seconds for one demonstration; + in the viewer adds 30 s (default: 120)")
-    teleop.add_argument("--teleop-camera", default="goal", choices=CAMERAS, help="first camera of the viewer; Shift+C switches (default: goal, close to the goal)")
+    teleop.add_argument("--teleop-camera", default="goal", choices=CAMERAS, help="first camera of the viewer; Shift+C switches (default: goal, the piece and the goal from the side, with a side view inset)")
+    teleop.add_argument("--teleop-noise-fraction", type=float, default=0.5, metavar="F",
+                        help="DART noise of an operator step as a fraction of the step, at most --noise: uniform in [-F s, F s] per axis for a step of length s "
+                             "(default: 0.5: 5 mm on a 10 mm step, 0.5 mm on a 1 mm fine step; the paper's rule: high enough to make the skill reliable, "
+                             "not so high that the person cannot complete the task; 10 gives every step the whole --noise)")
+    teleop.add_argument("--teleop-press-depth", type=float, default=0.003, metavar="M",
+                        help="in contact, how far below the hand the commanded position may go, metres: pressing down never winds up (default: 0.003)")
     parser.add_argument(
         "--viz", nargs="?", const=VIZ_SPAWN, default=None, metavar="URL",
         help="stream the session live to a Rerun viewer: spawn one (needs a display), or stream to the viewer at URL (rerun+http://HOST:PORT/proxy)",
@@ -114,7 +125,8 @@ def run(args: argparse.Namespace) -> int:
     from recorders.config import RecorderConfig
 
     try:
-        teleop = TeleopConfig(step_m=args.teleop_step, fine_step_m=args.teleop_fine_step, budget_s=args.teleop_time, camera=args.teleop_camera)
+        teleop = TeleopConfig(step_m=args.teleop_step, fine_step_m=args.teleop_fine_step, budget_s=args.teleop_time, camera=args.teleop_camera,
+                              noise_fraction=args.teleop_noise_fraction, press_depth_m=args.teleop_press_depth)
         config = RecorderConfig(
             task=spec.id, episodes=args.episodes, obstacle=args.obstacle, expert=args.expert, noise=args.noise,
             seed=args.seed, mode=args.mode, camera_size=args.camera_size, use_videos=not args.images, teleop=teleop,

@@ -12,6 +12,10 @@ Usage::
 
     noise = DartNoise(beta=0.005, rng=np.random.default_rng(0))
     executed = noise.apply(intended)
+    executed = noise.apply(intended, beta=0.0005)   # a bound of its own for this action
+
+A controller may scale the bound to the size of each action (a person's fine key step,
+:mod:`patchdata.experts.teleop`); the random stream is drawn the same way either way.
 """
 
 from __future__ import annotations
@@ -31,9 +35,13 @@ class DartNoise:
         self.beta = float(beta)
         self.rng = rng
 
-    def apply(self, action: np.ndarray) -> np.ndarray:
-        """The executed action: ``action`` with noise on its translation (none on a hold)."""
+    def apply(self, action: np.ndarray, beta: float | None = None) -> np.ndarray:
+        """The executed action: ``action`` with noise on its translation (none on a hold).
+
+        ``beta`` replaces :attr:`beta` for this action (a controller's own bound for it).
+        """
+        beta = self.beta if beta is None else float(beta)
         executed = np.array(action, dtype=float, copy=True)
-        if self.beta > 0 and np.any(np.abs(executed[:3]) > HOLD_EPS_M):
-            executed[:3] += self.rng.uniform(-self.beta, self.beta, 3)
+        if beta > 0 and np.any(np.abs(executed[:3]) > HOLD_EPS_M):
+            executed[:3] += self.rng.uniform(-beta, beta, 3)
         return executed

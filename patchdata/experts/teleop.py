@@ -5,13 +5,19 @@ where the plan stopped and continues the robot's state -- the gripper as the pla
 the setpoint moved to where the hand is -- then turns the person's input into ordinary task
 actions (translation relative to the view, a downward orientation turned about the vertical,
 the gripper command). Each input that moves the hand is one operator action, and only those
-get DART noise (:attr:`TeleopExpert.noisy`): an idle hand stays where it is.
+get DART noise (:attr:`TeleopExpert.noisy`): an idle hand stays where it is. The noise is
+scaled to the operator's step (:attr:`TeleopConfig.noise_fraction`), so a 1 mm fine step stays
+a 1 mm step; and while the hand is in contact the commanded position never goes more than
+:attr:`TeleopConfig.press_depth_m` below it, so pressing down does not wind up the setpoint
+(one tap up lifts the hand again).
 
 At the hand-over it prints, and draws in the viewer window, what a person needs: the keys
 (:mod:`patchdata.experts.teleop_keys`), why the plan was stopped (:class:`Handover`, filled in
 by the recorder), the phase (``reset`` until Shift+M marks the start of the skill, then
-``skill``), and the time left, which ``+`` extends. When the time is up the robot holds and
-waits. The person ends the take: Enter keeps the demonstration, Delete (twice) discards it,
+``skill``), what to do next (for an insertion, the press-and-slide method), the recorder's
+own outcome check of the piece, live (in the slot, partly, not; tilt, offset: the person's
+eyes, shown to the person only, never to a learned controller), and the time left, which
+``+`` extends. Shift+H hides the panels. When the time is up the robot holds and waits. The person ends the take: Enter keeps the demonstration, Delete (twice) discards it,
 Shift+R (twice) starts it again from the hand-over state; the rollout loop buffers the take
 and writes it only when it is kept. Closing the window discards it; the viewer's own reset
 (Backspace) restarts the take from the hand-over.
@@ -39,8 +45,10 @@ import numpy as np
 
 from patchdata.config import DictConfig
 from patchdata.control import Command, Controller, Decision
+from patchdata.experts.dart import DartNoise
 from patchdata.experts.teleop_keys import BINDINGS, KEY_HELP, KeyboardDevice, Reading
 from patchdata.experts.teleop_viewer import CAMERA_TITLES, CAMERAS, TeleopViewer
+from patchdata.tasks.outcome import Outcome
 from patchdata.rollout import REVIEW
 from patchdata.tasks.base import down_quat, grip_yaw
 
@@ -70,6 +78,16 @@ class TeleopConfig(DictConfig):
     """First camera of the window: goal, wrist, overhead or angled."""
     realtime: bool = True
     """With a window, never run faster than the control rate."""
+    noise_fraction: float = 0.5
+    """DART noise of an operator's step as a fraction of the step: the executed step gets
+    uniform noise in [-f s, f s] on each axis (s the step's length), never more than the
+    recorder's ``--noise``. The paper's rule for beta is "high enough to make the skill
+    reliable, but not so high that the human cannot complete the task": 0.5 keeps the
+    authors' 5 mm on a 10 mm step and gives a 1 mm fine step 0.5 mm, which can never turn a
+    step back. A large fraction (10) gives every step the whole ``--noise``, as before."""
+    press_depth_m: float = 0.003
+    """While the hand is in contact, how far below it the commanded position may go (the
+    scripted expert presses this deep): pressing down never winds up the setpoint."""
 
     def __post_init__(self) -> None:
         if not 0.0 < self.step_m <= 0.03:
@@ -82,6 +100,10 @@ class TeleopConfig(DictConfig):
             raise ValueError(f"teleop time and extension must be positive seconds, got {self.budget_s} and {self.extend_s}")
         if self.camera not in CAMERAS:
             raise ValueError(f"teleop camera must be one of {', '.join(CAMERAS)}, got {self.camera!r}")
+        if not 0.0 <= self.noise_fraction <= 10.0:
+            raise ValueError(f"teleop noise fraction must be in [0, 10] (of the step), got {self.noise_fraction}")
+        if not 0.0 < self.press_depth_m <= 0.02:
+            raise ValueError(f"teleop press depth must be in (0, 0.02] metres, got {self.press_depth_m}")
 
 
 def explain_transition(t: "Transition") -> str:
@@ -164,6 +186,31 @@ def key_table(config: TeleopConfig) -> list[tuple[str, str]]:
     return [(k, v.format(fine=fine, extend=extend)) for k, v in KEY_HELP]
 
 
+INSERTION_METHOD = (
+    ("How to insert", "put the piece down beside the slot, Shift+M,"),
+    ("", "press a little (Ctrl+Shift+Down), slide it"),
+    ("", "in (Ctrl+arrows): it drops in over the hole;"),
+    ("", "then Space, Shift+Up, Enter"),
+)
+"""The press-and-slide method (what the scripted expert does), for a ``slot/...`` target."""
+
+
+def judge_line(outcome: Outcome) -> str:
+    """The recorder's outcome check, in words a person reads at a glance."""
+    d = outcome.details
+    if "fraction_in_slot" not in d:
+        extra = ", ".join(f"{k.replace('_', ' ')} {v}" for k, v in d.items())
+        return f"{outcome.outcome}: {outcome.reason.replace('_', ' ')}" + (f" ({extra})" if extra else "")
+    how = f"tilt {d['tilt_deg']:.0f} deg, offset {d['offset_from_slot_m'] * 1000:.0f} mm"
+    if outcome.reason == "seated":
+        return f"SEATED: in the slot ({how})"
+    if outcome.outcome == "partial":
+        edge = ", tilted on the edge" if outcome.reason == "tilted_on_edge" else ""
+        return f"partly in the slot: {d['fraction_in_slot']:.0%}{edge} ({how})"
+    where = "hit the obstacle" if outcome.reason == "hit_obstacle" else "not in the slot"
+    return f"{where} ({how})"
+
+
 class TeleopExpert(Controller):
     """A person finishing the task through a device and the viewer (module docstring)."""
 
@@ -204,6 +251,11 @@ class TeleopExpert(Controller):
         self.segment = "reset"
         self.message = ""
         self._operator = False
+        self._beta = 0.0
+        """The DART bound of the current operator step (metres)."""
+        self._floor: float | None = None
+        """Lowest commanded height allowed now (in contact: the hand's height less the press depth)."""
+        self._judged: Outcome | None = None
         self._anchor = True
         self._verdict: str | None = None
         self._why = ""
@@ -224,7 +276,7 @@ class TeleopExpert(Controller):
         self.take += 1
         if self.take == 1:
             if self.viewer is None:
-                self.viewer = TeleopViewer(task, self.config.camera, window=self._viewer_arg is True)
+                self.viewer = TeleopViewer(task, self.config.camera, window=self._viewer_arg is True, objects=obs.objects)
             if hasattr(self.device, "start") and self.viewer.window:
                 self.device.start()
             self._print_instructions()
@@ -235,14 +287,19 @@ class TeleopExpert(Controller):
         self.yaw = grip_yaw(np.asarray(obs.eef_quat))
         self.segment = "reset"
         self._anchor = True
+        self._floor = None
+        self._judged = None
         self._verdict = None
         self._confirm = {}
+        if self.take > 1:
+            self.message = f"take {self.take} of demonstration 1: again from the hand-over"
         self._last_time = float(task.sim.data.time)
         self._refresh()
 
     def act(self, obs: "Observation", images: dict[str, np.ndarray]) -> Command | None:
         """The next action from the person's input, or None once the take is judged."""
         self._operator = False
+        self._floor = None
         if self._anchor:
             self._anchor = False
             return self._command(np.asarray(obs.eef_pos) - self.task.commanded_position())
@@ -261,8 +318,29 @@ class TeleopExpert(Controller):
         move = step * (reading.move[0] * right + reading.move[1] * away + reading.move[2] * np.array([0.0, 0.0, 1.0]))
         self.yaw += math.radians(turn) * reading.turn
         self._operator = bool(np.any(move != 0.0))
+        self._beta = self.config.noise_fraction * float(np.linalg.norm(move))
+        self._floor = float(obs.eef_pos[2]) - self.config.press_depth_m if obs.contact else None
         self.steps += 1
-        return self._command(move)
+        return self._command(self._above_floor(move))
+
+    def execute(self, action: np.ndarray, noise: DartNoise | None) -> np.ndarray:
+        """The executed action: an operator step with DART noise scaled to the step (at most
+        the episode's beta), and never more than the press depth below the hand in contact."""
+        if self._operator and noise is not None:
+            executed = noise.apply(action, beta=min(noise.beta, self._beta))
+        else:
+            executed = np.array(action, dtype=float)
+        executed[:3] = self._above_floor(executed[:3])
+        return executed
+
+    def _above_floor(self, move: np.ndarray) -> np.ndarray:
+        """``move`` raised where it would take the commanded position below the floor (a
+        setpoint already below it comes back up to it)."""
+        move = np.array(move, dtype=float)
+        if self._floor is not None:
+            z = float(self.task.commanded_position()[2])
+            move[2] = max(move[2], self._floor - z)
+        return move
 
     def decisions(self) -> list[Decision]:
         """The take's verdict, once given."""
@@ -302,6 +380,8 @@ class TeleopExpert(Controller):
                 self.message = "the skill start is already marked"
         elif command == "camera" and self.viewer is not None:
             self.message = f"camera: {CAMERA_TITLES[self.viewer.next_camera()]}"
+        elif command == "panels" and self.viewer is not None:
+            self.message = "panels shown (Shift+H hides them)" if self.viewer.toggle_panels() else ""
         elif command == "extend":
             self.budget += round(self.config.extend_s * self.freq)
             self.extensions += 1
@@ -357,8 +437,8 @@ class TeleopExpert(Controller):
         verdict = self._verdict
         self._decisions.append(Decision(REVIEW, {"verdict": verdict, "take": self.take, "steps": self.steps, "why": self._why, "segment": self.segment}))
         words = {"accept": "kept", "discard": "discarded", "redo": "to be redone from the hand-over"}
-        self.message = f"demonstration {self.take} {words[verdict]}"
-        self._say(f"patchdata: demonstration {self.take} {words[verdict]} ({self._why}; {self.steps} steps)")
+        self.message = f"{self._take_name()} {words[verdict]}"
+        self._say(f"patchdata: {self._take_name()} {words[verdict]} ({self._why}; {self.steps} steps)")
         self._refresh()
         if verdict != "redo":
             self.close()
@@ -385,16 +465,48 @@ class TeleopExpert(Controller):
     def _left_s(self) -> float:
         return max(self.budget - self.steps, 0) / self.freq
 
+    def _take_name(self) -> str:
+        """``demonstration 1``, or ``take 2 of demonstration 1`` after a redo."""
+        return f"take {self.take} of demonstration 1" if self.take > 1 else "demonstration 1"
+
+    @property
+    def inserting(self) -> bool:
+        """Whether the goal is a slot (the press-and-slide method applies)."""
+        return self.task.target_key().startswith("slot/")
+
+    def judge(self) -> Outcome:
+        """The recorder's own outcome check of the current state (shown to the person)."""
+        outcome = self.task.outcome()
+        if self._judged is not None and (outcome.reason == "seated") != (self._judged.reason == "seated"):
+            self.message = "seated: open the gripper (Space), lift the hand (Shift+Up), Enter" if outcome.reason == "seated" else "no longer seated"
+        self._judged = outcome
+        return outcome
+
+    def next_step(self, outcome: Outcome) -> str:
+        """What to do next, from the phase and the outcome check."""
+        if outcome.outcome == "success":
+            return "open the gripper (Space), lift the hand (Shift+Up), then Enter" if self.gripper > 0 else "lift the hand (Shift+Up), then Enter"
+        if not self.inserting:
+            return {"reset": "get to where the skill starts, then Shift+M", "skill": "do it, then Enter"}[self.segment]
+        if self.segment == "reset":
+            return "put the piece down on the board beside the slot, then Shift+M"
+        return "press a little (Ctrl+Shift+Down) and slide it in (Ctrl+arrows)"
+
     def status(self) -> list[tuple[str, str]]:
-        """The status lines: why, phase, time, step size, gripper, camera."""
-        phase = {"reset": "reset: get to where the skill starts, then Shift+M", "skill": "skill: do it, then Enter"}[self.segment]
+        """The status lines: take, why, phase, the outcome check, next step, time, step size,
+        gripper, camera."""
+        outcome = self.judge()
+        phase = {"reset": "reset: Shift+M marks where the skill starts", "skill": "skill: from the Shift+M on"}[self.segment]
         fine = self.device.held("ctrl") if hasattr(self.device, "held") else False
         step = f"{(self.config.fine_step_m if fine else self.config.step_m) * 1000:g} mm" + (" (fine)" if fine else "")
         camera = self.viewer.camera if self.viewer is not None else self.config.camera
+        take = "1" if self.take <= 1 else f"take {self.take} of demonstration 1"
         return [
-            ("Demonstration", f"{self.take}" + (f" - {self.handover.trial}" if self.handover.trial else "")),
+            ("Demonstration", take + (f" - {self.handover.trial}" if self.handover.trial else "")),
             ("Why", self.handover.message),
             ("Phase", phase),
+            ("Piece" if self.inserting else "Outcome", judge_line(outcome)),
+            ("Next", self.next_step(outcome)),
             ("Time left", f"{self._left_s():.0f} s ({max(self.budget - self.steps, 0)} steps), + adds {self.config.extend_s:g} s"),
             ("Step", step),
             ("Gripper", "closed" if self.gripper > 0 else "open"),
@@ -403,7 +515,7 @@ class TeleopExpert(Controller):
 
     def overlay(self) -> list[tuple[str, str, str]]:
         """The viewer's text boxes: (corner, left column, right column)."""
-        keys = key_table(self.config)
+        keys = key_table(self.config) + (list(INSERTION_METHOD) if self.inserting else [])
         status = self.status()
         titles, values = [], []
         for title, value in status:
@@ -427,6 +539,8 @@ class TeleopExpert(Controller):
         lines = [f"=== patchdata: your turn{(' - ' + self.handover.trial) if self.handover.trial else ''}",
                  f"Why: {self.handover.message}",
                  "Phase: reset until Shift+M marks where the skill starts, then skill; Enter when done.",
+                 *(["How to insert: " + " ".join(v for _, v in INSERTION_METHOD)] if self.inserting else []),
+                 "The window shows the goal view (a side view in the bottom-right corner) and, live, whether the piece is in the slot; Shift+H hides the panels.",
                  f"Time: {self.config.budget_s:g} s ({round(self.config.budget_s * self.freq)} steps at {self.freq} Hz); + adds {self.config.extend_s:g} s.",
                  f"Device: {getattr(self.device, 'name', 'device')}; keys work in the viewer window (they are read from the whole X session):"]
         lines += [f"  {k:<18} {v}" for k, v in key_table(self.config)]

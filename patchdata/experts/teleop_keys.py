@@ -41,7 +41,7 @@ import numpy as np
 
 MODIFIERS = ("shift", "ctrl")
 
-COMMANDS = ("gripper", "skill", "camera", "extend", "accept", "discard", "redo")
+COMMANDS = ("gripper", "skill", "camera", "panels", "extend", "accept", "discard", "redo")
 """What a command key asks for (besides moving)."""
 
 
@@ -77,6 +77,7 @@ BINDINGS = (
     Binding("space", command="gripper"),
     Binding("m", shift=True, command="skill"),
     Binding("c", shift=True, command="camera"),
+    Binding("h", shift=True, command="panels"),
     Binding("+", command="extend"),
     Binding("enter", command="accept"),
     Binding("delete", command="discard"),
@@ -91,7 +92,8 @@ KEY_HELP = (
     ("hold Ctrl", "fine steps ({fine})"),
     ("Space", "close / open the gripper"),
     ("Shift+M", "the skill starts here"),
-    ("Shift+C", "next camera"),
+    ("Shift+C", "next camera (the goal view comes back as you left it)"),
+    ("Shift+H", "hide / show these panels"),
     ("+", "{extend} more time"),
     ("Enter", "done: keep the demonstration"),
     ("Delete", "discard it (twice; plan part kept)"),
