@@ -59,6 +59,12 @@ if TYPE_CHECKING:
 DEVICES = ("keyboard", "spacemouse")
 CONFIRM_READS = 60
 """A second Delete or Shift+R must come within this many device reads (3 s at 20 Hz)."""
+SETTLE_MIN_STEPS = 12
+"""A key tap waits at least this many control steps after the last one (0.6 s at 20 Hz) ..."""
+SETTLED_M_S = 0.002
+"""... and until the hand moves slower than this (metres per second) ..."""
+SETTLE_MAX_STEPS = 24
+"""... or this many control steps have passed since the last tap (1.2 s at 20 Hz)."""
 
 
 @dataclass(frozen=True)
@@ -187,12 +193,14 @@ def key_table(config: TeleopConfig) -> list[tuple[str, str]]:
 
 
 INSERTION_METHOD = (
-    ("How to insert", "put the piece down beside the slot, Shift+M,"),
-    ("", "press a little (Ctrl+Shift+Down), slide it"),
-    ("", "in (Ctrl+arrows): it drops in over the hole;"),
-    ("", "then Space, Shift+Up, Enter"),
+    ("How to insert", "put the piece on the board beside the slot, Shift+M;"),
+    ("", "slide it along the fingers (Ctrl+Left/Right) towards"),
+    ("", "the open part of the slot, Ctrl+Shift+Down before each"),
+    ("", "step: it drops in over the hole. Then Space, Shift+Up, Enter"),
 )
-"""The press-and-slide method (what the scripted expert does), for a ``slot/...`` target."""
+"""The press-and-slide method (what the scripted expert does), for a ``slot/...`` target: along
+the fingers' closing axis, which runs left-right in the goal view (across it, a piece held
+by its knob pivots about the pads)."""
 
 
 def judge_line(outcome: Outcome) -> str:
@@ -256,6 +264,8 @@ class TeleopExpert(Controller):
         self._floor: float | None = None
         """Lowest commanded height allowed now (in contact: the hand's height less the press depth)."""
         self._judged: Outcome | None = None
+        self._last_tap = 0
+        self._last_pos: np.ndarray | None = None
         self._anchor = True
         self._verdict: str | None = None
         self._why = ""
@@ -289,6 +299,7 @@ class TeleopExpert(Controller):
         self._anchor = True
         self._floor = None
         self._judged = None
+        self._last_tap, self._last_pos = 0, None
         self._verdict = None
         self._confirm = {}
         if self.take > 1:
@@ -306,7 +317,7 @@ class TeleopExpert(Controller):
         self._pace()
         self._watch_window()
         if self._verdict is None:
-            reading = self._read()
+            reading = self._read(taps=self._settled(obs))
             self._refresh()
             if self._verdict is None and self.steps >= self.budget:
                 self._wait_for_verdict()
@@ -317,11 +328,14 @@ class TeleopExpert(Controller):
         right, away = self.viewer.axes()
         move = step * (reading.move[0] * right + reading.move[1] * away + reading.move[2] * np.array([0.0, 0.0, 1.0]))
         self.yaw += math.radians(turn) * reading.turn
+        if reading.moving:
+            self._last_tap = self.steps
         self._operator = bool(np.any(move != 0.0))
-        self._beta = self.config.noise_fraction * float(np.linalg.norm(move))
         self._floor = float(obs.eef_pos[2]) - self.config.press_depth_m if obs.contact else None
+        move = self._above_floor(move)
+        self._beta = self.config.noise_fraction * float(np.linalg.norm(move))  # of the step taken: a press stopped at the floor is a short step
         self.steps += 1
-        return self._command(self._above_floor(move))
+        return self._command(move)
 
     def execute(self, action: np.ndarray, noise: DartNoise | None) -> np.ndarray:
         """The executed action: an operator step with DART noise scaled to the step (at most
@@ -357,9 +371,19 @@ class TeleopExpert(Controller):
         action = np.concatenate([move, down_quat(self.yaw), [self.gripper]])
         return Command(action, f"expert_{self.segment}")
 
-    def _read(self) -> Reading:
+    def _settled(self, obs: "Observation") -> bool:
+        """Whether the next key tap may go now: the hand has had time to stop since the last
+        one, so a tap does the same however fast the taps came (a held key repeats at most
+        1.7 times a second)."""
+        pos = np.asarray(obs.eef_pos, dtype=float)
+        speed = 0.0 if self._last_pos is None else float(np.linalg.norm(pos - self._last_pos)) * self.freq
+        self._last_pos = pos
+        since = self.steps - self._last_tap
+        return since >= SETTLE_MIN_STEPS and (speed < SETTLED_M_S or since >= SETTLE_MAX_STEPS)
+
+    def _read(self, taps: bool = True) -> Reading:
         self._reads += 1
-        reading = self.device.read()
+        reading = self.device.read(taps)
         for key in reading.ignored:
             letter = key[-1:].lower()
             shifted = next((b for b in BINDINGS if b.key == letter and b.shift), None)
@@ -489,8 +513,10 @@ class TeleopExpert(Controller):
         if not self.inserting:
             return {"reset": "get to where the skill starts, then Shift+M", "skill": "do it, then Enter"}[self.segment]
         if self.segment == "reset":
-            return "put the piece down on the board beside the slot, then Shift+M"
-        return "press a little (Ctrl+Shift+Down) and slide it in (Ctrl+arrows)"
+            return "put the piece on the board beside the slot, then Shift+M"
+        if outcome.outcome == "partial":
+            return "press it home (Ctrl+Shift+Down); tilted: lift a little and slide again"
+        return "Ctrl+Shift+Down, then Ctrl+Left/Right towards the open part of the slot; again"
 
     def status(self) -> list[tuple[str, str]]:
         """The status lines: take, why, phase, the outcome check, next step, time, step size,

@@ -5,7 +5,10 @@ says which way the view looks): the arrows move it in the horizontal plane as it
 screen, Shift+Up/Down raise and lower it, Shift+Left/Right turn it about the vertical. One
 tap is one step (``--teleop-step``, 10 mm and 5 degrees by default); with Ctrl held a tap
 is a fine step (1 mm, 1 degree). Holding a key repeats it (the X server's auto-repeat), at
-most one step per control step.
+most one step per control step. Keys take effect in the order they were typed: taps and
+commands wait in one queue, and the reader may hold the next tap back until the hand has
+stopped (:class:`~patchdata.experts.teleop.TeleopExpert` does), so what a tap does does not
+depend on how fast the person types or the machine runs.
 
 Every key MuJoCo's viewer binds is avoided: the viewer toggles a rendering option on every
 plain letter (``m`` draws the centres of mass, for instance), on digits 0-5 and Shift+0-5,
@@ -181,21 +184,24 @@ class _Tap:
 class KeyboardDevice:
     """The keyboard as a teleoperation device (see the module docstring).
 
-    Key events may come from any thread (pynput's listener, a test). Taps wait in a short
-    queue: :meth:`read` executes one per control step, so a held key auto-repeating faster
-    than the control rate stops soon after it is released.
+    Key events may come from any thread (pynput's listener, a test). Taps and commands wait
+    in one queue, in the order typed: :meth:`read` gives the commands at its head and then at
+    most one tap, so a held key auto-repeating faster than the control rate stops soon after
+    it is released (its repeats are capped at :attr:`MAX_PENDING` waiting taps).
     """
 
     name = "keyboard"
     MAX_PENDING = 4
-    """Taps kept waiting; more are dropped."""
+    """Auto-repeated taps kept waiting; more are dropped."""
+    MAX_QUEUED = 64
+    """Keys typed one by one kept waiting; more are dropped."""
 
     def __init__(self, bindings=BINDINGS) -> None:
         self.bindings = tuple(bindings)
         self._lock = threading.Lock()
         self._held: set[str] = set()
-        self._taps: deque[_Tap] = deque()
-        self._commands: list[str] = []
+        self._down: set[str] = set()
+        self._queue: deque[_Tap | str] = deque()
         self._ignored: list[str] = []
         self._listener = None
         self.feeders: list[Callable[["KeyboardDevice"], None]] = []
@@ -216,26 +222,30 @@ class KeyboardDevice:
             if key in MODIFIERS:
                 self._held.add(key)
                 return
+            repeat = key in self._down
+            self._down.add(key)
             b = self.binding(key, "shift" in self._held)
             if b is None:
                 if len(key) == 1:
                     self._ignored.append(("Shift+" if "shift" in self._held else "") + key)
-            elif b.command is not None:
-                self._commands.append(b.command)
-            elif len(self._taps) < self.MAX_PENDING:
-                self._taps.append(_Tap(b.move, b.turn, "ctrl" in self._held))
+                return
+            waiting = sum(isinstance(e, _Tap) for e in self._queue)
+            if len(self._queue) >= self.MAX_QUEUED or (repeat and b.command is None and waiting >= self.MAX_PENDING):
+                return
+            self._queue.append(b.command if b.command is not None else _Tap(b.move, b.turn, "ctrl" in self._held))
 
     def release(self, key: str) -> None:
         """A key went up."""
         with self._lock:
             self._held.discard(key)
+            self._down.discard(key)
 
     def command(self, name: str) -> None:
         """Ask for a command (one of :data:`COMMANDS`) as its key would (another device's button)."""
         if name not in COMMANDS:
             raise ValueError(f"unknown command {name!r}; one of {', '.join(COMMANDS)}")
         with self._lock:
-            self._commands.append(name)
+            self._queue.append(name)
 
     def tap(self, key: str, shift: bool = False, ctrl: bool = False) -> None:
         """Press and release ``key`` with the given modifiers held."""
@@ -253,15 +263,18 @@ class KeyboardDevice:
             return modifier in self._held
 
     # -- reading --------------------------------------------------------------------------
-    def read(self) -> Reading:
-        """One control step's worth: the next tap, and every command since the last read."""
+    def read(self, taps: bool = True) -> Reading:
+        """One control step's worth: the commands at the head of the queue, then the next tap
+        (unless ``taps`` is False: it waits, and so does everything typed after it)."""
         for feed in list(self.feeders):
             feed(self)
         with self._lock:
-            reading = Reading(commands=self._commands, ignored=self._ignored, fine="ctrl" in self._held)
-            self._commands, self._ignored = [], []
-            if self._taps:
-                tap = self._taps.popleft()
+            reading = Reading(ignored=self._ignored, fine="ctrl" in self._held)
+            self._ignored = []
+            while self._queue and isinstance(self._queue[0], str):
+                reading.commands.append(self._queue.popleft())
+            if taps and self._queue:
+                tap = self._queue.popleft()
                 reading.move = np.array(tap.move, dtype=float)
                 reading.turn = tap.turn
                 reading.fine = tap.fine
@@ -270,8 +283,8 @@ class KeyboardDevice:
     def clear(self) -> None:
         """Forget pending taps and commands (a new take starts)."""
         with self._lock:
-            self._taps.clear()
-            self._commands, self._ignored = [], []
+            self._queue.clear()
+            self._ignored = []
 
     @property
     def live(self) -> bool:

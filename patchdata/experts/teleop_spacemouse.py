@@ -100,9 +100,10 @@ class SpaceMouseDevice:
         self._axes[3:] = np.clip([roll, pitch, -yaw], -1.0, 1.0)
 
     # -- reading --------------------------------------------------------------------------
-    def read(self) -> Reading:
-        """The keyboard's reading with the cap's deflection added (dead zone applied)."""
-        reading = self.keys.read()
+    def read(self, taps: bool = True) -> Reading:
+        """The keyboard's reading with the cap's deflection added (dead zone applied); the
+        cap is read every step, ``taps`` holds back only the keyboard's."""
+        reading = self.keys.read(taps)
         with self._lock:
             axes = self._axes.copy()
         axes[np.abs(axes) < self.DEAD_ZONE] = 0.0

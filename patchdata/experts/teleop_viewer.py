@@ -60,7 +60,7 @@ MAIN_ELEVATION = -25.0
 NEAR_ELEVATION = -40.0
 """The goal view looks down more steeply when the piece is at the goal: over the piece's
 edges onto the board around it."""
-SIDE_ELEVATION = -8.0
+SIDE_ELEVATION = -12.0
 SPREAD_NEAR_M = 0.02
 """Piece and target closer than this (horizontally): frame across the robot's reach instead."""
 
@@ -164,7 +164,7 @@ def handover_views(target: np.ndarray, piece: np.ndarray, base: np.ndarray, fing
     look = tuple(float(v) for v in lookat)
     near = spread <= SPREAD_NEAR_M
     main = View(look, float(np.clip(0.25 + 1.1 * spread, 0.25, 0.9)), _azimuth_from(side), MAIN_ELEVATION if not near else NEAR_ELEVATION)
-    inset = View(look, float(np.clip(0.24 + 1.1 * spread, 0.24, 0.9)), _azimuth_from(side2), SIDE_ELEVATION)
+    inset = View(look, float(np.clip(0.18 + 1.1 * spread, 0.18, 0.9)), _azimuth_from(side2), SIDE_ELEVATION)
     return main, inset
 
 

@@ -2,7 +2,9 @@
 
 ``patchdata record --expert keyboard`` runs as a user would start it; keys are typed into
 the viewer window with xdotool (real X input events, read by the recorder's pynput
-listener), screenshots are taken from the X server. A second test opens the operator's
+listener), screenshots are taken from the X server. The person follows the on-screen guide
+with a fixed key sequence per trial, written from what the hand-over screen shows, and
+seats the piece in three trials. A second test opens the operator's
 viewer and types every patchdata key into it, checking with the viewer's own API that none
 of them changes the viewer (and that its own keys, as a control, do).
 
@@ -128,50 +130,98 @@ def _keys(display: str, window: str, *keys: str, pause: float = 0.6) -> None:
         time.sleep(pause)
 
 
-def test_a_person_records_a_demonstration_in_the_real_viewer(display, tmp_path):
+def _press_and_slide(direction: str) -> list[str]:
+    """The on-screen guide's method, as keys: mark the skill; six times press a little and
+    slide one fine step along the fingers towards the open part of the slot; press it home;
+    let go, lift the hand, keep it."""
+    return ["shift+m", *["ctrl+shift+Down", f"ctrl+{direction}"] * 6, *["ctrl+shift+Down"] * 3, "space", "shift+Up", "Return"]
+
+
+GUIDED = {1: _press_and_slide("Right"), 3: _press_and_slide("Right"), 5: _press_and_slide("Left")}
+"""Trial -> the keys a person types, following the guide, from what the hand-over screen shows:
+in trials 1 and 3 the open part of the slot shows on the right of the piece, in trial 5 on its
+left (docs/recording.md has the screenshots). No mouse, no pose but what is on screen."""
+MAX_TAPS = 40
+
+
+def _hand_overs(log) -> list[int]:
+    """The trials handed over so far, from the recorder's printed "your turn" lines."""
+    return [int(line.split("trial ")[1].split(":")[0]) for line in log.read_text().splitlines() if "your turn - trial " in line]
+
+
+def _next_hand_over(display: str, log, seen: int, proc, timeout: float) -> tuple[int, str] | None:
+    """(trial, window id) of the next hand-over, or None once the recorder has finished."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        trials = _hand_overs(log)
+        if len(trials) > seen:
+            time.sleep(2.0)
+            return trials[seen], _window(display, timeout=30)
+        if proc.poll() is not None:
+            return None
+        time.sleep(1.0)
+    raise AssertionError(f"no hand-over within {timeout:.0f} s: {log.read_text()[-2000:]}")
+
+
+def test_a_person_seats_the_piece_following_the_on_screen_guide(display, tmp_path):
+    """Six patch episodes; trials 1, 3 and 5 are demonstrated with the guide's keys (each in
+    at most 40 taps) and must end seated; the others are looked at and discarded."""
     from patchdata.dataset.mcap_episode import read_episode
 
     out = tmp_path / "human"
-    log = open(tmp_path / "record.log", "w")
-    cmd = [sys.executable, "-m", "patchdata", "record", "--task", "shape-insertion", "--episodes", "1", "--mode", "full-demo",
-           "--expert", "keyboard", "--camera-size", "48", "--images", "--out", str(out)]
+    log_path = tmp_path / "record.log"
+    log = open(log_path, "w")
+    cmd = [sys.executable, "-m", "patchdata", "record", "--task", "shape-insertion", "--episodes", "6", "--expert", "keyboard",
+           "--camera-size", "48", "--images", "--out", str(out)]
     proc = subprocess.Popen(cmd, env=_env(display), stdout=log, stderr=subprocess.STDOUT)
+    taps: dict[int, int] = {}
+    shots: dict[str, np.ndarray] = {}
     try:
-        window = _handed_over(display, tmp_path / "record.log", timeout=600)
-        handover = _screenshot(display, window)
-        np.save(tmp_path / "handover.npy", handover)
-        _keys(display, window, "plus")            # 30 s more: a message appears top right
-        extended = _changed(display, window, handover, (slice(0, 1 / 8), slice(2 / 3, 1)), timeout=120)
-        # spaced out: a tap waits for a control step, and a loaded machine steps slowly
-        _keys(display, window, *["shift+Up"] * 3, "Right", "Right", "shift+m", pause=1.5)
-        _changed(display, window, extended, SCENE, timeout=120)
-        moved = _settled(display, window, timeout=120)
-        _keys(display, window, "Return")
+        while (found := _next_hand_over(display, log_path, len(taps), proc, timeout=600)) is not None:
+            trial, window = found
+            keys = GUIDED.get(trial, ["Delete", "Delete"])
+            taps[trial] = len(keys)
+            if not shots:
+                shots["handover"] = _screenshot(display, window)
+                _keys(display, window, "plus")            # 30 s more: a message appears top right
+                shots["extended"] = _changed(display, window, shots["handover"], (slice(0, 1 / 8), slice(2 / 3, 1)), timeout=120)
+                _keys(display, window, "shift+h")         # the panels go
+                shots["hidden"] = _changed(display, window, shots["extended"], (slice(0, 0.3), slice(0, 0.3)), timeout=120)
+                _keys(display, window, "shift+h", *["shift+c"] * 4)   # back, and round the cameras to the goal view
+                shots["round"] = _settled(display, window, timeout=120)
+            # spaced out: a tap waits for a control step, and the hand settles before the next
+            _keys(display, window, *keys, pause=1.2)
         proc.wait(timeout=300)
     finally:
         if proc.poll() is None:
             proc.kill()
         log.close()
-    text = (tmp_path / "record.log").read_text()
+    text = log_path.read_text()
     assert proc.returncode == 0, text[-3000:]
-    assert "your turn" in text and "demonstration 1 kept" in text
+    assert set(GUIDED) <= set(taps), f"hand-overs: {sorted(taps)}"
+    assert all(taps[t] <= MAX_TAPS for t in GUIDED), taps
 
+    handover = shots["handover"]
     h, w = handover.shape[:2]
-    # the key table (top left): light text on the overlay's dark box
     keys_box = handover[: int(h * 0.45), : int(w * 0.38)].mean(axis=2)
-    assert (keys_box > 170).mean() > 0.03 and (keys_box < 120).mean() > 0.4
-    scene = (slice(int(SCENE[0].start * h), int(SCENE[0].stop * h)), slice(int(SCENE[1].start * w), w))
-    # + put its message in the top right corner and changed nothing in the scene
-    assert _diff(handover, extended)[scene].mean() < 0.002
-    # the arm moved on screen
-    assert _diff(extended, moved)[scene].mean() > 0.02
-    ep = read_episode(out / "episodes" / "episode_000000.mcap", with_images=False)
-    assert ep.summary["review"] == "accepted" and ep.summary["demo"]
-    expert = np.array([p.startswith("expert_") for p in ep.phase])
-    raised = ep.state[expert][-1, 2] - ep.state[expert][0, 2]
-    assert raised > 0.015, f"three Shift+Up taps raised the hand by only {raised * 1000:.1f} mm"
-    taps = np.linalg.norm(ep.intended[expert][1:, :3], axis=1)
-    assert np.isclose(taps, 0.01, atol=1e-6).sum() == 5 and ep.phase[-1] == "expert_skill"
+    assert (keys_box > 170).mean() > 0.03 and (keys_box < 120).mean() > 0.4, "the key table (top left): light text on a dark box"
+    scene = (slice(int(0.2 * h), int(0.55 * h)), slice(int(0.42 * w), int(0.7 * w)))
+    assert _diff(handover, shots["extended"])[scene].mean() < 0.002, "+ put its message top right and changed nothing in the scene"
+    inset = (slice(h - 270, h - 8), slice(w - 360, w - 8))
+    assert _diff(handover, shots["hidden"])[inset].mean() > 0.2, "Shift+H hid the side view inset"
+    assert _diff(handover, shots["round"])[scene].mean() < 0.01, "Shift+C four times came back to the same goal view"
+
+    for ep in out.glob("episodes/episode_*.mcap"):
+        episode = read_episode(ep, with_images=False)
+        summary = episode.summary
+        if summary["trial"] in GUIDED:
+            assert summary["review"] == "accepted" and (summary["outcome"], summary["reason"]) == ("success", "seated"), summary
+            expert = np.array([p.startswith("expert_") for p in episode.phase])
+            steps = np.linalg.norm(episode.intended[expert][1:, :3], axis=1)
+            assert np.all(steps[steps > 1e-7] < 0.0105), "fine steps and one 10 mm lift; presses stop at the floor"
+        elif summary["trial"] in taps:
+            assert summary["review"] == "discarded", summary
+    assert text.count("demonstration 1 kept") == len(GUIDED)
 
 
 VIEWER_PROBE = r"""
@@ -226,7 +276,7 @@ print("PROBE " + json.dumps(changed))
 """
 
 PATCHDATA_KEYS = ["Up", "Down", "Left", "Right", "shift+Up", "shift+Down", "shift+Left", "shift+Right", "ctrl+Up", "ctrl+shift+Left",
-                  "space", "shift+m", "shift+c", "plus", "KP_Add", "Return", "Delete", "shift+r"]
+                  "space", "shift+m", "shift+c", "shift+h", "plus", "KP_Add", "Return", "Delete", "shift+r"]
 
 
 def test_no_patchdata_key_triggers_a_viewer_function(display, tmp_path):

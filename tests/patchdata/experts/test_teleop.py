@@ -332,3 +332,152 @@ def test_the_failure_is_explained_in_words():
     t = Transition(22, "insert", s, np.zeros(8), s, s, 0.012, 0.0, 0.005, 0.0, 1.96, "unexpected", "position+unexpected_contact")
     text = explain_transition(t)
     assert text.startswith("plan step 22 (insert): ") and "12 mm" in text and "10 mm" in text and "touched" in text
+
+
+# -- noise at the step's scale, no wind-up, the view, feedback ---------------------------------
+def _expert_run(task, feeder, trial=0, device=None, **teleop):
+    """A take of the teleoperated expert on a rollout with the default DART beta; the frames."""
+    rollout = Rollout(task, writer=_Sink(), cameras=(), noise=BETA)
+    rollout.reset(trial=trial, seed=0)
+    keys = device or KeyboardDevice()
+    (keys.keys if hasattr(keys, "keys") else keys).feeders.append(feeder)
+    expert = TeleopExpert(task, keys, TeleopConfig(**teleop), viewer=False, out=None)
+    result = rollout.run(expert)
+    return expert, result, rollout.writer.frames
+
+
+def test_dart_noise_is_scaled_to_the_operators_step(insertion_task):
+    taps = {2 + 3 * i: [("right", False, True)] for i in range(30)} | {100 + 3 * i: [("up", True, False)] for i in range(5)}
+    _, _, frames = _expert_run(insertion_task, Script(taps | {130: [("enter", False, False)] * 2}))
+    intended = np.array([f.intended[:3] for f in frames[1:]])
+    noise = np.abs(np.array([f.executed[:3] for f in frames[1:]]) - intended).max(axis=1)
+    length = np.linalg.norm(intended, axis=1)
+    fine, coarse = np.isclose(length, 0.001, atol=1e-9), np.isclose(length, 0.01, atol=1e-9)
+    assert fine.sum() == 30 and coarse.sum() == 5
+    assert noise[fine].max() <= 0.0005 + 1e-12 and noise[fine].max() > 0.0003, "a 1 mm step gets at most half a millimetre"
+    assert noise[coarse].max() <= BETA + 1e-12 and noise[coarse].max() > 0.003, "a 10 mm step keeps the authors' 5 mm"
+    _, _, before = _expert_run(insertion_task, Script(taps | {130: [("enter", False, False)] * 2}), noise_fraction=10.0)
+    old = np.array([np.abs(f.executed[:3] - f.intended[:3]).max() for f in before[1:] if np.isclose(np.linalg.norm(f.intended[:3]), 0.001)])
+    assert old.max() > 0.003, "a fraction of 10 gives every step the whole beta, as before"
+
+
+def test_the_scripted_experts_noise_is_drawn_as_before():
+    from patchdata.control import GeneratorController
+    from patchdata.experts import DartNoise
+
+    action = np.array([0.004, -0.002, 0.001, 0, 0, 0, 1.0, 1.0])
+    mine, theirs = DartNoise(BETA, np.random.default_rng([3, 7])), np.random.default_rng([3, 7])
+    executed = GeneratorController(lambda: iter(())).execute(action, mine)
+    np.testing.assert_array_equal(executed[:3], action[:3] + theirs.uniform(-BETA, BETA, 3))
+
+
+def test_pressing_down_does_not_wind_up_and_one_tap_lifts_the_hand(insertion_task):
+    task = insertion_task
+    seen = []
+    presses = Script({2 + 4 * i: [("down", True, False)] for i in range(12)} | {60: [("up", True, False)], 80: [("enter", False, False)] * 2})
+
+    def watch(keys):
+        obs = task.observe()
+        seen.append((obs.contact, obs.eef_pos[2], task.commanded_position()[2]))
+        presses(keys)
+
+    _expert_run(task, watch, trial=2)                       # twelve 10 mm presses onto the piece's knob and the board
+    # the step after a reading in contact puts the setpoint at most the press depth below the hand
+    contact = [(hand, after[2]) for (c, hand, _), after in zip(seen[:60], seen[1:61]) if c]
+    assert len(contact) > 10, "twelve 10 mm presses reach the piece"
+    depth = max(hand - cmd for hand, cmd in contact)
+    assert depth <= TeleopConfig().press_depth_m + 1e-9, f"in contact the setpoint went {depth * 1000:.1f} mm below the hand"
+    lifted = seen[79][1] - seen[59][1]
+    assert lifted > 0.005, f"one Shift+Up after pressing lifted the hand only {lifted * 1000:.1f} mm"
+
+
+def test_the_views_are_framed_from_perceived_poses_across_the_gap():
+    from patchdata.experts.teleop_viewer import handover_views
+
+    base = np.array([-0.56, 0.0, 0.9])
+    slot, piece = np.array([0.0, -0.2, 0.82]), np.array([0.0, 0.1, 0.82])
+    main, side = handover_views(slot, piece, base)
+    right, away = free_camera_axes(main.azimuth, main.elevation)
+    assert abs(float(right @ (slot - piece))) > 0.29, "piece and slot side by side on screen"
+    assert float(away @ (np.array(main.lookat) - base)) < 0, "the camera stands on the side away from the robot"
+    assert abs((side.azimuth - main.azimuth) % 180 - 90) < 1e-6, "the side view is a quarter turn away"
+    moved, _ = handover_views(slot + [0.05, 0, 0], piece + [0.05, 0, 0], base)
+    np.testing.assert_allclose(np.array(moved.lookat) - main.lookat, [0.05, 0, 0], atol=1e-12)
+
+
+def test_the_viewer_uses_the_observation_not_the_true_state(insertion_task):
+    from patchdata.geometry import Pose
+
+    task = insertion_task
+    task.reset(trial=0, seed=0)
+    objects = dict(task.observe().objects)
+    key = task.target_key()
+    shifted = {**objects, key: Pose.of(np.asarray(objects[key].position) + [0.03, 0.0, 0.0])}
+    a, b = TeleopViewer(task, window=False, objects=objects), TeleopViewer(task, window=False, objects=shifted)
+    np.testing.assert_allclose(b.goal - a.goal, [0.03, 0.0, 0.0])
+    assert not np.allclose(a.goal, task.true_objects()[key].position), "the marker is at the perceived goal"
+
+
+def test_shift_c_brings_back_the_goal_view_as_the_person_left_it_and_shift_h_hides_panels(insertion_task):
+    task = insertion_task
+    task.reset(trial=0, seed=0)
+    viewer = TeleopViewer(task, window=False, objects=task.observe().objects)
+    viewer._cam.azimuth += 40.0            # as a mouse drag would
+    viewer._cam.distance *= 1.5
+    turned = (viewer._cam.azimuth, viewer._cam.distance)
+    axes = viewer.axes()
+    for _ in viewer.cameras:
+        viewer.next_camera()
+    assert viewer.camera == "goal" and (viewer._cam.azimuth, viewer._cam.distance) == turned
+    np.testing.assert_allclose(viewer.axes()[0], axes[0])
+    assert abs((viewer.side_view().azimuth - viewer._cam.azimuth) % 180 - 90) < 1e-6, "the inset follows the turned view"
+    assert viewer.inset_image().shape[:2] == (270, 360)
+    assert viewer.toggle_panels() is False and viewer.toggle_panels() is True
+
+
+def test_the_panel_shows_the_outcome_check_live_and_takes_after_a_redo(insertion_task):
+    task = insertion_task
+    seen = []
+    keys = KeyboardDevice()
+    taps = {3: [("r", True, False)] * 2, 8: [("enter", False, False)] * 2}
+    expert_box = {}
+
+    def look(k):
+        if "expert" in expert_box:
+            seen.append(dict(expert_box["expert"].status()))
+
+    keys.feeders += [Script(taps), look]
+    rollout = Rollout(task)
+    rollout.reset(trial=0, seed=0)
+    expert = TeleopExpert(task, keys, TeleopConfig(), viewer=False, out=None)
+    expert_box["expert"] = expert
+    printed = []
+    expert.out = printed.append
+    rollout.run(expert)
+    assert seen[1]["Piece"].startswith("not in the slot (tilt") and "offset" in seen[1]["Piece"]
+    assert "beside the slot" in seen[1]["Next"]
+    assert seen[-1]["Demonstration"].startswith("take 2 of demonstration 1")
+    assert printed[-1].startswith("patchdata: take 2 of demonstration 1 kept"), printed[-1]
+    from patchdata.experts.teleop import judge_line
+    from patchdata.tasks.outcome import Outcome
+
+    assert judge_line(Outcome("success", "seated", {"fraction_in_slot": 1.0, "tilt_deg": 0.4, "offset_from_slot_m": 0.001})).startswith("SEATED")
+    assert "partly in the slot: 45%" in judge_line(Outcome("partial", "not_fully_seated", {"fraction_in_slot": 0.45, "tilt_deg": 2.0, "offset_from_slot_m": 0.003}))
+
+
+def test_a_spacemouse_deflection_gets_noise_scaled_to_its_step(insertion_task):
+    mouse = SpaceMouseDevice(open_device=False)
+    half = [1] + [b for v in (175, 0, 0, 0, 0, 0) for b in ((v & 0xFFFF) & 0xFF, (v & 0xFFFF) >> 8)]
+    still = [1] + [0] * 12
+
+    def drive(keys):
+        drive.reads = getattr(drive, "reads", 0) + 1
+        mouse.feed(half if 2 <= drive.reads < 12 else still)
+        if drive.reads == 20:
+            keys.tap("enter")
+            keys.tap("enter")
+
+    _, _, frames = _expert_run(insertion_task, drive, device=mouse)
+    moving = [f for f in frames[1:] if np.linalg.norm(f.intended[:3]) > 1e-7]
+    assert len(moving) == 10 and all(np.isclose(np.linalg.norm(f.intended[:3]), 0.005) for f in moving), "half a deflection: 5 mm a step"
+    assert max(np.abs(f.executed[:3] - f.intended[:3]).max() for f in moving) <= 0.0025 + 1e-12
