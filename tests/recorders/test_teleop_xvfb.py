@@ -182,7 +182,7 @@ def test_a_person_seats_the_piece_following_the_on_screen_guide(display, tmp_pat
             keys = GUIDED.get(trial, ["Delete", "Delete"])
             taps[trial] = len(keys)
             if not shots:
-                shots["handover"] = _screenshot(display, window)
+                shots["handover"] = _settled(display, window, timeout=120)
                 _keys(display, window, "plus")            # 30 s more: a message appears top right
                 shots["extended"] = _changed(display, window, shots["handover"], (slice(0, 1 / 8), slice(2 / 3, 1)), timeout=120)
                 _keys(display, window, "shift+h")         # the panels go

@@ -160,10 +160,13 @@ def test_keyboard_device_reads_modifiers_fine_steps_and_commands():
     keys.tap("+", shift=True)          # + is Shift+= on a US keyboard
     first = keys.read()
     assert list(first.move) == [0.0, 1.0, 0.0] and not first.fine
-    assert first.commands == ["skill", "extend"] and first.ignored == ["m"]
-    second, third, idle = keys.read(), keys.read(), keys.read()
+    assert first.commands == [] and first.ignored == ["m"], "commands wait behind the taps typed before them"
+    held = keys.read(taps=False)
+    assert not held.moving and held.commands == [], "a tap held back holds back what was typed after it"
+    second, third, fourth, idle = keys.read(), keys.read(), keys.read(), keys.read()
     assert list(second.move) == [0.0, 0.0, 1.0]
     assert third.turn == 1.0 and third.fine
+    assert fourth.commands == ["skill", "extend"] and not fourth.moving
     assert not idle.moving and idle.commands == []
     for _ in range(10):                # a held key auto-repeats: only a few taps wait
         keys.press("right")
