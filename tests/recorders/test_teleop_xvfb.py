@@ -166,6 +166,8 @@ def _next_hand_over(display: str, log, seen: int, proc, timeout: float) -> tuple
 def test_a_person_seats_the_piece_following_the_on_screen_guide(display, tmp_path):
     """Six patch episodes; trials 1, 3 and 5 are demonstrated with the guide's keys (each in
     at most 40 taps) and must end seated; the others are looked at and discarded."""
+    from PIL import Image
+
     from patchdata.dataset.mcap_episode import read_episode
 
     out = tmp_path / "human"
@@ -205,7 +207,9 @@ def test_a_person_seats_the_piece_following_the_on_screen_guide(display, tmp_pat
     h, w = handover.shape[:2]
     keys_box = handover[: int(h * 0.45), : int(w * 0.38)].mean(axis=2)
     assert (keys_box > 170).mean() > 0.03 and (keys_box < 120).mean() > 0.4, "the key table (top left): light text on a dark box"
-    scene = (slice(int(0.2 * h), int(0.55 * h)), slice(int(0.42 * w), int(0.7 * w)))
+    for name, shot in shots.items():                   # for a person to look at (docs/images has them)
+        Image.fromarray(shot).save(tmp_path / f"{name}.png")
+    scene = (slice(int(0.2 * h), int(0.5 * h)), slice(int(0.4 * w), int(0.6 * w)))   # clear of the boxes and the inset
     assert _diff(handover, shots["extended"])[scene].mean() < 0.002, "+ put its message top right and changed nothing in the scene"
     inset = (slice(h - 270, h - 8), slice(w - 360, w - 8))
     assert _diff(handover, shots["hidden"])[inset].mean() > 0.2, "Shift+H hid the side view inset"

@@ -223,12 +223,13 @@ def test_arrow_keys_move_the_hand_as_it_appears_on_screen(insertion_task, camera
     def look(keys):
         points[script.reads] = _pixel(task, camera, task.eef_pose().position)
 
-    script = Script({1: [("up", False, False)] * 3, 25: [("right", False, False)] * 3, 49: [("enter", False, False)] * 2})
+    # three taps each: a tap waits for the hand to stop, at most 24 steps
+    script = Script({1: [("up", False, False)] * 3, 81: [("right", False, False)] * 3, 161: [("enter", False, False)] * 2})
     keys.feeders += [look, script]
     expert = TeleopExpert(task, keys, TeleopConfig(camera=camera), viewer=False, out=None)
     result = rollout.run(expert)
     assert result.review == "accepted"
-    up, right = points[24] - points[1], points[48] - points[25]
+    up, right = points[80] - points[1], points[160] - points[81]
     assert up[0] < -1 and abs(up[1]) < abs(up[0]) / 3, f"Up moved the hand by {up} (row, col) in {camera}"
     assert right[1] > 1 and abs(right[0]) < right[1] / 3, f"Right moved the hand by {right} (row, col) in {camera}"
 
