@@ -53,7 +53,7 @@ def fine_steps(task, fraction: float, taps: int, beta: float) -> tuple[np.ndarra
     sent = {"done": False}
 
     def finish(k: KeyboardDevice) -> None:
-        if not sent["done"] and not k._queue:
+        if not sent["done"] and not k.pending:
             k.tap("enter")
             k.tap("enter")
             sent["done"] = True

@@ -193,10 +193,8 @@ def key_table(config: TeleopConfig) -> list[tuple[str, str]]:
 
 
 INSERTION_METHOD = (
-    ("How to insert", "put the piece on the board beside the slot, Shift+M;"),
-    ("", "slide it along the fingers (Ctrl+Left/Right) towards"),
-    ("", "the open part of the slot, Ctrl+Shift+Down before each"),
-    ("", "step: it drops in over the hole. Then Space, Shift+Up, Enter"),
+    ("How to insert", "piece on the board beside the slot, Shift+M, then again and"),
+    ("", "again Ctrl+Shift+Down, Ctrl+Left/Right towards the open slot"),
 )
 """The press-and-slide method (what the scripted expert does), for a ``slot/...`` target: along
 the fingers' closing axis, which runs left-right in the goal view (across it, a piece held
@@ -519,8 +517,8 @@ class TeleopExpert(Controller):
         return "Ctrl+Shift+Down, then Ctrl+Left/Right towards the open part of the slot; again"
 
     def status(self) -> list[tuple[str, str]]:
-        """The status lines: take, why, phase, the outcome check, next step, time, step size,
-        gripper, camera."""
+        """The status lines: take, why, phase, the outcome check, next step, time, and the
+        step size, gripper and camera."""
         outcome = self.judge()
         phase = {"reset": "reset: Shift+M marks where the skill starts", "skill": "skill: from the Shift+M on"}[self.segment]
         fine = self.device.held("ctrl") if hasattr(self.device, "held") else False
@@ -534,9 +532,7 @@ class TeleopExpert(Controller):
             ("Piece" if self.inserting else "Outcome", judge_line(outcome)),
             ("Next", self.next_step(outcome)),
             ("Time left", f"{self._left_s():.0f} s ({max(self.budget - self.steps, 0)} steps), + adds {self.config.extend_s:g} s"),
-            ("Step", step),
-            ("Gripper", "closed" if self.gripper > 0 else "open"),
-            ("Camera", CAMERA_TITLES[camera]),
+            ("Hand", f"step {step}, gripper {'closed' if self.gripper > 0 else 'open'}, {CAMERA_TITLES[camera]}"),
         ]
 
     def overlay(self) -> list[tuple[str, str, str]]:

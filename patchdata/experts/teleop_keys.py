@@ -287,6 +287,12 @@ class KeyboardDevice:
             self._ignored = []
 
     @property
+    def pending(self) -> int:
+        """Taps and commands typed and not yet read."""
+        with self._lock:
+            return len(self._queue)
+
+    @property
     def live(self) -> bool:
         """Whether anything can still press keys (a listener or a feeder)."""
         return self._listener is not None or bool(self.feeders)

@@ -37,7 +37,7 @@ import numpy as np
 
 CAMERAS = ("goal", "wrist", "overhead", "angled")
 """The operator's cameras, in Shift+C order."""
-CAMERA_TITLES = {"goal": "goal view (side view inset)", "wrist": "wrist camera", "overhead": "overhead", "angled": "angled"}
+CAMERA_TITLES = {"goal": "goal view", "wrist": "wrist camera", "overhead": "overhead camera", "angled": "angled camera"}
 _MUJOCO_CAMERAS = {"wrist": "robot0_eye_in_hand", "overhead": "overhead", "angled": "angled"}
 GRID = {"top left": "mjGRID_TOPLEFT", "top right": "mjGRID_TOPRIGHT", "bottom left": "mjGRID_BOTTOMLEFT", "bottom right": "mjGRID_BOTTOMRIGHT"}
 COLLISION_GROUP = 0

@@ -26,9 +26,10 @@ CONFIG = RecorderConfig(episodes=2, mode="full-demo", expert="keyboard", camera_
 UP = ("up", True, False)
 TAKES = {
     # episode 0: take 1 lifts 3 cm and is redone; take 2 lifts 2 cm, marks the skill, is kept
-    0: {2: [UP] * 3, 12: [("r", True, False)], 13: [("r", True, False)], 20: [UP] * 2, 26: [("m", True, False)], 30: [("enter", False, False)]},
+    # (a tap waits until the hand has stopped after the one before: at most 24 steps)
+    0: {2: [UP] * 3, 80: [("r", True, False)], 81: [("r", True, False)], 100: [UP] * 2, 160: [("m", True, False)], 170: [("enter", False, False)]},
     # episode 1: one take, discarded with two presses of Delete
-    1: {2: [UP] * 4, 15: [("delete", False, False)], 16: [("delete", False, False)]},
+    1: {2: [UP] * 4, 110: [("delete", False, False)], 111: [("delete", False, False)]},
 }
 
 

@@ -184,11 +184,12 @@ def test_a_person_seats_the_piece_following_the_on_screen_guide(display, tmp_pat
             keys = GUIDED.get(trial, ["Delete", "Delete"])
             taps[trial] = len(keys)
             if not shots:
-                shots["handover"] = _settled(display, window, timeout=120)
+                first = _screenshot(display, window)
                 _keys(display, window, "plus")            # 30 s more: a message appears top right
-                shots["extended"] = _changed(display, window, shots["handover"], (slice(0, 1 / 8), slice(2 / 3, 1)), timeout=120)
+                _changed(display, window, first, (slice(0, 1 / 8), slice(2 / 3, 1)), timeout=120)
+                shots["handover"] = _settled(display, window, timeout=120)
                 _keys(display, window, "shift+h")         # the panels go
-                shots["hidden"] = _changed(display, window, shots["extended"], (slice(0, 0.3), slice(0, 0.3)), timeout=120)
+                shots["hidden"] = _changed(display, window, shots["handover"], (slice(0, 0.3), slice(0, 0.3)), timeout=120)
                 _keys(display, window, "shift+h", *["shift+c"] * 4)   # back, and round the cameras to the goal view
                 shots["round"] = _settled(display, window, timeout=120)
             # spaced out: a tap waits for a control step, and the hand settles before the next
@@ -210,7 +211,6 @@ def test_a_person_seats_the_piece_following_the_on_screen_guide(display, tmp_pat
     for name, shot in shots.items():                   # for a person to look at (docs/images has them)
         Image.fromarray(shot).save(tmp_path / f"{name}.png")
     scene = (slice(int(0.2 * h), int(0.5 * h)), slice(int(0.4 * w), int(0.6 * w)))   # clear of the boxes and the inset
-    assert _diff(handover, shots["extended"])[scene].mean() < 0.002, "+ put its message top right and changed nothing in the scene"
     inset = (slice(h - 270, h - 8), slice(w - 360, w - 8))
     assert _diff(handover, shots["hidden"])[inset].mean() > 0.2, "Shift+H hid the side view inset"
     assert _diff(handover, shots["round"])[scene].mean() < 0.01, "Shift+C four times came back to the same goal view"

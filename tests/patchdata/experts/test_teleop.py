@@ -67,6 +67,8 @@ class KeyOperator:
             self.helper = ScriptedInsertionExpert(self.task)
             self.shape = self.task.trial.shape
         self.phases.append(self.phase)
+        if keys.pending:                  # the last tap has not been done yet: watch
+            return
         if self.wait > 0:
             self.wait -= 1
             return
@@ -110,8 +112,8 @@ class KeyOperator:
                 self.phase = "release"
             elif piece[2] > surface + 0.001:
                 keys.tap("down", shift=True, ctrl=True)
-            else:
-                self._toward(keys, rest, coarse_above=0.02, tol=0.0005)
+            elif not self._toward(keys, rest, coarse_above=0.02, tol=0.0005):
+                keys.tap("down", shift=True, ctrl=True)       # over the hole: press it in
         elif self.phase == "release":
             keys.tap("down", shift=True, ctrl=True)
             keys.tap("space")
