@@ -48,12 +48,14 @@ def fine_steps(task, fraction: float, taps: int, beta: float) -> tuple[np.ndarra
     rollout = Rollout(task, writer=_Frames(), cameras=(), noise=beta)
     rollout.reset(trial=0, seed=0)
     keys = KeyboardDevice()
-    for i in range(taps):
-        keys.tap("right" if i % 2 == 0 else "left", ctrl=True)
-    sent = {"done": False}
+    sent = {"taps": False, "done": False}
 
     def finish(k: KeyboardDevice) -> None:
-        if not sent["done"] and not k.pending:
+        if not sent["taps"]:                # typed at once: each waits for the hand to stop
+            for i in range(taps):
+                k.tap("right" if i % 2 == 0 else "left", ctrl=True)
+            sent["taps"] = True
+        elif not sent["done"] and not k.pending:
             k.tap("enter")
             k.tap("enter")
             sent["done"] = True

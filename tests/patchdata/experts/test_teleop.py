@@ -380,20 +380,20 @@ def test_the_scripted_experts_noise_is_drawn_as_before():
 def test_pressing_down_does_not_wind_up_and_one_tap_lifts_the_hand(insertion_task):
     task = insertion_task
     seen = []
-    presses = Script({2 + 4 * i: [("down", True, False)] for i in range(12)} | {60: [("up", True, False)], 80: [("enter", False, False)] * 2})
+    presses = Script({2 + 25 * i: [("down", True, False)] for i in range(20)} | {520: [("up", True, False)], 560: [("enter", False, False)] * 2})
 
     def watch(keys):
         obs = task.observe()
         seen.append((obs.contact, obs.eef_pos[2], task.commanded_position()[2]))
         presses(keys)
 
-    _expert_run(task, watch, trial=2)                       # twelve 10 mm presses onto the piece's knob and the board
+    _expert_run(task, watch, trial=2)                       # twenty 10 mm presses from 19 cm above the board
     # the step after a reading in contact puts the setpoint at most the press depth below the hand
-    contact = [(hand, after[2]) for (c, hand, _), after in zip(seen[:60], seen[1:61]) if c]
-    assert len(contact) > 10, "twelve 10 mm presses reach the piece"
+    contact = [(hand, after[2]) for (c, hand, _), after in zip(seen[:520], seen[1:521]) if c]
+    assert len(contact) > 10, "the presses reach the board"
     depth = max(hand - cmd for hand, cmd in contact)
     assert depth <= TeleopConfig().press_depth_m + 1e-9, f"in contact the setpoint went {depth * 1000:.1f} mm below the hand"
-    lifted = seen[79][1] - seen[59][1]
+    lifted = seen[559][1] - seen[519][1]
     assert lifted > 0.005, f"one Shift+Up after pressing lifted the hand only {lifted * 1000:.1f} mm"
 
 
