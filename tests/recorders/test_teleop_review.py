@@ -74,10 +74,10 @@ def test_an_accepted_demonstration_is_stored_and_marked(reviewed_session):
     ep = read_episode(reviewed_session.episode_path(0))
     assert ep.summary["review"] == "accepted" and ep.summary["redos"] == 1 and ep.summary["demo"]
     expert = _expert(ep)
-    # only the second take: its anchor step, one step per read from read 14 (after the redo
-    # at read 13) to read 29; Shift+M at read 26 starts the skill; Enter at read 30 keeps it
+    # only the second take: its anchor step, one step per read from read 82 (after the redo
+    # at read 81) to read 169; Shift+M at read 160 starts the skill; Enter at read 170 keeps it
     phases = [p for p, e in zip(ep.phase, expert) if e]
-    assert phases == ["expert_reset"] * (1 + 26 - 14) + ["expert_skill"] * (30 - 26)
+    assert phases == ["expert_reset"] * (1 + 160 - 82) + ["expert_skill"] * (170 - 160)
     raised = ep.intended[expert][1:, 2].sum()
     assert raised == pytest.approx(0.02, abs=1e-6), "the kept take raised the hand 2 cm (the redone one 3 cm)"
     reviews = [(d["frame_index"], d["details"]["verdict"]) for d in ep.decisions if d["kind"] == REVIEW]
