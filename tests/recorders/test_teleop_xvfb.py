@@ -213,7 +213,8 @@ def test_a_person_seats_the_piece_following_the_on_screen_guide(display, tmp_pat
     scene = (slice(int(0.2 * h), int(0.5 * h)), slice(int(0.4 * w), int(0.6 * w)))   # clear of the boxes and the inset
     inset = (slice(h - 270, h - 8), slice(w - 360, w - 8))
     assert _diff(handover, shots["hidden"])[inset].mean() > 0.2, "Shift+H hid the side view inset"
-    assert _diff(handover, shots["round"])[scene].mean() < 0.01, "Shift+C four times came back to the same goal view"
+    board = (slice(int(0.12 * h), int(0.4 * h)), slice(int(0.72 * w), int(0.98 * w)))   # the board beyond the piece, which may settle
+    assert _diff(handover, shots["round"])[board].mean() < 0.01, "Shift+C four times came back to the same goal view"
 
     for ep in out.glob("episodes/episode_*.mcap"):
         episode = read_episode(ep, with_images=False)
