@@ -49,8 +49,22 @@ def _fold_predict(job: FailureMapJob, X: np.ndarray, y: np.ndarray, train: np.nd
     return np.asarray(model.predict(X[test]), dtype=float).reshape(-1)
 
 
+def by_phase(table: FailureTable, oof: np.ndarray, threshold: float) -> dict:
+    """Where the held-out map predicts failure: per plan phase, the transitions, how many were
+    unexpected, and how many of the expected / unexpected ones the map put at or above ``threshold``
+    (an expected transition over it is a false alarm in a phase where plans succeed)."""
+    out = {}
+    for phase in dict.fromkeys(table.phase.tolist()):
+        m = table.phase == phase
+        y, p = table.label[m], oof[m]
+        out[str(phase)] = {"transitions": int(m.sum()), "unexpected": int(y.sum()),
+                           "false_alarms": int(((p >= threshold) & (y == 0)).sum()), "caught": int(((p >= threshold) & (y == 1)).sum())}
+    return out
+
+
 def grouped_auc(table: FailureTable, features: str, job: FailureMapJob, progress: bool = False) -> dict:
-    """Held-out ROC AUC of the failure map with folds grouped by episode (pooled out-of-fold)."""
+    """Held-out ROC AUC of the failure map with folds grouped by episode (pooled out-of-fold),
+    and where the held-out predictions fall by plan phase (:func:`by_phase`)."""
     from sklearn.metrics import roc_auc_score
     from sklearn.model_selection import GroupKFold
 
@@ -76,6 +90,7 @@ def grouped_auc(table: FailureTable, features: str, job: FailureMapJob, progress
         "episodes": int(n_groups),
         "transitions": int(len(y)),
         "unexpected": int(y.sum()),
+        "by_phase": by_phase(table, oof, job.threshold),
     }
 
 

@@ -246,6 +246,10 @@ def describe(path: Path, indent: str = "") -> str:
     for phase, m in (metrics.get("heldout_by_phase") or {}).items():
         lines.append(f"{indent}  held-out {phase}: {m['frames']} frames, translation RMSE {m['translation_rmse_mm']:.2f} mm, "
                      f"yaw RMSE {m['yaw_rmse_deg']:.2f} deg, gripper agreement {m['gripper_agreement']:.2f}")
+    phases = (metrics.get("heldout") or {}).get("by_phase") or {}
+    if phases:
+        lines.append(f"{indent}  held-out by plan phase (transitions / unexpected / false alarms / caught at tau): "
+                     + ", ".join(f"{k} {v['transitions']}/{v['unexpected']}/{v['false_alarms']}/{v['caught']}" for k, v in phases.items()))
     rep = metrics.get("representation") or {}
     if rep:
         lines.append(f"{indent}  what the inputs know of the true target: its frame errs {rep['frame_error_rms_mm']:.1f} mm RMS; "
