@@ -131,7 +131,7 @@ def fit_imitation_forest(refs: list[SessionRef], job: ImitationJob, vae_job: VAE
 
     demos = demos.take(subsample(len(demos), job.max_frames))  # consecutive frames are near duplicates
     vae = fit_vae(refs, demos, vae_job, progress)
-    skill_job = SkillJob(camera=job.camera, frame=job.frame, phases=tuple(_phase_names(demos)), cv_folds=job.cv_folds,
+    skill_job = SkillJob(inputs="paper", camera=job.camera, frame=job.frame, phases=tuple(_phase_names(demos)), cv_folds=job.cv_folds,
                          param_grid=job.param_grid, n_jobs=job.n_jobs, seed=job.seed)
     result = fit_skill(refs, demos, skill_job, vae, progress)
     result.model_type = "imitation-forest"
