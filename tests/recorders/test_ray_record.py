@@ -88,7 +88,7 @@ def killed_driver_session(recorded_session, ray_cluster, tmp_path_factory) -> di
     log = out.parent / "driver.log"
     patchdata = str(Path(sys.executable).parent / "patchdata")
     argv = [patchdata, "record", "--episodes", str(config["episodes"]), "--camera-size", str(config["camera_size"]), "--seed", str(config["seed"]),
-            "--out", str(out), "--ray", ray_cluster, "--workers", "2"]
+            "--expert", config["expert"], "--out", str(out), "--ray", ray_cluster, "--workers", "2"]
     with open(log, "w") as f:
         driver = subprocess.Popen(argv, stdout=f, stderr=subprocess.STDOUT)
     try:

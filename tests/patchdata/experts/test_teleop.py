@@ -256,11 +256,17 @@ def test_scripted_keys_lift_move_and_insert_the_piece(insertion_task):
     expert = [f for f in sink.frames if f.phase.startswith("expert_")]
     assert expert and expert[0].phase == "expert_reset" and expert[-1].phase == "expert_skill"
     assert expert[0].intended[7] > 0, "the hand-over keeps the gripper closed on the piece"
-    # every tap is one intended step of 10 mm or 1 mm; the executed one adds at most beta per axis
+    # every tap is one intended step of 10 mm or 1 mm, or one whose vertical part the floor (the
+    # press depth below a hand in contact) changed; the executed one adds at most beta per axis
     moves = np.array([f.intended[:3] for f in expert[1:]])
     lengths = np.linalg.norm(moves, axis=1)
-    taps = lengths[lengths > 1e-7]
-    assert np.all(np.isclose(taps, 0.01, atol=1e-6) | np.isclose(taps, 0.001, atol=1e-6)), sorted(set(taps.round(5)))
+    tapped = lengths > 1e-7
+    full = np.isclose(lengths, 0.01, atol=1e-6) | np.isclose(lengths, 0.001, atol=1e-6)
+    sideways = np.linalg.norm(moves[:, :2], axis=1)
+    # cut at the floor, or a setpoint already below it brought back up (at most the press depth)
+    pressed = (((moves[:, 2] < 0) & (moves[:, 2] > -0.01 - 1e-6)) | ((moves[:, 2] > 0) & (moves[:, 2] <= TeleopConfig().press_depth_m + 1e-6))) & (np.isclose(sideways, 0, atol=1e-7) | np.isclose(sideways, 0.001, atol=1e-6) | np.isclose(sideways, 0.01, atol=1e-6))
+    assert np.all(full[tapped] | pressed[tapped]), moves[tapped & ~full & ~pressed].round(6).tolist()
+    assert full[tapped].mean() > 0.5, "most taps are whole steps"
     diff = np.array([f.executed[:3] - f.intended[:3] for f in expert])
     assert np.abs(diff).max() <= BETA + 1e-9
     holds = lengths <= 1e-7

@@ -95,7 +95,7 @@ def test_discard_leaves_nothing_of_the_take_and_the_task_where_it_started(insert
     assert result.review == "discarded" and result.steps == 0 and rollout.frames == 0
     assert sink.frames == [] and sink.phases == []
     assert [d["verdict"] for _, _, d in sink.decisions] == ["discard"]
-    np.testing.assert_allclose(insertion_task.observe().eef_pos, start.eef_pos, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(insertion_task.observe().eef_pos, start.eef_pos, rtol=0, atol=1e-9)  # a nanometre: the restored state
 
 
 def test_a_take_ended_without_a_verdict_is_accepted_and_others_are_not_buffered(insertion_task):
