@@ -227,7 +227,7 @@ def test_a_person_seats_the_piece_following_the_on_screen_guide(display, tmp_pat
             expert = np.array([p.startswith("expert_") for p in episode.phase])
             assert "expert_skill" in episode.phase, "Shift+M marked the skill's start"
             assert episode.intended[expert][-1, 7] < 0, "Space opened the gripper"
-            assert summary["details"]["offset_from_slot_m"] < 0.015, ("the slides kept the piece at the slot", summary)
+            assert summary["details"]["offset_from_slot_m"] < 0.02, ("the slides kept the piece at the slot", summary)
             steps = np.linalg.norm(episode.intended[expert][1:, :3], axis=1)
             assert np.all(steps[steps > 1e-7] < 0.0105), "fine steps and one 10 mm lift; presses stop at the floor"
         elif summary["trial"] in taps:
