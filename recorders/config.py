@@ -21,6 +21,10 @@ class RecorderConfig(DictConfig):
     episodes: int = 21
     obstacle: bool = False
     expert: str = "scripted"
+    """``scripted`` (acts on the true state), ``observed`` (acts only on what the skill observes:
+    what ``patchdata record`` uses where the task has one, ``TaskSpec.default_expert``),
+    ``keyboard`` or ``spacemouse``. The dataclass keeps ``scripted``, whose short episodes the
+    tests record; pass ``expert=spec(task).default_expert`` for the CLI's choice."""
     noise: float = 0.005
     """DART noise beta, metres: uniform in [-beta, beta] on each executed expert translation."""
     seed: int = 0
