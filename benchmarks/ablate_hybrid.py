@@ -111,6 +111,8 @@ def main() -> None:
     unknown = [v for v in variants if v not in VARIANTS]
     if unknown:
         parser.error(f"unknown variant(s) {', '.join(unknown)}; choose from {', '.join(VARIANTS)}")
+    if args.workers < 1:
+        parser.error(f"--workers {args.workers} is invalid; use 1 or more")
     if not (args.models / "failure_map").is_dir():
         parser.error(f"{args.models} is not a `patchdata train all` bundle (no failure_map/)")
     trials = parse_trials(args.trials, 21, "shape-insertion-v0")
