@@ -164,16 +164,35 @@ def _heldout(model, X: np.ndarray, y: np.ndarray, groups: np.ndarray, seed: int)
     return out
 
 
+def _skill_frames(demos: Demonstrations, phases: tuple[str, ...]) -> Demonstrations:
+    """The demonstrations' frames of ``phases``, or DataError if there are none."""
+    rows = skill_rows(demos, phases)
+    if rows.size == 0:
+        raise DataError(f"the demonstrations hold no {'/'.join(phases)} frames; the skill needs demonstrations that reach the skill segment")
+    return demos.take(rows)
+
+
+def _fit_metrics(model, X: np.ndarray, sub: Demonstrations, fit_wall: float, fit_cpu: float) -> dict:
+    """The metrics both skill formulations report of a fitted forest."""
+    return {
+        "cv_score": float(model.cv_score_),
+        "cv_scoring": "R² per varying action dimension, averaged; folds grouped by episode",
+        "best_params": model.best_params_,
+        "cv_test_groups": model.cv_test_groups_,
+        "demonstrations": int(sub.n_episodes()),
+        "frames": int(len(X)),
+        "fit_wall_s": fit_wall,
+        "fit_cpu_s": fit_cpu,
+    }
+
+
 def fit_observation_skill(demos: Demonstrations, job: SkillJob, progress: bool = True) -> Trained:
     """The ``observation`` formulation: the skill observation row -> the setpoint's lead."""
     from patchdata.models.features import ACTION_COLUMNS, SKILL_OBSERVATION_COLUMNS, TOWARD_ENCODING, lead_targets, to_toward_frame
     from trainers.data import target_yaw
     from patchdata.models.skill_spec import SkillSpec
 
-    rows = skill_rows(demos, job.phases)
-    if rows.size == 0:
-        raise DataError(f"the demonstrations hold no {'/'.join(job.phases)} frames; the skill needs demonstrations that reach the skill segment")
-    sub = demos.take(rows)
+    sub = _skill_frames(demos, job.phases)
     if not np.all(np.isfinite(sub.commanded)):
         raise DataError("the skill's observation formulation needs the arm's setpoint in every frame, which sessions recorded before patchdata 0.2 lack; "
                         "re-record the session, or train the paper's formulation with --skill-inputs paper")
@@ -184,14 +203,7 @@ def fit_observation_skill(demos: Demonstrations, job: SkillJob, progress: bool =
     fit_wall, fit_cpu = time.perf_counter() - started, time.process_time() - cpu
     predicted = _heldout(model, X, y, sub.groups, job.seed)
     metrics = {
-        "cv_score": float(model.cv_score_),
-        "cv_scoring": "R² per varying action dimension, averaged; folds grouped by episode",
-        "best_params": model.best_params_,
-        "cv_test_groups": model.cv_test_groups_,
-        "demonstrations": int(sub.n_episodes()),
-        "frames": int(len(X)),
-        "fit_wall_s": fit_wall,
-        "fit_cpu_s": fit_cpu,
+        **_fit_metrics(model, X, sub, fit_wall, fit_cpu),
         "heldout_by_phase": phase_errors(X, y, predicted) if predicted is not None else {},
         "representation": representation_metrics(X, sub, sub.groups, job.seed),
     }
@@ -212,10 +224,7 @@ def fit_skill(refs: list[SessionRef], demos: Demonstrations, job: SkillJob, vae:
         raise DataError(f"unknown skill inputs {job.inputs!r}; use observation or paper")
     if vae.config.get("camera") != job.camera:
         raise DataError(f"the skill reads camera {job.camera!r} but its VAE was trained on {vae.config.get('camera')!r}; train them on one camera")
-    rows = skill_rows(demos, job.phases)
-    if len(np.unique(demos.groups[rows])) < 1 or rows.size == 0:
-        raise DataError(f"the demonstrations hold no {'/'.join(job.phases)} frames; the skill needs demonstrations that reach the skill segment")
-    sub = demos.take(rows)
+    sub = _skill_frames(demos, job.phases)
     z = latents(refs, sub, vae.model, job.camera, vae.config.get("image_size"), progress)
     X = skill_inputs_of(sub, z, job.frame)
     from patchdata.models.features import ACTION_COLUMNS, SKILL_ACTION_ENCODING, skill_input_columns, skill_targets
@@ -223,17 +232,7 @@ def fit_skill(refs: list[SessionRef], demos: Demonstrations, job: SkillJob, vae:
     y = skill_targets(sub.action, sub.eef_quat, job.frame, sub.target_yaw)
     started, cpu = time.perf_counter(), time.process_time()
     model = fit_forest(X, y, sub.groups, job, progress, "skill")
-
-    metrics = {
-        "cv_score": float(model.cv_score_),
-        "cv_scoring": "R² per varying action dimension, averaged; folds grouped by episode",
-        "best_params": model.best_params_,
-        "cv_test_groups": model.cv_test_groups_,
-        "demonstrations": int(sub.n_episodes()),
-        "frames": int(len(X)),
-        "fit_wall_s": time.perf_counter() - started,
-        "fit_cpu_s": time.process_time() - cpu,
-    }
+    metrics = _fit_metrics(model, X, sub, time.perf_counter() - started, time.process_time() - cpu)
     from patchdata.models.skill_spec import SkillSpec
 
     metrics["representation"] = representation_metrics(X, sub, sub.groups, job.seed)
