@@ -192,7 +192,8 @@ class ObservationSkillController(Controller):
     (:func:`patchdata.experts.observed.observation_row`) from the observation alone; the task
     only says which perceived objects are the target and the carried piece. It ends when its
     end is observed -- released (gripper open) and lifted clear of the touch-down height -- or
-    after its step budget.
+    after its step budget. Its gripper opens only as far as freeing the knob needs, as the
+    demonstrator's does (:func:`patchdata.experts.observed.gripper_command`).
     """
 
     cameras: tuple[str, ...] = ()
@@ -217,7 +218,7 @@ class ObservationSkillController(Controller):
 
     def act(self, obs: Observation, images: dict[str, np.ndarray]) -> Command | None:
         """The forest's lead for the current observation, as an action."""
-        from patchdata.experts.observed import SearchConfig, observation_row, search_done, skill_target
+        from patchdata.experts.observed import SearchConfig, gripper_command, observation_row, search_done, skill_target
         from patchdata.models.features import TOWARD_ENCODING, from_toward_frame, lead_action
 
         if self._steps >= self.max_steps:
@@ -231,7 +232,7 @@ class ObservationSkillController(Controller):
         target = skill_target(obs, self._key)
         action = lead_action(out, np.asarray(obs.eef_pos)[None], np.asarray(obs.eef_quat)[None], np.asarray(obs.commanded_pos)[None], np.array([target.yaw]))[0]
         self._steps += 1
-        action[7] = 1.0 if action[7] > 0 else -1.0
+        action[7] = gripper_command(float(action[7]), float(obs.gripper_width), SearchConfig())
         return Command(action, self.phase)
 
 

@@ -26,7 +26,10 @@ else the overhead camera's (about 1 cm). The skill segment, as a memoryless poli
 3. *release* -- sunk ``seated_drop_m`` below the touch-down (the slot is 12 mm deep): the piece is
    in its slot, so open the gripper while pressing (the release is conditioned on an observed
    seating, not on a count of steps);
-4. *retreat* -- gripper open: lift straight up, until ``retreat_m`` above the touch-down.
+4. *retreat* -- gripper open: lift straight up, until ``retreat_m`` above the touch-down. The
+   fingers open only as far as freeing the knob needs (``open_width_m``) and then hold that
+   opening (gripper command 0) while lifting, so a finger never sweeps into something standing
+   beside the slot (:func:`gripper_command`).
 
 Actions are *leads*: the setpoint is placed at the measured hand plus a lead vector
 (:data:`patchdata.models.features.LEAD_ENCODING`), so pressing is a bounded lead of
@@ -93,7 +96,8 @@ class SearchConfig(DictConfig):
     """Wrist force along the stroke above which the stroke is blocked (the piece's edge has met
     a slot wall): the stroke ends there and the raster moves on to the next lane."""
     open_width_m: float = 0.02
-    """Gripper opening above which the knob is released."""
+    """Gripper opening above which the knob (12 mm across) is released; the fingers open no
+    further than the step that crosses it (:func:`gripper_command`)."""
     retreat_step_m: float = 0.01
     retreat_m: float = 0.05
     """Height above the touch-down at which the demonstration ends."""
@@ -160,7 +164,7 @@ def search_output(row: np.ndarray, config: SearchConfig) -> np.ndarray:
     x, y, c2 = _col(row, "rel_x"), _col(row, "rel_y"), _col(row, "rel_yaw_c2")
     phase = search_phase(row, config)
     if phase == "retreat":
-        return np.array([0.0, 0.0, config.retreat_step_m, 0.0, -1.0])
+        return np.array([0.0, 0.0, config.retreat_step_m, 0.0, RELEASE_HOLD])
     if phase == "release":
         return np.array([0.0, 0.0, -config.press_m, 0.0, -1.0])
     dyaw = yaw_correction(_col(row, "held_yaw_error"), config)
@@ -183,6 +187,20 @@ def search_output(row: np.ndarray, config: SearchConfig) -> np.ndarray:
         du, dv = raster_lead(float(p @ u_axis), float(p @ v_axis), config, float(np.array([_col(row, "force_x"), _col(row, "force_y")]) @ u_axis))
     lead = du * u_axis + dv * v_axis
     return np.array([lead[0], lead[1], -(config.caught_press_m if caught else config.press_m), dyaw, 1.0])
+
+
+RELEASE_HOLD = 0.0
+"""Gripper command that holds the fingers' current opening (robosuite's Panda gripper integrates
+the command's sign: +1 closes, -1 opens, 0 holds)."""
+
+
+def gripper_command(predicted: float, width: float, config: SearchConfig) -> float:
+    """The executed gripper command of a predicted one: close (+1) above zero, else open (-1) --
+    but once the fingers are open past ``open_width_m`` the knob is free, and the opening is
+    held (:data:`RELEASE_HOLD`) instead of widening to the full 8 cm beside the slot."""
+    if predicted > 0.0:
+        return 1.0
+    return RELEASE_HOLD if width > config.open_width_m else -1.0
 
 
 def search_done(row: np.ndarray, config: SearchConfig) -> bool:

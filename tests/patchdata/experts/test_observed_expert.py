@@ -7,8 +7,10 @@ import numpy as np
 import pytest
 
 from patchdata.experts.observed import (
+    RELEASE_HOLD,
     SEARCH_PHASES,
     SearchConfig,
+    gripper_command,
     observation_row,
     raster_lead,
     search_done,
@@ -120,6 +122,15 @@ def test_the_slide_aims_the_piece_and_the_release_needs_an_observed_seating():
     assert search_output(_row(touched=1, sink=-0.011), cfg)[4] == -1.0
 
 
+def test_the_release_opens_only_as_wide_as_freeing_the_knob_needs():
+    cfg = SearchConfig()
+    assert search_output(_row(touched=1, sink=-0.011, gripper_width=0.03), cfg)[4] == RELEASE_HOLD
+    assert gripper_command(0.4, 0.011, cfg) == 1.0
+    assert gripper_command(-0.4, 0.015, cfg) == -1.0
+    assert gripper_command(-1.0, cfg.open_width_m + 0.001, cfg) == RELEASE_HOLD
+    assert gripper_command(0.2, 0.03, cfg) == 1.0  # a predicted close still closes
+
+
 def test_the_approach_turns_the_piece_in_the_air_before_lowering_it():
     cfg = SearchConfig()
     turning = search_output(_row(held_yaw_error=0.3), cfg)
@@ -154,6 +165,7 @@ def test_the_observed_demonstrator_inserts_from_a_model_failure(insertion_task):
     result = run_episode(rollout, 9, 9, task.spec.make_planner, handover=lambda t: t.unexpected, finisher=finisher, finisher_max_steps=600)
     assert result.finisher == "handover"
     assert result.outcome.outcome == "success"
+    assert SearchConfig().open_width_m < task.gripper_width() < 0.05  # released, but not opened to the full 8 cm
 
 
 def test_the_toward_frame_turns_the_slide_into_one_value():
