@@ -33,6 +33,11 @@ over a full turn); at the slot the hand turns so that the piece matches the slot
 piece's symmetry. Among the grasps whose plan is collision-free the one that minimises
 |q_0 - q_{n+1}| is chosen, q_{n+1} being the configuration with the piece seated: candidates
 are ranked by that cost from inverse kinematics of their key poses, then planned in order.
+With an obstacle, grasps whose open hand at the knob comes within the obstacle's halo rank
+after the others (the descent passes there with the fingers 8 cm apart, and the box's error
+is 5 mm); planning to a goal, so do grasps whose hand would come within the halo once the
+skill has seated the piece in the perceived slot (the skill finishes there, and nothing else
+checks that pose; the piece's symmetry may turn the goal's yaw for it).
 
 Usage::
 
@@ -205,6 +210,20 @@ class GraspCandidate:
     poses: dict
     qs: dict
     cost: float
+    finish_clash: int = 0
+    """Planning to a goal beside an obstacle, how near the hand comes to it once the skill has
+    seated the piece in the perceived slot at this grasp: 0 clear of the obstacle's halo, 1
+    inside the halo, 2 inside its 2 mm padding (:meth:`InsertionPlanner._finish_clash`)."""
+    pick_in_halo: bool = False
+    """With an obstacle: the open hand at the grasp comes within the obstacle's halo (the
+    perceived box grown by about twice its perception error). The descent to the knob passes
+    the same place, so an open finger can touch the real box; such grasps rank last."""
+    quarter_turns: int = 0
+    """Symmetry turns of the goal's yaw away from the sampled one (:meth:`InsertionPlanner._candidates`)."""
+
+
+FINISH_STREAM = 7
+"""Random stream of the finish check's inverse kinematics (:meth:`InsertionPlanner._finish_clash`)."""
 
 
 def _wrap(angle: float) -> float:
@@ -262,6 +281,8 @@ class InsertionPlanner:
                 "place_yaw_rad": round(cand.place_yaw, 4),
                 "relative_yaw_rad": round(cand.relative_yaw, 4),
                 "cost_rad": round(cand.cost, 4),
+                **({"pick_in_halo": cand.pick_in_halo} if "obstacle_top_z" in frames else {}),
+                **({"finish_clash": cand.finish_clash, "quarter_turns": cand.quarter_turns} if goal is not None and "obstacle_top_z" in frames else {}),
                 **({"goal": cand.poses["seat"].as_dict()} if goal is not None else {}),
             }
             return Plan(self.task_id, q0, start, tuple(builder.waypoints), time.perf_counter() - t0, grasp, stats)
@@ -295,11 +316,25 @@ class InsertionPlanner:
         }
 
     def _candidates(self, world: WorldModel, q0: np.ndarray, shape: str, frames: dict, rng, goal: Pose | None = None) -> tuple[list[GraspCandidate], dict]:
+        rejected: dict[str, int] = {}
+        out = self._grasps(world, q0, shape, frames, rng, goal, 0, rejected)
+        beside_obstacle = goal is not None and "obstacle_top_z" in frames
+        if beside_obstacle and out and all(c.finish_clash for c in out) and 0.0 < SYMMETRY[shape] < math.pi:
+            # every grasp's fingers would close towards the obstacle once seated: the piece's
+            # symmetry allows the quarter turn, which closes them across it (its own stream)
+            for turns in (1, -1):  # a half turn apart: the same finger axis, other wrist angles
+                turned = self._grasps(world, q0, shape, frames, np.random.default_rng([self.seed, FINISH_STREAM, turns + 1]), goal, turns, {})
+                out += [c for c in turned if c.finish_clash < min(o.finish_clash for o in out)]
+        out.sort(key=lambda c: (c.pick_in_halo, c.finish_clash, c.quarter_turns != 0, c.cost))
+        return out, rejected
+
+    def _grasps(self, world: WorldModel, q0: np.ndarray, shape: str, frames: dict, rng, goal: Pose | None, quarter_turns: int, rejected: dict[str, int]) -> list[GraspCandidate]:
+        """The reachable grasp candidates (:meth:`_candidates`); ``quarter_turns`` turns a goal's
+        yaw by that many of the piece's symmetry angles away from the sampled one."""
         cfg = self.config
         piece_yaw = frames["piece"].yaw
         slot_yaw = frames["slot"].yaw
         sym = SYMMETRY[shape]
-        rejected: dict[str, int] = {}
         out: list[GraspCandidate] = []
         for k in range(cfg.grasp_yaws):
             rel = -math.pi + 2 * math.pi * k / cfg.grasp_yaws
@@ -312,17 +347,43 @@ class InsertionPlanner:
             place_yaw = grasp_yaw + turn
             poses = self._key_poses(shape, frames, grasp_yaw, place_yaw)
             if goal is not None:
-                poses = self._goal_poses(poses, goal, shape)
+                seated = poses["seat"].position
+                poses = self._goal_poses(poses, goal, shape, quarter_turns)
                 place_yaw = grip_yaw_of(poses["seat"])
             qs, why = self._key_configs(world, q0, poses, frames, rng)
-            world.reset_objects()
             if qs is None:
+                world.reset_objects()
                 rejected[why] = rejected.get(why, 0) + 1
                 continue
             cost = float(np.linalg.norm(q0 - qs["seat"]))
-            out.append(GraspCandidate(grasp_yaw, place_yaw, rel, poses, qs, cost))
-        out.sort(key=lambda c: c.cost)
-        return out, rejected
+            clash = self._finish_clash(world, Pose.of(seated, poses["seat"].quat), qs["seat"], q0) if goal is not None and "obstacle_top_z" in frames else 0
+            world.reset_objects()
+            pick_in_halo = self._in_halo(world, qs["grasp"])
+            out.append(GraspCandidate(grasp_yaw, place_yaw, rel, poses, qs, cost, clash, pick_in_halo, quarter_turns))
+        return out
+
+    def _finish_clash(self, world: WorldModel, finish: Pose, q_goal: np.ndarray, q0: np.ndarray) -> int:
+        """How near the hand, piece in hand and seated in the perceived slot at ``finish``, comes
+        to the obstacle (:attr:`GraspCandidate.finish_clash`; 2 where no inverse kinematics
+        reaches it): the skill ends there, and no plan checks it. A 4 cm box beside the slot can
+        touch a finger's outside when the fingers close towards it. Its own random stream, so
+        that the other candidates' plans do not change."""
+        near = IKConfig(restarts=2, restart_noise_rad=0.05)
+        q = solve_ik(world, finish, q_goal, np.random.default_rng([self.seed, FINISH_STREAM]), near, q_ref=q0)
+        if q is None:
+            return 2
+        self._halo(world, False)
+        near_clash = world.in_collision(q)
+        self._halo(world, True)
+        return 2 if near_clash else int(world.in_collision(q))
+
+    def _in_halo(self, world: WorldModel, q: np.ndarray) -> bool:
+        """Whether the hand at ``q`` (nothing held: its fingers open) is inside the obstacle's
+        halo (False without an obstacle)."""
+        if not world.has_static("obstacle_halo"):
+            return False
+        self._halo(world, True)
+        return bool(world.in_collision(q))
 
     FREE_MOTION_POSES = ("pregrasp", "lift", "above")
     """Key poses that start or end a free (RRT) motion: checked with the obstacle's halo."""
@@ -422,13 +483,14 @@ class InsertionPlanner:
         below = np.asarray(obs.eef_pos) - np.array([0.0, 0.0, grip_above_bottom])
         return bool(np.linalg.norm(piece.position - below) < 0.02)
 
-    def _goal_poses(self, poses: dict, goal: Pose, shape: str) -> dict:
-        """The key poses with ``above`` and ``seat`` moved to the goal (module docstring)."""
+    def _goal_poses(self, poses: dict, goal: Pose, shape: str, quarter_turns: int = 0) -> dict:
+        """The key poses with ``above`` and ``seat`` moved to the goal (module docstring), the
+        goal's yaw turned by ``quarter_turns`` symmetry angles."""
         cfg = self.config
         place = grip_yaw_of(poses["seat"])
         sym = SYMMETRY[shape]
         wanted = grip_yaw_of(goal)
-        yaw = place + sym * round((wanted - place) / sym) if sym > 0 else place
+        yaw = place + sym * (round((wanted - place) / sym) + quarter_turns) if sym > 0 else place
         quat = down_quat(yaw)
         carry = max(poses["above"].pos[2], goal.pos[2] + cfg.pregrasp_height_m / 2)
         out = dict(poses)

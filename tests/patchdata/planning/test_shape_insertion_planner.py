@@ -114,6 +114,27 @@ def test_plans_around_the_obstacle_without_entering_it():
     assert any(s.name == "obstacle" for s in scene.static)
 
 
+def test_a_goal_plan_beside_the_obstacle_keeps_the_seated_hand_clear_of_it():
+    """Trial 18 (square beside the obstacle): seated at the goal's yaw, the fingers close towards
+    the box and the outer finger touches it; the plan turns the grasp a quarter (the square's
+    symmetry) so that the hand, seated in the slot, stays outside the obstacle's halo."""
+    from patchdata.tasks.base import down_quat
+
+    objects = nominal_objects("square", "heart", obstacle=True)
+    slot = objects["slot/square"].position
+    goal = Pose.of(slot + [0.003, -0.037, 0.035], down_quat(0.0))
+    plan = InsertionPlanner().plan(observation(objects), goal=goal)
+    assert plan.grasp["finish_clash"] == 0 and plan.grasp["quarter_turns"] != 0
+    assert plan.grasp["pick_in_halo"] is False
+    scene, frames = insertion_scene(objects, "square")
+    candidates, _ = InsertionPlanner()._candidates(WorldModel(scene), plan.q_start, "square", frames, np.random.default_rng(0), goal)
+    ranks = [(c.pick_in_halo, c.finish_clash) for c in candidates]
+    assert ranks == sorted(ranks) and any(c.finish_clash for c in candidates if c.quarter_turns == 0)
+    scene, frames = insertion_scene(nominal_objects("square", "heart"), "square")
+    clear, _ = InsertionPlanner()._candidates(WorldModel(scene), plan.q_start, "square", frames, np.random.default_rng(0), goal)
+    assert all(c.finish_clash == 0 and not c.pick_in_halo and c.quarter_turns == 0 for c in clear)  # nothing to keep clear of
+
+
 def test_infeasible_grasp_is_reported():
     objects = nominal_objects("circle", "heart")
     piece = objects["piece/circle"]
