@@ -14,6 +14,9 @@ Variants (``--variants``, comma-separated; default all):
     exact-perception the oracle: every perceived pose exact (what the skill could do with perfect
                     information; not deployable)
     expert-observed the demonstrator in the skill's place (scripted, reads what the skill reads)
+    expert-raster   the same demonstrator searching by feel instead of sliding: strokes 1.5 mm
+                    apart over +-4 mm around the held piece's perceived centre (:data:`RASTER`;
+                    not in the default set)
 
 Prints a line per episode, then the table (success / partial / failure, successes gained or lost
 against ``default`` on the same trials) with wall and CPU seconds:
@@ -35,6 +38,9 @@ from patchdata._runtime import limit_threads, prepare
 prepare()
 
 VARIANTS = ("default", "paper-skill", "no-support", "no-close-range", "exact-perception", "expert-observed")
+"""The default set."""
+EXTRA_VARIANTS = ("expert-raster",)
+"""Chosen by name only."""
 
 
 def _task(variant: str, camera_size: int, obstacle: bool):
@@ -63,13 +69,22 @@ class _Gaussian:
         return self.initiation.sample(n, rng)
 
 
+RASTER = {"strategy": "raster", "half_box_m": 0.004, "lane_spacing_m": 0.0015, "raster_on_piece": True}
+"""``expert-raster``: the demonstrator searching a +-4 mm box around the close-range reading by feel."""
+
+
 def _models(variant: str, bundle: Path):
     from eval.learned import HybridModels
 
     if variant == "paper-skill":
         return HybridModels.load(bundle, skill_part="skill_paper")
-    if variant == "expert-observed":
-        return HybridModels.load(bundle, expert="observed")
+    if variant in ("expert-observed", "expert-raster"):
+        models = HybridModels.load(bundle, expert="observed")
+        if variant == "expert-raster":
+            from patchdata.experts.observed import SearchConfig
+
+            models.expert_search = SearchConfig(**RASTER)
+        return models
     models = HybridModels.load(bundle)
     if variant == "no-support":
         models.initiation = _Gaussian(models.initiation)
@@ -108,9 +123,9 @@ def main() -> None:
     from patchdata.commands.common import parse_trials
 
     variants = [v.strip() for v in args.variants.split(",") if v.strip()]
-    unknown = [v for v in variants if v not in VARIANTS]
+    unknown = [v for v in variants if v not in VARIANTS + EXTRA_VARIANTS]
     if unknown:
-        parser.error(f"unknown variant(s) {', '.join(unknown)}; choose from {', '.join(VARIANTS)}")
+        parser.error(f"unknown variant(s) {', '.join(unknown)}; choose from {', '.join(VARIANTS + EXTRA_VARIANTS)}")
     if args.workers < 1:
         parser.error(f"--workers {args.workers} is invalid; use 1 or more")
     if not (args.models / "failure_map").is_dir():

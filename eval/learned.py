@@ -244,9 +244,11 @@ class ExpertSkill(Controller):
 
     noisy = False
 
-    def __init__(self, which: str, max_steps: int = 600) -> None:
+    def __init__(self, which: str, max_steps: int = 600, search=None) -> None:
         self.which = which
         self.max_steps = max_steps
+        self.search = search
+        """``observed``: the demonstrator's :class:`~patchdata.experts.observed.SearchConfig` (None: its defaults)."""
         self.phase = "skill"
         self._inner = None
 
@@ -254,7 +256,12 @@ class ExpertSkill(Controller):
         """Build the expert on ``task``."""
         from patchdata.control import GeneratorController
 
-        expert = task.spec.make_observed_expert(task) if self.which == "observed" else task.spec.make_expert(task)
+        if self.which == "observed":
+            expert = task.spec.make_observed_expert(task)
+            if self.search is not None:
+                expert.search = self.search
+        else:
+            expert = task.spec.make_expert(task)
         self._inner = GeneratorController(expert.actions)
         self._inner.start(task, obs)
 
@@ -274,6 +281,8 @@ class HybridModels:
         """The skill's :class:`~patchdata.models.skill_spec.SkillSpec`."""
         self.expert = expert
         """``observed`` or ``true``: a scripted expert acts instead of the learned skill (diagnostics)."""
+        self.expert_search = None
+        """With ``expert="observed"``: that demonstrator's settings (None: its defaults)."""
         self.failure_map = failure_map
         self.features = features
         self.threshold = float(threshold)
@@ -335,7 +344,7 @@ class HybridModels:
     def skill(self) -> Controller:
         """A new skill controller (the expert of a diagnostic condition, if one is set)."""
         if self.expert is not None:
-            return ExpertSkill(self.expert, self.skill_steps)
+            return ExpertSkill(self.expert, self.skill_steps, self.expert_search)
         if self.spec is not None and self.spec.inputs == "observation":
             return ObservationSkillController(self.forest, "skill", self.skill_steps, self.action_encoding)
         return ForestController(self.vae, self.forest, self.camera, self.image_size, self.skill_frame, "skill", self.skill_steps,

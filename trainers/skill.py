@@ -97,10 +97,12 @@ def observation_rows(demos: Demonstrations) -> np.ndarray:
 
 def phase_errors(X: np.ndarray, y: np.ndarray, predicted: np.ndarray) -> dict:
     """Held-out action error by the skill's sub-phase (:data:`patchdata.experts.observed.SEARCH_PHASES`):
-    translation RMSE (mm), yaw RMSE (degrees) and how often the gripper command's sign agrees."""
+    translation RMSE (mm), yaw RMSE (degrees) and how often the executed gripper command (close,
+    open, or hold the release opening: :func:`~patchdata.experts.observed.gripper_command`) agrees."""
     from patchdata.experts.observed import SEARCH_PHASES, SearchConfig, search_phase
 
     cfg = SearchConfig()
+    executed = _executed_gripper(cfg)
     phases = np.array([search_phase(row, cfg) for row in X])
     out = {}
     for phase in SEARCH_PHASES:
@@ -110,8 +112,16 @@ def phase_errors(X: np.ndarray, y: np.ndarray, predicted: np.ndarray) -> dict:
         d = predicted[m] - y[m]
         out[phase] = {"frames": int(m.sum()), "translation_rmse_mm": float(np.sqrt(np.mean(np.sum(d[:, :3] ** 2, axis=1))) * 1000),
                       "yaw_rmse_deg": float(np.degrees(np.sqrt(np.mean(d[:, 3] ** 2)))),
-                      "gripper_agreement": float(np.mean(np.sign(predicted[m, 4]) == np.sign(y[m, 4])))}
+                      "gripper_agreement": float(np.mean(executed(predicted[m, 4], X[m]) == executed(y[m, 4], X[m])))}
     return out
+
+
+def _executed_gripper(cfg):
+    from patchdata.experts.observed import gripper_command
+    from patchdata.models.features import SKILL_COLUMN
+
+    width = SKILL_COLUMN["gripper_width"]
+    return lambda values, rows: np.array([gripper_command(float(v), float(r[width]), cfg) for v, r in zip(values, rows)])
 
 
 def representation_metrics(X: np.ndarray, demos: Demonstrations, groups: np.ndarray, seed: int = 0) -> dict:

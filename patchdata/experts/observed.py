@@ -92,6 +92,8 @@ class SearchConfig(DictConfig):
     (``caught_press_m``), until it drops in."""
     caught_press_m: float = 0.003
     caught_step_m: float = 0.0025
+    raster_on_piece: bool = False
+    """The raster's box is centred on the held piece's perceived centre, not the hand's."""
     blocked_n: float = 7.0
     """Wrist force along the stroke above which the stroke is blocked (the piece's edge has met
     a slot wall): the stroke ends there and the raster moves on to the next lane."""
@@ -180,6 +182,8 @@ def search_output(row: np.ndarray, config: SearchConfig) -> np.ndarray:
         distance = float(np.linalg.norm(p))
         lead = -p if distance <= config.slide_step_m else -p * (config.slide_step_m / distance)
         return np.array([lead[0], lead[1], -config.press_m, dyaw, 1.0])
+    if config.raster_on_piece:
+        p = p + np.array([_col(row, "held_dx"), _col(row, "held_dy")])
     caught = _col(row, "sink") < -config.caught_m
     if caught:
         du, dv = 0.0, config.caught_step_m

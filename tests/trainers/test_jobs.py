@@ -79,6 +79,20 @@ def test_the_observation_skill_reads_its_spec_and_reports_its_phases(refs, tmp_p
     assert "held-out" in describe(path) and "skill spec: inputs=observation" in describe(path)
 
 
+def test_the_gripper_agreement_compares_the_executed_commands():
+    """A retreat frame's target is "hold the release opening" (0): a prediction that opens
+    executes as that hold, so it agrees; a prediction that closes does not."""
+    from patchdata.models.features import SKILL_COLUMN, SKILL_OBSERVATION_COLUMNS
+    from trainers.skill import phase_errors
+
+    X = np.zeros((3, len(SKILL_OBSERVATION_COLUMNS)))
+    X[:, SKILL_COLUMN["gripper_width"]] = [0.03, 0.03, 0.03]
+    y = np.zeros((3, 5))
+    predicted = y.copy()
+    predicted[:, 4] = [-0.2, -1.0, 0.6]
+    assert phase_errors(X, y, predicted)["retreat"]["gripper_agreement"] == pytest.approx(2 / 3)
+
+
 def test_skill_uses_grouped_folds_and_round_trips(refs, vae_result, tmp_path):
     from trainers.skill import latents, skill_inputs_of, skill_rows
 

@@ -149,6 +149,18 @@ def test_the_raster_covers_its_box_lane_by_lane():
     assert raster_lead(0.0, -half, cfg, force_u=cfg.blocked_n + 1)[1] > 0  # blocked: next lane
 
 
+def test_the_raster_can_centre_its_box_on_the_held_piece():
+    """With ``raster_on_piece`` the box follows the piece's perceived centre: a hand at the
+    box's far end with the knob held 3 mm behind the piece's centre is still inside the lane."""
+    from dataclasses import replace
+
+    cfg = replace(SearchConfig(), strategy="raster", half_box_m=0.004, lane_spacing_m=0.0015)
+    row = _row(touched=1, rel_x=0.0045, rel_y=-0.004, held_dx=-0.003)
+    assert search_output(row, cfg)[1] > 0  # the hand is past the box's end: next lane
+    on_piece = search_output(row, replace(cfg, raster_on_piece=True))
+    assert on_piece[0] > 0 and abs(on_piece[1]) < cfg.slide_step_m / 2  # the piece is not: stroke on
+
+
 @pytest.mark.slow
 def test_the_observed_demonstrator_inserts_from_a_model_failure(insertion_task):
     """Algorithm 1 on trial 9 (circle): the plan fails, the demonstrator finishes from there."""
