@@ -65,6 +65,23 @@ def relative_rotvec(target, current) -> np.ndarray:
     return _cy.as_rotvec(_cy.from_quat(composed, normalize=True, copy=False, scalar_first=False), degrees=False)[0]
 
 
+def fast() -> bool:
+    """Whether the compiled single-rotation paths are in use."""
+    return _cy is not None and speed.current().fast_rotations
+
+
+def normalized(quat) -> np.ndarray:
+    """The (1, 4) unit quaternion :func:`rotvec_to` takes (fast paths only: :func:`fast`)."""
+    return _normalized(quat)
+
+
+def rotvec_to(target: np.ndarray, current) -> np.ndarray:
+    """:func:`relative_rotvec` with ``target`` already :func:`normalized`: an iteration towards
+    one target pays its normalisation once, with the same numbers (fast paths only)."""
+    composed = _cy.compose_quat(target, _cy.inv(_normalized(current)))
+    return _cy.as_rotvec(_cy.from_quat(composed, normalize=True, copy=False, scalar_first=False), degrees=False)[0]
+
+
 def angle_between(first, second) -> float:
     """``(Rotation.from_quat(first).inv() * Rotation.from_quat(second)).magnitude()``."""
     if _cy is None or not speed.current().fast_rotations:

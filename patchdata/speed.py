@@ -32,6 +32,9 @@ class SpeedSettings:
     """Single rotations skip scipy's array-API layer (:mod:`patchdata.rotations`)."""
     fast_forest: bool = True
     """Forests average their trees directly (:mod:`patchdata.models.forest_predict`)."""
+    lean_ik: bool = True
+    """The planner's inverse kinematics reuses its buffers and the target's rotation between
+    iterations and calls numpy's 6 x 6 solvers without their wrappers (:mod:`patchdata.planning.ik`)."""
     skip_empty_embedding: bool = True
     """lerobot's writer skips its per-frame image embedding when no column holds images
     (:mod:`patchdata.dataset.lerobot_embed`)."""
@@ -39,7 +42,7 @@ class SpeedSettings:
 
 SHIPPED = SpeedSettings()
 """What patchdata runs."""
-REFERENCE = SpeedSettings(cull_cameras=False, lean_substeps=False, fast_rotations=False, fast_forest=False, skip_empty_embedding=False)
+REFERENCE = SpeedSettings(cull_cameras=False, lean_substeps=False, fast_rotations=False, fast_forest=False, lean_ik=False, skip_empty_embedding=False)
 """Every exact speed-up off: the paths the speed-ups are checked against."""
 
 _current = SHIPPED

@@ -21,6 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from patchdata import rotations, speed
 from patchdata.geometry import Pose
 from patchdata.rotations import angle_between, relative_rotvec
 from patchdata.planning.world_model import WorldModel
@@ -60,6 +61,8 @@ def _norm(v: np.ndarray) -> float:
 
 
 def _attempt(world: WorldModel, target: Pose, q: np.ndarray, q_ref: np.ndarray, cfg: IKConfig) -> np.ndarray | None:
+    if speed.current().lean_ik and rotations.fast():
+        return _attempt_lean(world, target, q, q_ref, cfg)
     lo, hi = world.limits[:, 0], world.limits[:, 1]
     q = np.clip(np.array(q, dtype=float), lo, hi)
     lam2 = cfg.damping**2
@@ -73,6 +76,42 @@ def _attempt(world: WorldModel, target: Pose, q: np.ndarray, q_ref: np.ndarray, 
         jjt = jac @ jac.T
         dq = jac.T @ np.linalg.solve(jjt + lam2 * _EYE6, err)
         j_pinv = jac.T @ np.linalg.inv(jjt + 1e-6 * _EYE6)
+        dq += (eye_q - j_pinv @ jac) @ (cfg.nullspace_gain * (q_ref - q))
+        biggest = np.max(np.abs(dq))
+        if biggest > cfg.max_step_rad:
+            dq *= cfg.max_step_rad / biggest
+        q = np.clip(q + dq, lo, hi)
+    pose = world.grip_pose(q)
+    dp, dr = pose_error(pose, target)
+    if np.linalg.norm(dp) < cfg.pos_tol_m and np.linalg.norm(dr) < cfg.rot_tol_rad:
+        return q
+    return None
+
+
+def _attempt_lean(world: WorldModel, target: Pose, q: np.ndarray, q_ref: np.ndarray, cfg: IKConfig) -> np.ndarray | None:
+    """:func:`_attempt`'s arithmetic in the same order, without its per-iteration overheads:
+    the Jacobian written into one buffer, the target's rotation normalised once, numpy's LAPACK
+    kernels for the two 6 x 6 systems called directly (what ``solve`` and ``inv`` call after
+    checking their arguments, which are always two float64 6 x 6 matrices and a vector here)."""
+    from numpy.linalg import _umath_linalg
+
+    lo, hi = world.limits[:, 0], world.limits[:, 1]
+    q = np.clip(np.array(q, dtype=float), lo, hi)
+    lam2 = cfg.damping**2
+    eye_q = np.eye(q.size)
+    damped, tiny = lam2 * _EYE6, 1e-6 * _EYE6
+    goal_pos, goal_rot = target.position, rotations.normalized(target.quat)
+    jac = np.empty((6, q.size))
+    for _ in range(cfg.max_iterations):
+        pos, quat = world.site_jacobian_into(q, jac)
+        dp = goal_pos - pos
+        dr = rotations.rotvec_to(goal_rot, quat)
+        if _norm(dp) < cfg.pos_tol_m and _norm(dr) < cfg.rot_tol_rad:
+            return q
+        err = np.concatenate([dp, dr])
+        jjt = jac @ jac.T
+        dq = jac.T @ _umath_linalg.solve1(jjt + damped, err, signature="dd->d")
+        j_pinv = jac.T @ _umath_linalg.inv(jjt + tiny, signature="d->d")
         dq += (eye_q - j_pinv @ jac) @ (cfg.nullspace_gain * (q_ref - q))
         biggest = np.max(np.abs(dq))
         if biggest > cfg.max_step_rad:

@@ -218,6 +218,8 @@ class WorldModel:
         self.held_in_grip: Pose | None = None
         self.fingers = FINGER_OPEN
         self.n_checks = 0
+        self._jacp: np.ndarray | None = None
+        self._jacr: np.ndarray | None = None
         self.reset_objects()
 
     # -- configuration -------------------------------------------------------------------
@@ -251,6 +253,20 @@ class WorldModel:
         jacr = np.zeros((3, self.model.nv))
         mujoco.mj_jacSite(self.model, self.data, jacp, jacr, self.site_id)
         return self._site_pose(), np.vstack([jacp[:, :ARM_DOF], jacr[:, :ARM_DOF]])
+
+    def site_jacobian_into(self, q: np.ndarray, jac: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`site_jacobian` writing the Jacobian into ``jac`` (6 x 7); returns the grip
+        site's position and quaternion (the same numbers, without building a :class:`Pose`)."""
+        self.set_config(q)
+        mujoco.mj_comPos(self.model, self.data)
+        if self._jacp is None:
+            self._jacp = np.zeros((3, self.model.nv))
+            self._jacr = np.zeros((3, self.model.nv))
+        mujoco.mj_jacSite(self.model, self.data, self._jacp, self._jacr, self.site_id)
+        jac[:3] = self._jacp[:, :ARM_DOF]
+        jac[3:] = self._jacr[:, :ARM_DOF]
+        d = self.data
+        return np.array(d.site_xpos[self.site_id]), matrix_to_quat(np.array(d.site_xmat[self.site_id]).reshape(3, 3))
 
     # -- collisions ----------------------------------------------------------------------
     def _collide(self, q: np.ndarray) -> None:

@@ -55,3 +55,23 @@ def test_seeded_solutions_repeat(world):
 def test_validity_test_rejects_solutions(world):
     target = Pose.of([0.05, 0.1, 0.9], down_quat(0.3))
     assert solve_ik(world, target, world.home, np.random.default_rng(0), IKConfig(restarts=2), valid=lambda q: False) is None
+
+
+def test_the_lean_path_gives_the_reference_paths_numbers(world):
+    """``speed.lean_ik`` (buffers reused, the target normalised once, LAPACK called directly):
+    the same solutions, bit for bit, from the same seeds -- also where an attempt fails."""
+    from dataclasses import replace
+
+    from patchdata import speed
+
+    cfg = IKConfig(restarts=3)
+    rng = np.random.default_rng(5)
+    targets = [world.grip_pose(rng.uniform(world.limits[:, 0] * 0.8, world.limits[:, 1] * 0.8)) for _ in range(8)]
+    targets.append(Pose.of([1.5, 0.0, 0.9], down_quat(0.0)))  # out of reach: every attempt fails
+    solved = {}
+    for lean in (False, True):
+        with speed.using(replace(speed.SHIPPED, lean_ik=lean)):
+            solved[lean] = [solve_ik(world, t, world.home, np.random.default_rng(i), cfg) for i, t in enumerate(targets)]
+    assert solved[True][-1] is None and solved[False][-1] is None
+    for a, b in zip(solved[False][:-1], solved[True][:-1]):
+        assert a is not None and np.array_equal(a, b)
