@@ -336,11 +336,6 @@ class Rollout:
             raise RuntimeError("reset() must be called before running controllers")
         return self._snapshot
 
-    def set_writer(self, writer: EpisodeSink | None, cameras: tuple[str, ...] | None = None) -> None:
-        """Attach (or detach) the episode writer; by default it logs every camera."""
-        self.writer = writer
-        self.cameras = tuple(self.task.cameras.cameras) if cameras is None and writer is not None else tuple(cameras or ())
-
     # -- logging --------------------------------------------------------------------------
     def log_plan(self, plan: "Plan") -> None:
         """Log a plan about to be executed."""

@@ -34,7 +34,6 @@ from patchdata.dataset.mcap_episode import DamagedEpisodeError, EpisodeData, rea
 from trainers.sessions import DataError, SessionRef, first_demos, open_sessions
 
 EXPERT_PHASES = ("expert_reset", "expert_skill")
-RESET_CODE = schema.PHASES.index("expert_reset")
 SKILL_CODE = schema.PHASES.index("expert_skill")
 
 

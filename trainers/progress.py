@@ -1,4 +1,4 @@
-"""Progress bars for fits: counted where the work is counted, a running clock otherwise.
+"""Progress for fits: a running clock while a library fit runs, and the CPU its process tree used.
 
 Library fits (a GP's L-BFGS-B, a grid search) do not report progress; :func:`working`
 shows a tqdm bar of elapsed seconds, refreshed from a thread, until the block ends, so
@@ -8,8 +8,6 @@ Usage::
 
     with working("fit failure map (exact GP)", enabled=True):
         model.fit(X, y)
-    for batch in counted(batches, "ACT steps", total=200, enabled=True):
-        ...
     cpu = tree_cpu_seconds()        # this process and its workers
 """
 
@@ -18,7 +16,7 @@ from __future__ import annotations
 import os
 import threading
 import time
-from collections.abc import Iterable, Iterator
+from collections.abc import Iterator
 from contextlib import contextmanager
 
 
@@ -47,15 +45,6 @@ def working(desc: str, enabled: bool = True, interval: float = 0.5) -> Iterator[
         thread.join()
         bar.set_postfix_str(f"done in {time.perf_counter() - started:.1f} s")
         bar.close()
-
-
-def counted(items: Iterable, desc: str, total: int | None = None, enabled: bool = True, unit: str = "it") -> Iterable:
-    """``items`` wrapped in a tqdm bar (the items themselves when not ``enabled``)."""
-    if not enabled:
-        return items
-    from tqdm import tqdm
-
-    return tqdm(items, desc=desc, total=total, unit=unit)
 
 
 def tree_cpu_seconds() -> float:

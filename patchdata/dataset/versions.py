@@ -84,7 +84,3 @@ def require_readable_session(root: Path) -> int | None:
         return None
     return check_readable(version, root)
 
-
-def executed_action_feature(major: int) -> str:
-    """The LeRobot feature holding the executed action in a session of schema ``major``."""
-    return schema.EXECUTED_ACTION_FEATURE_V1 if major < 2 else schema.EXECUTED_ACTION_FEATURE

@@ -185,10 +185,6 @@ class InitiationSet(BaseEstimator):
             out[:3] = support[np.argmin(np.linalg.norm(support - self.mean_[:3], axis=1))]
         return out
 
-    def score_samples(self, X: np.ndarray) -> np.ndarray:
-        """Negative squared Mahalanobis distance (higher is deeper inside)."""
-        return -self.mahalanobis(X)
-
     def sample(self, n: int, rng: np.random.Generator | int | None = None) -> np.ndarray:
         """``n`` start states drawn from N(mean, Sigma) (quaternion columns renormalised).
 

@@ -22,7 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from patchdata.geometry import Pose
-from patchdata.rotations import angle_between, relative_rotvec
+from patchdata.rotations import relative_rotvec
 from patchdata.planning.world_model import WorldModel
 from patchdata.config import DictConfig
 
@@ -123,9 +123,4 @@ def ik_error(world: WorldModel, q: np.ndarray, target: Pose) -> tuple[float, flo
     return float(np.linalg.norm(dp)), float(np.linalg.norm(dr))
 
 
-def rotation_between(a: Pose, b: Pose) -> float:
-    """Angle in radians between two poses' orientations."""
-    return angle_between(a.quat, b.quat)
-
-
-__all__ = ["IKConfig", "ik_error", "pose_error", "rotation_between", "solve_ik"]
+__all__ = ["IKConfig", "ik_error", "pose_error", "solve_ik"]

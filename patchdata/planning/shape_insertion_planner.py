@@ -105,10 +105,6 @@ class InsertionPlannerConfig(DictConfig):
 
 
 
-def _yaw(pose: Pose) -> float:
-    return pose.yaw
-
-
 def board_frame_from_slot(slot: Pose, shape: str) -> Pose:
     """The board frame implied by the perceived slot pose (slot centre on the board surface)."""
     yaw = slot.yaw

@@ -24,7 +24,6 @@ Usage::
     from patchdata.tasks.impedance import FRANKA_EXAMPLE, ImpedanceSwitch
     switch = ImpedanceSwitch(task.robot.part_controllers["right"], FRANKA_EXAMPLE)
     switch.active = True           # every later env.step runs the compliant law
-    switch.osc_stiffness()         # what robosuite's OSC renders here, N/m (eigenvalues)
 """
 
 from __future__ import annotations
@@ -125,12 +124,3 @@ class ImpedanceSwitch:
     def compliant(self) -> bool:
         """Whether the impedance law is what runs now."""
         return self.active and self.impedance is not None
-
-    def osc_stiffness(self) -> np.ndarray:
-        """Eigenvalues of the translational stiffness robosuite's OSC renders now, ``Lambda kp`` (N/m)."""
-        from robosuite.utils.control_utils import opspace_matrices
-
-        c = self.controller
-        c.update(force=True)
-        _, lambda_pos, _, _ = opspace_matrices(c.mass_matrix, c.J_full, c.J_pos, c.J_ori)
-        return np.linalg.eigvalsh(lambda_pos) * float(np.mean(c.kp[:3]))

@@ -79,7 +79,6 @@ ROBOT_UNEXPECTED_EXPECTED = "world/robot/unexpected/expected"
 ROBOT_UNEXPECTED_OBSERVED = "world/robot/unexpected/observed"
 DECISIONS = "world/decisions"
 EVENTS_DECISIONS = "events/decisions"
-DECISION_SERIES = "timeseries/decision"
 FAILURE_PROBABILITY = "timeseries/decision/failure_probability"
 
 ACTION_DIMS: tuple[tuple[str, int], ...] = (("dx", 0), ("dy", 1), ("dz", 2), ("gripper", 7))
