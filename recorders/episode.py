@@ -21,7 +21,9 @@ the person accepts it, and the episode summary says ``review: accepted`` or ``di
 
 Usage::
 
-    runner = EpisodeRunner(task, RecorderConfig())
+    config = RecorderConfig()
+    task = make_task(config)
+    runner = EpisodeRunner(task, config)
     summary = runner.run(episode=0, path=Path("episodes/episode_000000.mcap"), attachments={})
 """
 
@@ -44,6 +46,17 @@ from recorders.config import SCRIPTED_EXPERTS, RecorderConfig, episode_seed, epi
 
 if TYPE_CHECKING:
     from patchdata.viewer.live import LiveViewer
+
+
+def make_task(config: RecorderConfig) -> Task:
+    """The task ``config`` records: its cameras at ``camera_size``, and its obstacle setting
+    where the task supports one."""
+    from patchdata.tasks import make, spec
+
+    kwargs = {"camera_height": config.camera_size, "camera_width": config.camera_size}
+    if spec(config.task).supports_obstacle:
+        kwargs["obstacle"] = config.obstacle
+    return make(config.task, **kwargs)
 
 
 def make_expert(task: Task, config: RecorderConfig, handover: Handover | None = None, device=None) -> Controller:

@@ -25,13 +25,12 @@ class RecordRunner:
 
     def __init__(self, scratch: Path, config: dict) -> None:
         from patchdata.dataset.session import Session
-        from recorders.episode import EpisodeRunner
-        from recorders.record import _make_task
+        from recorders.episode import EpisodeRunner, make_task
 
         self.config = RecorderConfig.from_dict(config)
         self.session = Session(Path(scratch))
         self.session.episode_dir.mkdir(parents=True, exist_ok=True)
-        self.task = _make_task(self.config)
+        self.task = make_task(self.config)
         self.runner = EpisodeRunner(self.task, self.config)
         self.attachments = self.runner.config_attachment()
 

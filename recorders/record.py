@@ -72,20 +72,11 @@ class Progress:
         return self.frames / max(time.perf_counter() - self.started, 1e-9)
 
 
-def _make_task(config: RecorderConfig):
-    from patchdata.tasks import make, spec
-
-    kwargs = {"camera_height": config.camera_size, "camera_width": config.camera_size}
-    if spec(config.task).supports_obstacle:
-        kwargs["obstacle"] = config.obstacle
-    return make(config.task, **kwargs)
-
-
 def _run_episodes(root: str, config: RecorderConfig, episodes: list[int], report: Callable[[dict], None], viewer: LiveViewer | None = None) -> None:
-    from recorders.episode import EpisodeRunner
+    from recorders.episode import EpisodeRunner, make_task
 
     session = Session(Path(root))
-    task = _make_task(config)
+    task = make_task(config)
     try:
         runner = EpisodeRunner(task, config, viewer=viewer)
         attachments = runner.config_attachment()
