@@ -10,7 +10,7 @@ or the ``handover`` hook says so after a labelled transition.
 
 :func:`run_episode` is the episode skeleton of every caller -- the recorder's Algorithm 1,
 the pure-planner baseline, the DMP baseline and the hybrid controller of Algorithm 2 are
-this one function with different hooks:
+this one function with different hooks (:func:`execute_plan` runs one plan alone, without it):
 
 1. reset the task to ``(trial, seed)`` and plan on the approximate model (``planner``; a
    planner that raises :class:`~patchdata.planning.plan.NoPlanError` leaves no plan);
@@ -61,6 +61,7 @@ from patchdata.control import Checkpoint, Command, Controller, Decision
 from patchdata.experts.dart import DartNoise
 
 if TYPE_CHECKING:
+    from patchdata.planning.executor import ExecutorConfig
     from patchdata.planning.plan import Plan
     from patchdata.tasks.base import Observation, Task
     from patchdata.tasks.outcome import Outcome
@@ -535,6 +536,49 @@ class EpisodeResult:
             return {"median_n": None, "p95_n": None, "max_n": None}
         f = np.asarray(self.forces)
         return {"median_n": round(float(np.median(f)), 3), "p95_n": round(float(np.percentile(f, 95)), 3), "max_n": round(float(f.max()), 3)}
+
+
+@dataclass(frozen=True)
+class ExecutionResult:
+    """What running one plan with :func:`execute_plan` did."""
+
+    transitions: tuple[Transition, ...]
+    outcome: "Outcome"
+    steps: int
+    completed: bool
+    stopped_at: int | None = None
+
+    @property
+    def n_unexpected(self) -> int:
+        """Number of unexpected transitions."""
+        return sum(t.unexpected for t in self.transitions)
+
+    @property
+    def first_unexpected(self) -> Transition | None:
+        """The first unexpected transition, if any."""
+        return next((t for t in self.transitions if t.unexpected), None)
+
+
+def execute_plan(
+    task: "Task",
+    plan: "Plan",
+    detector: AnomalyDetector | None = None,
+    config: "ExecutorConfig | None" = None,
+) -> ExecutionResult:
+    """Execute ``plan`` on ``task`` from its current state and label every transition.
+
+    The plan runs as a :class:`~patchdata.planning.executor.PlanExecutor` on the rollout loop
+    without logging and without an episode around it (no reset, no planner, no finisher);
+    with ``config.stop_on_unexpected`` it stops at the first unexpected transition.
+    """
+    from patchdata.planning.executor import ExecutorConfig, PlanExecutor
+
+    cfg = config or ExecutorConfig()
+    rollout = Rollout(task, detector)
+    rollout.resume()
+    segment = rollout.run(PlanExecutor(plan, cfg), handover=(lambda t: t.unexpected) if cfg.stop_on_unexpected else None)
+    stopped = segment.handover.index if segment.handover is not None else None
+    return ExecutionResult(tuple(segment.transitions), task.outcome(), segment.steps, stopped is None, stopped)
 
 
 PLANNER_STREAM = 11

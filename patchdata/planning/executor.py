@@ -9,10 +9,10 @@ gripper command holds the pose while the gripper moves. Then the task is observe
 detector labels the transition from the state before the waypoint to the observed one
 against the plan's expected state and predicted contact.
 
-Usage::
+Usage (one plan on its own, without an episode around it: :func:`patchdata.rollout.execute_plan`)::
 
     from patchdata.anomaly import AnomalyDetector
-    from patchdata.planning.executor import execute_plan
+    from patchdata.rollout import execute_plan
     result = execute_plan(task, plan, AnomalyDetector())
     result.outcome.outcome, result.n_unexpected
 """
@@ -23,12 +23,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from patchdata.anomaly import AnomalyDetector, Transition
 from patchdata.control import Checkpoint, Command, Controller
 from patchdata.geometry import quat_angle
 from patchdata.planning.plan import Plan, Waypoint
 from patchdata.tasks.base import Observation, Task
-from patchdata.tasks.outcome import Outcome
 from patchdata.config import DictConfig
 
 
@@ -47,27 +45,6 @@ class ExecutorConfig(DictConfig):
     stop_on_unexpected: bool = False
     """Stop at the first unexpected transition (the recorder's Algorithm 1) instead of
     running the whole plan (the pure-planner baseline)."""
-
-
-@dataclass(frozen=True)
-class ExecutionResult:
-    """What running a plan did."""
-
-    transitions: tuple[Transition, ...]
-    outcome: Outcome
-    steps: int
-    completed: bool
-    stopped_at: int | None = None
-
-    @property
-    def n_unexpected(self) -> int:
-        """Number of unexpected transitions."""
-        return sum(t.unexpected for t in self.transitions)
-
-    @property
-    def first_unexpected(self) -> Transition | None:
-        """The first unexpected transition, if any."""
-        return next((t for t in self.transitions if t.unexpected), None)
 
 
 class PlanExecutor(Controller):
@@ -133,23 +110,3 @@ class PlanExecutor(Controller):
         self._steps += 1
         return Command(np.concatenate([delta, np.array(wp.target.quat), [wp.gripper]]), self.phase, wp.index)
 
-
-def execute_plan(
-    task: Task,
-    plan: Plan,
-    detector: AnomalyDetector | None = None,
-    config: ExecutorConfig | None = None,
-) -> ExecutionResult:
-    """Execute ``plan`` on ``task`` from its current state and label every transition.
-
-    The plan runs on the rollout loop (:class:`patchdata.rollout.Rollout`) without logging;
-    with ``config.stop_on_unexpected`` it stops at the first unexpected transition.
-    """
-    from patchdata.rollout import Rollout
-
-    cfg = config or ExecutorConfig()
-    rollout = Rollout(task, detector)
-    rollout.resume()
-    segment = rollout.run(PlanExecutor(plan, cfg), handover=(lambda t: t.unexpected) if cfg.stop_on_unexpected else None)
-    stopped = segment.handover.index if segment.handover is not None else None
-    return ExecutionResult(tuple(segment.transitions), task.outcome(), segment.steps, stopped is None, stopped)

@@ -6,12 +6,12 @@ import numpy as np
 
 from patchdata.anomaly import AnomalyDetector, TransitionModel
 from patchdata.geometry import Pose
-from patchdata.planning.executor import execute_plan
 from patchdata.planning.plan import Plan, PlanBuilder
 from patchdata.planning.rrt import birrt
 from patchdata.planning.segments import cartesian_line, path_waypoints
 from patchdata.planning.shape_insertion_planner import InsertionPlanner, insertion_scene
 from patchdata.planning.world_model import WorldModel
+from patchdata.rollout import execute_plan
 from patchdata.tasks.base import down_quat
 
 
