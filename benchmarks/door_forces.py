@@ -39,28 +39,20 @@ def run_trial(task, trial: int, seed: int) -> dict:
     """Plan and execute one trial; the per-step force norms by phase and the transitions."""
     from patchdata.anomaly import AnomalyDetector
     from patchdata.planning import make_planner
-    from patchdata.planning.executor import ExecutorConfig, execute_plan
+    from patchdata.planning.executor import ExecutorConfig
     from patchdata.planning.plan import NoPlanError
+    from patchdata.rollout import Rollout
 
     obs = task.reset(trial=trial, seed=seed)
     try:
         plan = make_planner("door-opening", seed).plan(obs)
     except NoPlanError as exc:
         return {"trial": trial, "outcome": "no_plan", "reason": exc.reason, "angle_deg": math.degrees(task.hinge_angle()), "forces": {}, "unexpected": []}
-    forces: dict[str, list[float]] = {}
-    done = [0]
-
-    def on_step(action: np.ndarray, o) -> None:
-        phase = plan.waypoints[min(done[0], len(plan.waypoints) - 1)].phase
-        forces.setdefault(phase, []).append(float(np.linalg.norm(o.force)))
-
-    at_transition: dict[int, float] = {}
-
-    def on_transition(wp, t, o) -> None:
-        done[0] += 1
-        at_transition[t.index] = float(np.linalg.norm(o.force))
-
-    result = execute_plan(task, plan, AnomalyDetector(), ExecutorConfig(), on_step=on_step, on_transition=on_transition)
+    probe = _force_probe(plan, ExecutorConfig())
+    rollout = Rollout(task, AnomalyDetector())
+    rollout.resume()
+    result = rollout.run(probe)
+    forces, at_transition = probe.forces, probe.at_transition
     unexpected = [f"{t.phase}:{t.reason}" for t in result.transitions if t.unexpected]
     detail = [
         {"index": t.index, "phase": t.phase, "reason": t.reason, "error_pos_m": t.error_pos_m, "bound_pos_m": t.bound_z * t.sigma_pos_m,
@@ -70,12 +62,41 @@ def run_trial(task, trial: int, seed: int) -> dict:
     return {
         "unexpected_detail": detail,
         "trial": trial,
-        "outcome": result.outcome.outcome,
+        "outcome": task.outcome().outcome,
         "angle_deg": math.degrees(task.hinge_angle()),
         "forces": forces,
         "unexpected": unexpected,
         "n_transitions": len(result.transitions),
     }
+
+
+def _force_probe(plan, config):
+    """The plan's executor, noting the wrist force after every step (under the phase of the
+    waypoint being driven to) and at every labelled transition."""
+    from patchdata.control import Checkpoint, Command
+    from patchdata.planning.executor import PlanExecutor
+
+    class ForceProbe(PlanExecutor):
+        def __init__(self) -> None:
+            super().__init__(plan, config)
+            self.forces: dict[str, list[float]] = {}
+            self.at_transition: dict[int, float] = {}
+            self._done = 0
+            self._stepped = False
+
+        def act(self, obs, images):
+            force = float(np.linalg.norm(obs.force))
+            if self._stepped:  # ``obs`` is the state after the last step
+                phase = plan.waypoints[min(self._done, len(plan.waypoints) - 1)].phase
+                self.forces.setdefault(phase, []).append(force)
+            out = super().act(obs, images)
+            self._stepped = isinstance(out, Command)
+            if isinstance(out, Checkpoint):
+                self.at_transition[out.waypoint.index] = force
+                self._done += 1
+            return out
+
+    return ForceProbe()
 
 
 def _stats(values: list[float]) -> tuple[float, float, float]:
