@@ -29,7 +29,7 @@ Usage::
 from __future__ import annotations
 
 import abc
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -37,12 +37,12 @@ from scipy.spatial.transform import Rotation
 from patchdata import rotations, speed
 from patchdata._runtime import import_robosuite
 from patchdata.geometry import Pose, quat_xyzw
-from patchdata.perception import CLOSE_PREFIX, CloseRangeTagEstimator, ContactSensor, PerceptionConfig, TagPoseEstimator
+from patchdata.perception import CLOSE_PREFIX, CloseRangeTagEstimator, ContactSensor, TagPoseEstimator
 from patchdata.rendering import CameraRig
 from patchdata.spaces import ACTION_NAMES, CAMERA_SOURCES, CAMERAS, STATE_NAMES  # noqa: F401  (re-exported)
+from patchdata.tasks.config import TaskConfig
 from patchdata.tasks.outcome import Outcome
 from patchdata.tasks.substeps import SubstepLoop
-from patchdata.config import DictConfig
 
 TABLE_TOP_Z = 0.8
 """Height of the table surface, world frame; every task builds the same table."""
@@ -63,40 +63,6 @@ def grip_yaw(quat: np.ndarray) -> float:
     """The yaw of a (roughly) downward grip-site orientation, inverse of :func:`down_quat`."""
     rel = Rotation.from_quat(quat) * Rotation.from_matrix(DOWN_MATRIX).inv()
     return float(rel.as_euler("ZYX")[0])
-
-
-@dataclass(frozen=True)
-class TaskConfig(DictConfig):
-    """Simulation settings shared by all tasks."""
-
-    obstacle: bool = False
-    control_freq: int = 20
-    camera_height: int = 128
-    camera_width: int = 128
-    max_step_m: float = 0.03
-    """Largest end-effector translation one action may ask for."""
-    max_lead_m: float = 0.02
-    """Largest distance of the commanded position from the measured one."""
-    settle_steps: int = 10
-    """Control steps run after a reset so that objects come to rest."""
-    gripper_kp: float = 3500.0
-    """Stiffness (N/m) of each finger's position servo. robosuite's 1000 N/m closes a finger on
-    a 12 mm knob with about 6 N, under which a piece pressed on the board turns and creeps in the
-    fingers; 3500 N/m gives about 20 N a finger, within the Panda hand's 70 N continuous grasp."""
-    gripper_force_limit_n: float = 35.0
-    """Largest force of one finger (the Panda hand: 70 N continuous for both)."""
-    noslip_iterations: int = 5
-    """MuJoCo's no-slip solver iterations: without them soft contacts let a grasped object
-    creep under a steady load (millimetres per second), which a real grasp does not."""
-    render_mesh_cell_m: float = 0.004
-    """Cameras draw the robot's visual meshes coarsened by vertex clustering to this cell size
-    (0: robosuite's full meshes, 167k triangles); physics is unaffected
-    (:mod:`patchdata.render_model`)."""
-    antialiasing: str = "supersample"
-    """``supersample`` (render at twice the size, average 2 x 2 blocks) or ``multisample``
-    (MuJoCo's 4x MSAA, what sessions recorded before had; :mod:`patchdata.rendering`)."""
-    perception: PerceptionConfig = field(default_factory=PerceptionConfig)
-
 
 
 @dataclass(frozen=True)

@@ -171,7 +171,7 @@ def make(task_id: str, **overrides):
 
     Keyword arguments override fields of its :class:`TaskConfig`.
     """
-    from patchdata.tasks.base import TaskConfig
+    from patchdata.tasks.config import TaskConfig
 
     s = spec(task_id)
     if overrides.get("obstacle") and not s.supports_obstacle:
