@@ -12,8 +12,11 @@ and the source of the modules that build it (the planner's ``robot_xml``, the me
 clustering code, this module), so a change to any of them builds a new one. A file that
 cannot be read is rebuilt; a directory that cannot be written is only not cached into.
 
+:func:`panda` is the tasks' Panda with the viewer's meshes, once per process.
+
 Usage::
 
+    robot = panda()                                   # cached_robot((ARM_DETAIL, GHOST_DETAIL)), once per process
     robot = cached_robot((ARM_DETAIL, GHOST_DETAIL))
     save_robot(robot, path)
     robot = load_robot(path)
@@ -21,6 +24,7 @@ Usage::
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import importlib.metadata
 import importlib.util
@@ -34,7 +38,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from patchdata.viewer.robot_meshes import LinkMesh, MeshDetail
+from patchdata.viewer.robot_meshes import ARM_DETAIL, GHOST_DETAIL, LinkMesh, MeshDetail
 from patchdata.viewer.robot_model import RobotModel
 
 CACHE_FORMAT = 1
@@ -126,3 +130,10 @@ def cached_robot(details: Sequence[MeshDetail]) -> RobotModel:
         except OSError:
             pass  # a read-only cache directory: build again next time
     return robot
+
+
+@functools.cache
+def panda() -> RobotModel:
+    """The tasks' Panda with the viewer's meshes, once per process: from the cache file when it
+    is there, else built (a few CPU seconds) and cached."""
+    return cached_robot((ARM_DETAIL, GHOST_DETAIL))

@@ -42,7 +42,8 @@ import rerun as rr
 
 from patchdata.dataset.mcap_episode import EpisodeData
 from patchdata.viewer import entities as E
-from patchdata.viewer.robot_model import ARM_DETAIL, ARM_JOINTS, GHOST_DETAIL, MeshDetail, RobotModel, RobotStateError, panda
+from patchdata.viewer.robot_cache import panda
+from patchdata.viewer.robot_model import ARM_DETAIL, ARM_JOINTS, GHOST_DETAIL, MeshDetail, RobotModel, RobotStateError
 
 GHOST_PHASES = ("plan", "replan")
 """Phases in which a plan's waypoint is executing (the ghost follows it)."""

@@ -10,11 +10,12 @@ through :func:`mujoco.mj_kinematics` places every link where the simulator had i
 meshes come from :mod:`patchdata.viewer.robot_meshes`.
 
 Building it takes a few CPU seconds (importing robosuite, loading its meshes, clustering
-them), so :func:`panda` keeps the result in a small cache file
-(:mod:`patchdata.viewer.robot_cache`) and loads it in milliseconds from then on.
+them), so :func:`patchdata.viewer.robot_cache.panda` keeps the result in a small cache file
+and loads it in milliseconds from then on.
 
 Usage::
 
+    from patchdata.viewer.robot_cache import panda
     robot = panda()
     meshes = robot.meshes(ARM_DETAIL)                    # one LinkMesh per link
     qpos = robot.qpos_from_sim_states(episode.sim_states, episode.joint_pos)
@@ -23,7 +24,6 @@ Usage::
 
 from __future__ import annotations
 
-import functools
 from collections.abc import Mapping, Sequence
 
 import mujoco
@@ -31,7 +31,7 @@ import numpy as np
 
 from patchdata.viewer.robot_meshes import ARM_DETAIL, GHOST_DETAIL, LinkMesh, MeshDetail, VisualMeshes, kinematic_spec, visual_spec
 
-__all__ = ["ARM_DETAIL", "GHOST_DETAIL", "LinkMesh", "MeshDetail", "RobotModel", "RobotStateError", "panda"]
+__all__ = ["ARM_DETAIL", "GHOST_DETAIL", "LinkMesh", "MeshDetail", "RobotModel", "RobotStateError"]
 
 GRIP_SITE = "gripper0_right_grip_site"
 ARM_JOINTS = 7
@@ -147,12 +147,3 @@ class RobotModel:
             self._forward(q)
             out[i] = self.data.site_xpos[self.site_id]
         return out
-
-
-@functools.cache
-def panda() -> RobotModel:
-    """The tasks' Panda with the viewer's meshes, once per process: from the cache file when it
-    is there, else built (a few CPU seconds) and cached (:mod:`patchdata.viewer.robot_cache`)."""
-    from patchdata.viewer.robot_cache import cached_robot
-
-    return cached_robot((ARM_DETAIL, GHOST_DETAIL))

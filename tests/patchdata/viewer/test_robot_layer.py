@@ -13,7 +13,8 @@ import pytest
 from rrd_tools import rrd_column, rrd_rows, rrd_static
 
 from patchdata.viewer import entities as E
-from patchdata.viewer.robot_model import ARM_DETAIL, GHOST_DETAIL, panda
+from patchdata.viewer.robot_cache import panda
+from patchdata.viewer.robot_model import ARM_DETAIL, GHOST_DETAIL
 
 MOVING_LINKS = (
     "robot0_link1", "robot0_link2", "robot0_link3", "robot0_link4", "robot0_link5", "robot0_link6", "robot0_link7",
