@@ -57,6 +57,7 @@ def run_config(name: str, spec: dict, trials: list[int], seed: int, noise: float
     from patchdata.experts.observed import ObservedInsertionExpert, SearchConfig
     from patchdata.rollout import Rollout, run_episode
     from patchdata.tasks import spec as task_spec
+    from patchdata.vocabulary import FinishReason
 
     limit_threads(1)
     task_id = "shape-insertion-v0"
@@ -68,7 +69,7 @@ def run_config(name: str, spec: dict, trials: list[int], seed: int, noise: float
             rollout = Rollout(task, AnomalyDetector(), noise=noise)
 
             def finisher(reason: str):
-                if reason not in ("handover", "no_plan"):
+                if reason not in (FinishReason.HANDOVER, FinishReason.NO_PLAN):
                     return None
                 expert = ObservedInsertionExpert(task, search=search) if spec["expert"] == "observed" else task.spec.make_expert(task)
                 return GeneratorController(expert.actions)

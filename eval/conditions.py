@@ -38,6 +38,7 @@ from patchdata.control import Controller
 from patchdata.planning.plan import Plan
 from patchdata.rollout import Rollout
 from patchdata.tasks.base import Observation, Task
+from patchdata.vocabulary import FinishReason
 
 KINDS = ("planner", "hybrid", "dmp", "imitation")
 NEEDS_MODELS = {"hybrid", "dmp", "imitation"}
@@ -137,7 +138,7 @@ def episode_hooks(condition: Condition, task: Task, models, seed: int, trial: in
             return pick(plan, obs, rollout)
 
         def finisher(reason: str):
-            return models.dmp(place_yaw=grasp.get("place_yaw_rad")) if reason == "plan_done" else None
+            return models.dmp(place_yaw=grasp.get("place_yaw_rad")) if reason == FinishReason.PLAN_DONE else None
 
         return EpisodeHooks(task.spec.make_planner, guard, None, finisher, max_steps)
     if condition.kind == "imitation":

@@ -23,7 +23,7 @@ rendering. Controllers that may read the true state (the scripted experts) get t
 Usage::
 
     class Hold(Controller):
-        phase = "policy"
+        phase = Phase.POLICY
         def act(self, obs, images):
             return Command(np.concatenate([np.zeros(3), obs.eef_quat, [1.0]]), self.phase)
 
@@ -36,6 +36,8 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+
+from patchdata.vocabulary import Phase
 
 if TYPE_CHECKING:
     from patchdata.experts.dart import DartNoise
@@ -74,7 +76,7 @@ class Decision:
 class Controller:
     """Base class of everything that acts in an episode (see the module docstring)."""
 
-    phase: str = "plan"
+    phase: str = Phase.PLAN
     """Phase of the frames this controller produces (one of
     :data:`patchdata.dataset.schema.PHASES`); a controller may also set it per command."""
     cameras: tuple[str, ...] = ()

@@ -20,16 +20,18 @@ this one function with different hooks (:func:`execute_plan` runs one plan alone
    whose frames get the phase ``redirect_phase``), or None to execute nothing;
 3. the plan executes; after every labelled transition ``handover(transition)`` may stop it
    (Algorithm 1 at the first unexpected transition, Algorithm 2's recovery);
-4. ``finisher(reason)`` may return a controller to finish the task: reason ``"handover"``
-   (the plan was stopped), ``"no_plan"``, ``"plan_done"`` (the planner's plan ran to its
-   end), ``"redirected"`` (the guard's other plan ran to its end) or ``"no_planner"``;
+4. ``finisher(reason)`` may return a controller to finish the task; the reason is a
+   :class:`~patchdata.vocabulary.FinishReason`: ``"handover"`` (the plan was stopped),
+   ``"no_plan"``, ``"plan_done"`` (the planner's plan ran to its end), ``"redirected"`` (the
+   guard's other plan ran to its end) or ``"no_planner"``;
 5. the outcome is judged on the true state.
 
 **Reviewed takes.** A controller whose ``review`` attribute is true (a person
 demonstrating, :mod:`patchdata.experts.teleop`) runs as a *take*: the loop checkpoints the
 task (:class:`TaskCheckpoint`) and buffers everything the take logs instead of writing it.
 The controller gives its verdict as a :class:`~patchdata.control.Decision` of kind
-:data:`REVIEW` with ``{"verdict": "accept" | "discard" | "redo"}``: *accept* writes the
+``DecisionKind.REVIEW`` with ``{"verdict": "accept" | "discard" | "redo"}`` (a
+:class:`~patchdata.vocabulary.Verdict`): *accept* writes the
 buffered frames and ends the take; *discard* drops them, puts the task back into the state
 the take started from and ends it (the episode keeps what came before, e.g. the plan part);
 *redo* drops them, puts the task back and starts the controller again from that state. A
@@ -43,7 +45,7 @@ Usage::
     rollout = Rollout(task, AnomalyDetector(), writer=None)
     result = run_episode(rollout, trial=3, seed=5, make_planner=task.spec.make_planner,
                          handover=lambda t: t.unexpected,
-                         finisher=lambda reason: expert if reason == "handover" else None)
+                         finisher=lambda reason: expert if reason == FinishReason.HANDOVER else None)
     result.outcome.outcome, result.n_unexpected, result.frames
 """
 
@@ -59,6 +61,7 @@ import numpy as np
 from patchdata.anomaly import AnomalyDetector, RobotState, Transition
 from patchdata.control import Checkpoint, Command, Controller, Decision
 from patchdata.experts.dart import DartNoise
+from patchdata.vocabulary import DecisionKind, FinishReason, Phase, ReviewOutcome, Verdict
 
 if TYPE_CHECKING:
     from patchdata.planning.executor import ExecutorConfig
@@ -71,11 +74,6 @@ GuardHook = Callable[["Plan | None", "Observation", "Rollout"], "Plan | Redirect
 FinisherHook = Callable[[str], "Controller | None"]
 DART_STREAM = 7
 """Random stream of an episode's DART noise: ``default_rng([seed, DART_STREAM])``."""
-REVIEW = "review"
-"""Decision kind carrying a reviewed controller's verdict on its take (module docstring)."""
-VERDICTS = ("accept", "discard", "redo")
-REVIEW_OUTCOMES = {"accept": "accepted", "discard": "discarded"}
-"""How :attr:`SegmentResult.review` names a take's end."""
 
 
 class Planner(Protocol):
@@ -393,7 +391,7 @@ class Rollout:
         while max_steps is None or result.steps < max_steps:
             out = controller.act(snap.obs, snap.images(controller.cameras))
             verdict = self._log_decisions(controller, take)
-            if verdict == "redo":
+            if verdict == Verdict.REDO:
                 take.redo()
                 result.redos += 1
                 result.steps = 0
@@ -431,15 +429,15 @@ class Rollout:
         else:
             verdict = None
         last = self._log_decisions(controller, take)
-        verdict = last if last in ("accept", "discard") else verdict
+        verdict = last if last in (Verdict.ACCEPT, Verdict.DISCARD) else verdict
         if take is not None:
-            if verdict == "discard":
+            if verdict == Verdict.DISCARD:
                 take.discard()
                 result.steps = 0
-                result.review = REVIEW_OUTCOMES["discard"]
+                result.review = ReviewOutcome.DISCARDED
             else:
                 take.accept()
-                result.review = REVIEW_OUTCOMES["accept"]
+                result.review = ReviewOutcome.ACCEPTED
         return result
 
     def _log_decisions(self, controller: Controller, take: _Take | None) -> str | None:
@@ -450,7 +448,7 @@ class Rollout:
         """
         verdict, review = None, None
         for decision in controller.decisions():
-            if take is not None and decision.kind == REVIEW and decision.details.get("verdict") in VERDICTS:
+            if take is not None and decision.kind == DecisionKind.REVIEW and decision.details.get("verdict") in Verdict:
                 verdict, review = decision.details["verdict"], decision
             else:
                 self.log_decision(decision)
@@ -599,8 +597,8 @@ def run_episode(
     guard: GuardHook | None = None,
     handover: HandoverHook | None = None,
     finisher: FinisherHook | None = None,
-    plan_phase: str = "plan",
-    redirect_phase: str = "replan",
+    plan_phase: str = Phase.PLAN,
+    redirect_phase: str = Phase.REPLAN,
     finisher_max_steps: int | None = None,
 ) -> EpisodeResult:
     """Reset, plan, guard, execute with hand-over, finish and judge (module docstring).
@@ -624,7 +622,7 @@ def run_episode(
             plan = planner.plan(obs)
         except NoPlanError as exc:
             result.no_plan = {"reason": exc.reason, "message": str(exc)}
-            rollout.log_decision(Decision("no_plan", {"reason": exc.reason, "message": str(exc)}))
+            rollout.log_decision(Decision(DecisionKind.NO_PLAN, {"reason": exc.reason, "message": str(exc)}))
     result.plan = plan
     guarded = guard(plan, obs, rollout) if guard is not None else plan
     redirected = isinstance(guarded, Redirect)
@@ -632,14 +630,14 @@ def run_episode(
     result.executed_plan = executed
     result.planning_time_s = time.perf_counter() - t0
     t1 = time.perf_counter()
-    reason = "no_planner" if planner is None else ("no_plan" if plan is None else None)
+    reason = FinishReason.NO_PLANNER if planner is None else (FinishReason.NO_PLAN if plan is None else None)
     if executed is not None:
         rollout.log_plan(executed)
         segment = rollout.run(PlanExecutor(executed, executor_config, phase=redirect_phase if redirected else plan_phase), handover=handover)
         result.handover = segment.handover
-        reason = "handover" if segment.handover is not None else ("redirected" if redirected else "plan_done")
+        reason = FinishReason.HANDOVER if segment.handover is not None else (FinishReason.REDIRECTED if redirected else FinishReason.PLAN_DONE)
     elif plan is not None:
-        reason = "plan_done"
+        reason = FinishReason.PLAN_DONE
     controller = finisher(reason) if finisher is not None and reason is not None else None
     if controller is not None:
         result.finisher = reason

@@ -42,6 +42,7 @@ from patchdata.planning.executor import ExecutorConfig
 from patchdata.planning.plan import Plan
 from patchdata.rollout import EpisodeResult, Rollout, run_episode
 from patchdata.tasks.base import Observation, Task
+from patchdata.vocabulary import FinishReason
 from recorders.config import SCRIPTED_EXPERTS, RecorderConfig, episode_seed, episode_trial
 
 if TYPE_CHECKING:
@@ -103,7 +104,7 @@ class Algorithm1:
 
     def finisher(self, reason: str) -> Controller | None:
         """The expert, where Algorithm 1 asks for a demonstration."""
-        wanted = ("handover", "no_plan") if self.config.mode == "patch" else ("plan_done", "no_plan")
+        wanted = (FinishReason.HANDOVER, FinishReason.NO_PLAN) if self.config.mode == "patch" else (FinishReason.PLAN_DONE, FinishReason.NO_PLAN)
         if reason not in wanted:
             return None
         return make_expert(self.task, self.config, self.handover_info(reason), self.device)
@@ -111,7 +112,7 @@ class Algorithm1:
     def handover_info(self, reason: str) -> Handover:
         """Why the expert takes over, from what the rollout saw."""
         rollout = self.rollout
-        transition = rollout.transitions[-1] if rollout is not None and reason == "handover" and rollout.transitions else None
+        transition = rollout.transitions[-1] if rollout is not None and reason == FinishReason.HANDOVER and rollout.transitions else None
         last_action = rollout.last_action if rollout is not None else None
         return Handover.after(reason, self.task, transition, last_action)
 

@@ -15,6 +15,8 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field, fields
 
+from patchdata.vocabulary import Phase
+
 DEFAULT_CAMERA = "wrist"
 """The skill's camera (docs/training.md, decision b)."""
 DEFAULT_FRAME = "relative"
@@ -102,7 +104,7 @@ class SkillJob(_Config):
     """The skill's step budget when it acts (evaluation)."""
     camera: str = DEFAULT_CAMERA
     frame: str = DEFAULT_FRAME
-    phases: tuple[str, ...] = ("expert_skill",)
+    phases: tuple[str, ...] = (Phase.EXPERT_SKILL.value,)
     """Demonstration segments the skill learns from (it acts from its initiation set on)."""
     cv_folds: int = 3
     param_grid: dict | None = field(default_factory=lambda: dict(SKILL_GRID))

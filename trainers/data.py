@@ -31,10 +31,11 @@ import numpy as np
 
 from patchdata.dataset import schema
 from patchdata.dataset.mcap_episode import DamagedEpisodeError, EpisodeData, read_episode
+from patchdata.vocabulary import Phase
 from trainers.sessions import DataError, SessionRef, first_demos, open_sessions
 
-EXPERT_PHASES = ("expert_reset", "expert_skill")
-SKILL_CODE = schema.PHASES.index("expert_skill")
+EXPERT_PHASES = (Phase.EXPERT_RESET, Phase.EXPERT_SKILL)
+SKILL_CODE = schema.PHASES.index(Phase.EXPERT_SKILL)
 
 
 def target_frame(task: str, trial: int) -> str:

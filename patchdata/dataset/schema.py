@@ -12,6 +12,7 @@ One session is one directory (docs/data-format.md)::
 from __future__ import annotations
 
 from patchdata.spaces import ACTION_NAMES, CAMERAS, STATE_NAMES
+from patchdata.vocabulary import Phase
 
 SCHEMA_VERSION = "2.0"
 """Major.minor. 2.0: the executed action is the LeRobot feature ``executed_action`` (1.0
@@ -29,12 +30,10 @@ LEROBOT_DIR = "lerobot"
 TRANSITIONS_FILE = "transitions.parquet"
 MANIFEST_FILE = "manifest.json"
 
-PHASES = ("plan", "expert_reset", "expert_skill", "skill", "dmp", "policy", "replan")
-"""Per-frame phase codes: index in this tuple (append only: codes are stored). ``plan``: the
-planner's plan is executing; ``expert_reset`` takes the piece to the skill's start location;
-``expert_skill`` is the demonstrated skill itself; ``skill`` the learned skill acting (the
-hybrid controller); ``dmp`` the DMP baseline; ``policy`` a whole-task imitation policy;
-``replan`` the hybrid's plan to a sample of the skill's initiation set."""
+PHASES: tuple[str, ...] = tuple(phase.value for phase in Phase)
+"""Per-frame phase codes: index in this tuple (append only: codes are stored), the members of
+:class:`patchdata.vocabulary.Phase` in order: ``plan`` (0), ``expert_reset``, ``expert_skill``,
+``skill``, ``dmp``, ``policy``, ``replan`` (6); each member's docstring says what it means."""
 
 TOPIC_IMAGE = "/camera/{camera}"
 TOPIC_TF = "/tf"

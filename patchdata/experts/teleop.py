@@ -28,7 +28,7 @@ with a device object fed by a script, the same controller runs headless (the tes
 
 Usage::
 
-    expert = TeleopExpert(task, "keyboard", TeleopConfig(step_m=0.005), Handover.after("plan_done", task))
+    expert = TeleopExpert(task, "keyboard", TeleopConfig(step_m=0.005), Handover.after(FinishReason.PLAN_DONE, task))
     result = rollout.run(expert)          # result.review: "accepted" or "discarded"
 """
 
@@ -49,8 +49,8 @@ from patchdata.experts.dart import DartNoise
 from patchdata.experts.teleop_keys import BINDINGS, KEY_HELP, KeyboardDevice, Reading
 from patchdata.experts.teleop_viewer import CAMERA_TITLES, CAMERAS, TeleopViewer
 from patchdata.tasks.outcome import Outcome
-from patchdata.rollout import REVIEW
 from patchdata.tasks.base import down_quat, grip_yaw
+from patchdata.vocabulary import DecisionKind, FinishReason, Verdict
 
 if TYPE_CHECKING:
     from patchdata.anomaly import Transition
@@ -133,8 +133,8 @@ def explain_transition(t: "Transition") -> str:
 class Handover:
     """Why the person takes over, and the gripper command the robot was given last."""
 
-    reason: str = "handover"
-    """The recorder's finisher reason: handover, no_plan, plan_done or no_planner."""
+    reason: str = FinishReason.HANDOVER
+    """The recorder's finisher reason (:class:`~patchdata.vocabulary.FinishReason`): handover, no_plan, plan_done or no_planner."""
     message: str = ""
     """One line saying why, for a person."""
     gripper: float = -1.0
@@ -144,14 +144,14 @@ class Handover:
     @classmethod
     def after(cls, reason: str, task: "Task", transition: "Transition | None" = None, last_action: np.ndarray | None = None, no_plan: dict | None = None) -> "Handover":
         """The hand-over of an episode: ``reason`` and what the rollout knows about it."""
-        if reason == "handover" and transition is not None:
+        if reason == FinishReason.HANDOVER and transition is not None:
             message = explain_transition(transition)
-        elif reason == "no_plan":
+        elif reason == FinishReason.NO_PLAN:
             why = f" ({no_plan['reason']})" if no_plan and no_plan.get("reason") else ""
             message = f"the planner found no plan{why}: do the whole task"
-        elif reason == "plan_done":
+        elif reason == FinishReason.PLAN_DONE:
             message = "full demonstration: the plan grasped the piece; carry it and finish the task"
-        elif reason == "no_planner":
+        elif reason == FinishReason.NO_PLANNER:
             message = "this task has no planner: do the whole task"
         else:
             message = reason
@@ -265,7 +265,7 @@ class TeleopExpert(Controller):
         self._last_tap = 0
         self._last_pos: np.ndarray | None = None
         self._anchor = True
-        self._verdict: str | None = None
+        self._verdict: Verdict | None = None
         self._why = ""
         self._confirm: dict[str, int] = {}
         self._reads = 0
@@ -412,15 +412,15 @@ class TeleopExpert(Controller):
             if self.segment == "reset" and not self._confirmed("accept"):
                 self.message = "no skill start marked (Shift+M): Enter again keeps it as it is"
             else:
-                self._judge("accept", "kept by the operator")
+                self._judge(Verdict.ACCEPT, "kept by the operator")
         elif command == "discard":
             if self._confirmed("discard"):
-                self._judge("discard", "discarded by the operator")
+                self._judge(Verdict.DISCARD, "discarded by the operator")
             else:
                 self.message = "Delete again discards this demonstration (the plan part is kept)"
         elif command == "redo":
             if self._confirmed("redo"):
-                self._judge("redo", "redone by the operator")
+                self._judge(Verdict.REDO, "redone by the operator")
             else:
                 self.message = "Shift+R again starts this demonstration again from the hand-over"
 
@@ -431,14 +431,14 @@ class TeleopExpert(Controller):
         self._confirm[what] = self._reads
         return False
 
-    def _judge(self, verdict: str, why: str) -> None:
+    def _judge(self, verdict: Verdict, why: str) -> None:
         self._verdict, self._why = verdict, why
 
     def _watch_window(self) -> None:
         if self.viewer is not None and not self.viewer.is_running():
-            self._judge("discard", "the viewer window was closed")
+            self._judge(Verdict.DISCARD, "the viewer window was closed")
         elif float(self.task.sim.data.time) + 1e-9 < self._last_time:
-            self._judge("redo", "the viewer's reset (Backspace) moved the scene")
+            self._judge(Verdict.REDO, "the viewer's reset (Backspace) moved the scene")
         self._last_time = float(self.task.sim.data.time)
 
     def _wait_for_verdict(self) -> None:
@@ -446,7 +446,7 @@ class TeleopExpert(Controller):
         self.message = "time is up: Enter keeps it, Delete discards, Shift+R redoes, + gives more time"
         while self._verdict is None and self.steps >= self.budget:
             if not self.device.live and (self.viewer is None or not self.viewer.window):
-                self._judge("accept", "time is up and nobody is there to ask")
+                self._judge(Verdict.ACCEPT, "time is up and nobody is there to ask")
                 break
             self._refresh()
             if self.viewer is not None and self.viewer.window:
@@ -457,12 +457,12 @@ class TeleopExpert(Controller):
 
     def _finish(self) -> None:
         verdict = self._verdict
-        self._decisions.append(Decision(REVIEW, {"verdict": verdict, "take": self.take, "steps": self.steps, "why": self._why, "segment": self.segment}))
-        words = {"accept": "kept", "discard": "discarded", "redo": "to be redone from the hand-over"}
+        self._decisions.append(Decision(DecisionKind.REVIEW, {"verdict": verdict, "take": self.take, "steps": self.steps, "why": self._why, "segment": self.segment}))
+        words = {Verdict.ACCEPT: "kept", Verdict.DISCARD: "discarded", Verdict.REDO: "to be redone from the hand-over"}
         self.message = f"{self._take_name()} {words[verdict]}"
         self._say(f"patchdata: {self._take_name()} {words[verdict]} ({self._why}; {self.steps} steps)")
         self._refresh()
-        if verdict != "redo":
+        if verdict != Verdict.REDO:
             self.close()
         return None
 

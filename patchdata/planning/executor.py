@@ -27,6 +27,7 @@ from patchdata.control import Checkpoint, Command, Controller
 from patchdata.geometry import quat_angle
 from patchdata.planning.plan import Plan, Waypoint
 from patchdata.tasks.base import Observation, Task
+from patchdata.vocabulary import Phase
 from patchdata.config import DictConfig
 
 
@@ -58,7 +59,7 @@ class PlanExecutor(Controller):
     :class:`~patchdata.control.Checkpoint` so the rollout loop labels the transition.
     """
 
-    def __init__(self, plan: Plan, config: ExecutorConfig | None = None, phase: str = "plan") -> None:
+    def __init__(self, plan: Plan, config: ExecutorConfig | None = None, phase: str = Phase.PLAN) -> None:
         self.plan = plan
         self.config = config or ExecutorConfig()
         self.phase = phase

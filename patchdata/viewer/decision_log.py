@@ -27,6 +27,7 @@ import rerun as rr
 from patchdata.dataset.mcap_episode import EpisodeData
 from patchdata.viewer import entities as E
 from patchdata.viewer.robot_log import current_plan
+from patchdata.vocabulary import DecisionKind
 
 AXIS_LENGTH = 0.04
 MARKER_RADIUS = 0.007
@@ -35,13 +36,13 @@ MARKER_RADIUS = 0.007
 def decision_text(record: dict) -> tuple[str, str]:
     """The event-log line of a decision, and its level."""
     kind, d = record["kind"], record.get("details") or {}
-    if kind == "predicted_failure":
+    if kind == DecisionKind.PREDICTED_FAILURE:
         return f"predicted failure at waypoint {d.get('waypoint')}: probability {float(d.get('probability', float('nan'))):.2f} (std {float(d.get('std', float('nan'))):.2f})", "WARN"
-    if kind == "initiation_sample":
+    if kind == DecisionKind.INITIATION_SAMPLE:
         x, y, z = (float(v) for v in d["pose"]["pos"][:3])
         return f"initiation sample: skill starts at ({x:.3f}, {y:.3f}, {z:.3f}) m", "INFO"
-    if kind in ("handover", "replan"):
-        verb = "hand-over" if kind == "handover" else "re-plan"
+    if kind in (DecisionKind.HANDOVER, DecisionKind.REPLAN):
+        verb = "hand-over" if kind == DecisionKind.HANDOVER else "re-plan"
         return f"{verb} to {d.get('to')} at waypoint {d.get('waypoint')}: {d.get('reason', '')}", "INFO"
     return f"{kind}: {json.dumps(d, sort_keys=True)}", "INFO"
 
@@ -56,14 +57,14 @@ def _waypoint_target(plan: dict | None, waypoint) -> list[float] | None:
 def decision_marker(record: dict, plan: dict | None, eef_pos) -> tuple[list[float], str]:
     """Where a decision is drawn and its label: a predicted failure at its waypoint's target, else the end effector."""
     kind, d = record["kind"], record.get("details") or {}
-    if kind == "predicted_failure":
+    if kind == DecisionKind.PREDICTED_FAILURE:
         target = _waypoint_target(plan, d.get("waypoint"))
         return (target if target is not None else list(eef_pos)), f"failure p={float(d.get('probability', float('nan'))):.2f} at waypoint {d.get('waypoint')}"
-    if kind == "initiation_sample":
+    if kind == DecisionKind.INITIATION_SAMPLE:
         return list(d["pose"]["pos"][:3]), "initiation sample"
-    if kind == "handover":
+    if kind == DecisionKind.HANDOVER:
         return list(eef_pos), f"hand-over to {d.get('to')}"
-    if kind == "replan":
+    if kind == DecisionKind.REPLAN:
         return list(eef_pos), f"re-plan to {d.get('to')}"
     return list(eef_pos), kind
 
@@ -101,14 +102,14 @@ def log_decisions(rec: rr.RecordingStream, episode: EpisodeData, fps: int) -> No
             positions=np.array([m[0] for m in marks], dtype=np.float64), labels=[m[1] for m in marks],
             colors=np.array([E.decision_color(kind)] * len(rows), dtype=np.uint8), radii=np.full(len(rows), MARKER_RADIUS),
         ))
-        if kind == "initiation_sample":
+        if kind == DecisionKind.INITIATION_SAMPLE:
             axes = [sample_axes(r["details"]["pose"]) for _, r in rows]
             columns = rr.Arrows3D.columns(
                 origins=np.concatenate([a[0] for a in axes]), vectors=np.concatenate([a[1] for a in axes]),
                 colors=np.tile(AXIS_COLORS, (len(rows), 1)),
             )
             rec.send_columns(f"{E.decision_entity(kind)}/axes", index, columns.partition([3] * len(rows)))
-        if kind == "predicted_failure":
+        if kind == DecisionKind.PREDICTED_FAILURE:
             probability = np.array([float(r["details"].get("probability", np.nan)) for _, r in rows])
             rec.send_columns(E.FAILURE_PROBABILITY, index, rr.Scalars.columns(scalars=probability))
 
@@ -120,8 +121,8 @@ def log_decision(rec: rr.RecordingStream, record: dict, plan: dict | None, eef_p
     rec.log(E.EVENTS_DECISIONS, rr.TextLog(text, level=level))
     position, label = decision_marker(record, plan, eef_pos)
     rec.log(E.decision_entity(kind), rr.Points3D([position], labels=[label], colors=[E.decision_color(kind)], radii=MARKER_RADIUS))
-    if kind == "initiation_sample":
+    if kind == DecisionKind.INITIATION_SAMPLE:
         origins, vectors = sample_axes(record["details"]["pose"])
         rec.log(f"{E.decision_entity(kind)}/axes", rr.Arrows3D(origins=origins, vectors=vectors, colors=AXIS_COLORS))
-    if kind == "predicted_failure":
+    if kind == DecisionKind.PREDICTED_FAILURE:
         rec.log(E.FAILURE_PROBABILITY, rr.Scalars(float(record["details"].get("probability", np.nan))))

@@ -47,6 +47,7 @@ Usage::
 from __future__ import annotations
 
 from patchdata.dataset.schema import PHASES
+from patchdata.vocabulary import DecisionKind, Phase
 
 APPLICATION_ID = "patchdata"
 """Rerun application id of every recording patchdata writes (one blueprint for all)."""
@@ -89,8 +90,8 @@ PHASE_CODES: dict[str, int] = {phase: code for code, phase in enumerate(PHASES)}
 
 RGB = tuple[int, int, int]
 PHASE_COLORS: dict[str, RGB] = {
-    "plan": (66, 133, 244), "expert_reset": (251, 140, 0), "expert_skill": (52, 168, 83),
-    "skill": (171, 71, 188), "dmp": (141, 110, 99), "policy": (0, 172, 193), "replan": (121, 134, 203),
+    Phase.PLAN: (66, 133, 244), Phase.EXPERT_RESET: (251, 140, 0), Phase.EXPERT_SKILL: (52, 168, 83),
+    Phase.SKILL: (171, 71, 188), Phase.DMP: (141, 110, 99), Phase.POLICY: (0, 172, 193), Phase.REPLAN: (121, 134, 203),
 }
 TRUE_COLOR: RGB = (40, 200, 90)
 PERCEIVED_COLOR: RGB = (255, 150, 30)
@@ -108,7 +109,8 @@ EXPECTED_ARM_COLOR: RGBA = (230, 40, 40, 110)
 OBSERVED_ARM_COLOR: RGBA = (255, 190, 40, 120)
 GRIP_PATH_COLOR: RGB = (110, 160, 255)
 DECISION_COLORS: dict[str, RGB] = {
-    "predicted_failure": (216, 27, 96), "initiation_sample": (0, 200, 200), "handover": (255, 214, 0), "replan": (121, 134, 203),
+    DecisionKind.PREDICTED_FAILURE: (216, 27, 96), DecisionKind.INITIATION_SAMPLE: (0, 200, 200), DecisionKind.HANDOVER: (255, 214, 0),
+    DecisionKind.REPLAN: (121, 134, 203),
 }
 
 

@@ -44,8 +44,9 @@ from patchdata.dataset.mcap_episode import EpisodeData
 from patchdata.viewer import entities as E
 from patchdata.viewer.robot_cache import panda
 from patchdata.viewer.robot_model import ARM_DETAIL, ARM_JOINTS, GHOST_DETAIL, MeshDetail, RobotModel, RobotStateError
+from patchdata.vocabulary import Phase
 
-GHOST_PHASES = ("plan", "replan")
+GHOST_PHASES = (Phase.PLAN, Phase.REPLAN)
 """Phases in which a plan's waypoint is executing (the ghost follows it)."""
 FINGER_OPEN = 0.04
 """Finger joint position of an open Panda gripper (the planner's model opens to this)."""

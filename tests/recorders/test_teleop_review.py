@@ -16,7 +16,7 @@ from patchdata.dataset import schema
 from patchdata.dataset.mcap_episode import read_episode
 from patchdata.dataset.session import Session, rebuild_derived
 from patchdata.experts.teleop_keys import KeyboardDevice
-from patchdata.rollout import REVIEW
+from patchdata.vocabulary import DecisionKind
 from recorders.config import RecorderConfig
 from recorders.episode import EpisodeRunner
 
@@ -80,7 +80,7 @@ def test_an_accepted_demonstration_is_stored_and_marked(reviewed_session):
     assert phases == ["expert_reset"] * (1 + 160 - 82) + ["expert_skill"] * (170 - 160)
     raised = ep.intended[expert][1:, 2].sum()
     assert raised == pytest.approx(0.02, abs=1e-6), "the kept take raised the hand 2 cm (the redone one 3 cm)"
-    reviews = [(d["frame_index"], d["details"]["verdict"]) for d in ep.decisions if d["kind"] == REVIEW]
+    reviews = [(d["frame_index"], d["details"]["verdict"]) for d in ep.decisions if d["kind"] == DecisionKind.REVIEW]
     first = int(np.argmax(expert))
     assert reviews == [(first, "redo"), (first, "accept")]
     # the kept take starts from the hand-over state: the state after the last plan frame
@@ -91,7 +91,7 @@ def test_a_discarded_demonstration_never_enters_the_dataset(reviewed_session):
     ep = read_episode(reviewed_session.episode_path(1))
     assert ep.summary["review"] == "discarded" and ep.summary["redos"] == 0 and not ep.summary["demo"]
     assert not _expert(ep).any() and set(ep.phase) == {"plan"}
-    assert [d["details"]["verdict"] for d in ep.decisions if d["kind"] == REVIEW] == ["discard"]
+    assert [d["details"]["verdict"] for d in ep.decisions if d["kind"] == DecisionKind.REVIEW] == ["discard"]
     # the outcome is judged where the plan left the piece (lifted in the hand), not after the take
     assert ep.summary["outcome"] == "failure" and ep.summary["details"]["height_above_floor_m"] > 0.03
 

@@ -5,7 +5,8 @@ from __future__ import annotations
 import numpy as np
 
 from patchdata.control import Command, Controller, Decision
-from patchdata.rollout import REVIEW, Rollout, TaskCheckpoint
+from patchdata.rollout import Rollout, TaskCheckpoint
+from patchdata.vocabulary import DecisionKind
 from patchdata.tasks.base import down_quat
 
 
@@ -43,7 +44,7 @@ class _Takes(Controller):
 
     def act(self, obs, images):
         if self.steps == self.n:
-            self._pending.append(Decision(REVIEW, {"verdict": self.verdicts.pop(0)}))
+            self._pending.append(Decision(DecisionKind.REVIEW, {"verdict": self.verdicts.pop(0)}))
             return None
         self.steps += 1
         return Command(np.concatenate([[0.004, 0.0, 0.0], down_quat(0.0), [1.0]]), self.phase)
@@ -82,7 +83,7 @@ def test_redo_drops_the_take_and_starts_again_from_its_first_state(insertion_tas
     np.testing.assert_array_equal(controller.starts[0], controller.starts[1])
     assert [f.index for f in sink.frames] == list(range(8)), "only the kept take is written, from frame 0"
     np.testing.assert_array_equal(sink.frames[0].eef_pos, start.eef_pos)
-    assert [(i, k, d["verdict"]) for i, k, d in sink.decisions] == [(0, REVIEW, "redo"), (0, REVIEW, "accept")]
+    assert [(i, k, d["verdict"]) for i, k, d in sink.decisions] == [(0, DecisionKind.REVIEW, "redo"), (0, DecisionKind.REVIEW, "accept")]
     assert sink.decisions[0][2]["take_frames"] == 8
     assert rollout.frames == 8 and len(rollout.forces) == 8
 
