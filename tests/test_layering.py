@@ -2,7 +2,8 @@
 
 Every module's imports, at the top and inside functions, are parsed; a module may import its
 own layer and the layers below it. The CLI (``patchdata/cli.py`` and ``patchdata/commands``)
-is the one roof allowed to import every layer, and only lazily (inside functions).
+is the one roof allowed to import every layer, and only lazily (inside functions). No two
+modules import each other (but the ones :data:`KNOWN_CYCLES` names).
 """
 
 from __future__ import annotations
@@ -84,3 +85,45 @@ def test_the_check_catches_an_upward_import(path, source, flagged):
 def test_cli_says_it_is_the_roof():
     doc = ast.get_docstring(ast.parse((ROOT / "patchdata/commands/__init__.py").read_text())) or ""
     assert "every layer" in doc and "lazily" in doc
+
+
+KNOWN_CYCLES = {("eval.protocol", "eval.ray_eval")}
+"""Two-module import cycles not untied yet: run_cells' Ray branch imports eval.ray_eval, whose
+actors need protocol's EvalConfig, Evaluator and Item (issue 20: one episode runner)."""
+
+
+def module_imports(sources: dict[str, str]) -> dict[str, set[str]]:
+    """Project modules each module imports (at the top or inside functions), by dotted name;
+    ``from package import module`` counts as importing the module."""
+    names = {rel[:-3].replace("/", ".").removesuffix(".__init__"): rel for rel in sources}
+
+    def resolve(name: str) -> str | None:
+        while name and name not in names:
+            name = name.rpartition(".")[0]
+        return name or None
+
+    out: dict[str, set[str]] = {}
+    for module, rel in names.items():
+        found = set()
+        for node in ast.walk(ast.parse(sources[rel], rel)):
+            if isinstance(node, ast.Import):
+                found |= {resolve(alias.name) for alias in node.names}
+            elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+                found |= {resolve(f"{node.module}.{alias.name}") if f"{node.module}.{alias.name}" in names else resolve(node.module) for alias in node.names}
+        out[module] = found - {None, module}
+    return out
+
+
+def two_module_cycles(sources: dict[str, str]) -> set[tuple[str, str]]:
+    """Pairs of modules that import each other."""
+    graph = module_imports(sources)
+    return {(a, b) for a, targets in graph.items() for b in targets if a < b and a in graph.get(b, set())}
+
+
+def test_no_two_modules_import_each_other():
+    assert two_module_cycles(project_sources()) == KNOWN_CYCLES
+
+
+def test_the_cycle_check_sees_imports_inside_functions():
+    sources = {"patchdata/a.py": "def f():\n    from patchdata import b\n", "patchdata/b.py": "import patchdata.a\n", "patchdata/__init__.py": ""}
+    assert two_module_cycles(sources) == {("patchdata.a", "patchdata.b")}
