@@ -10,7 +10,7 @@ or the ``handover`` hook says so after a labelled transition.
 
 :func:`run_episode` is the episode skeleton of every caller -- the recorder's Algorithm 1,
 the pure-planner baseline, the DMP baseline and the hybrid controller of Algorithm 2 are
-this one function with different hooks:
+this one function with different hooks (:func:`execute_plan` runs one plan alone, without it):
 
 1. reset the task to ``(trial, seed)`` and plan on the approximate model (``planner``; a
    planner that raises :class:`~patchdata.planning.plan.NoPlanError` leaves no plan);
@@ -20,16 +20,18 @@ this one function with different hooks:
    whose frames get the phase ``redirect_phase``), or None to execute nothing;
 3. the plan executes; after every labelled transition ``handover(transition)`` may stop it
    (Algorithm 1 at the first unexpected transition, Algorithm 2's recovery);
-4. ``finisher(reason)`` may return a controller to finish the task: reason ``"handover"``
-   (the plan was stopped), ``"no_plan"``, ``"plan_done"`` (the planner's plan ran to its
-   end), ``"redirected"`` (the guard's other plan ran to its end) or ``"no_planner"``;
+4. ``finisher(reason)`` may return a controller to finish the task; the reason is a
+   :class:`~patchdata.vocabulary.FinishReason`: ``"handover"`` (the plan was stopped),
+   ``"no_plan"``, ``"plan_done"`` (the planner's plan ran to its end), ``"redirected"`` (the
+   guard's other plan ran to its end) or ``"no_planner"``;
 5. the outcome is judged on the true state.
 
 **Reviewed takes.** A controller whose ``review`` attribute is true (a person
 demonstrating, :mod:`patchdata.experts.teleop`) runs as a *take*: the loop checkpoints the
 task (:class:`TaskCheckpoint`) and buffers everything the take logs instead of writing it.
 The controller gives its verdict as a :class:`~patchdata.control.Decision` of kind
-:data:`REVIEW` with ``{"verdict": "accept" | "discard" | "redo"}``: *accept* writes the
+``DecisionKind.REVIEW`` with ``{"verdict": "accept" | "discard" | "redo"}`` (a
+:class:`~patchdata.vocabulary.Verdict`): *accept* writes the
 buffered frames and ends the take; *discard* drops them, puts the task back into the state
 the take started from and ends it (the episode keeps what came before, e.g. the plan part);
 *redo* drops them, puts the task back and starts the controller again from that state. A
@@ -43,7 +45,7 @@ Usage::
     rollout = Rollout(task, AnomalyDetector(), writer=None)
     result = run_episode(rollout, trial=3, seed=5, make_planner=task.spec.make_planner,
                          handover=lambda t: t.unexpected,
-                         finisher=lambda reason: expert if reason == "handover" else None)
+                         finisher=lambda reason: expert if reason == FinishReason.HANDOVER else None)
     result.outcome.outcome, result.n_unexpected, result.frames
 """
 
@@ -59,8 +61,10 @@ import numpy as np
 from patchdata.anomaly import AnomalyDetector, RobotState, Transition
 from patchdata.control import Checkpoint, Command, Controller, Decision
 from patchdata.experts.dart import DartNoise
+from patchdata.vocabulary import DecisionKind, FinishReason, Phase, ReviewOutcome, Verdict
 
 if TYPE_CHECKING:
+    from patchdata.planning.executor import ExecutorConfig
     from patchdata.planning.plan import Plan
     from patchdata.tasks.base import Observation, Task
     from patchdata.tasks.outcome import Outcome
@@ -70,11 +74,6 @@ GuardHook = Callable[["Plan | None", "Observation", "Rollout"], "Plan | Redirect
 FinisherHook = Callable[[str], "Controller | None"]
 DART_STREAM = 7
 """Random stream of an episode's DART noise: ``default_rng([seed, DART_STREAM])``."""
-REVIEW = "review"
-"""Decision kind carrying a reviewed controller's verdict on its take (module docstring)."""
-VERDICTS = ("accept", "discard", "redo")
-REVIEW_OUTCOMES = {"accept": "accepted", "discard": "discarded"}
-"""How :attr:`SegmentResult.review` names a take's end."""
 
 
 class Planner(Protocol):
@@ -336,11 +335,6 @@ class Rollout:
             raise RuntimeError("reset() must be called before running controllers")
         return self._snapshot
 
-    def set_writer(self, writer: EpisodeSink | None, cameras: tuple[str, ...] | None = None) -> None:
-        """Attach (or detach) the episode writer; by default it logs every camera."""
-        self.writer = writer
-        self.cameras = tuple(self.task.cameras.cameras) if cameras is None and writer is not None else tuple(cameras or ())
-
     # -- logging --------------------------------------------------------------------------
     def log_plan(self, plan: "Plan") -> None:
         """Log a plan about to be executed."""
@@ -397,7 +391,7 @@ class Rollout:
         while max_steps is None or result.steps < max_steps:
             out = controller.act(snap.obs, snap.images(controller.cameras))
             verdict = self._log_decisions(controller, take)
-            if verdict == "redo":
+            if verdict == Verdict.REDO:
                 take.redo()
                 result.redos += 1
                 result.steps = 0
@@ -435,15 +429,15 @@ class Rollout:
         else:
             verdict = None
         last = self._log_decisions(controller, take)
-        verdict = last if last in ("accept", "discard") else verdict
+        verdict = last if last in (Verdict.ACCEPT, Verdict.DISCARD) else verdict
         if take is not None:
-            if verdict == "discard":
+            if verdict == Verdict.DISCARD:
                 take.discard()
                 result.steps = 0
-                result.review = REVIEW_OUTCOMES["discard"]
+                result.review = ReviewOutcome.DISCARDED
             else:
                 take.accept()
-                result.review = REVIEW_OUTCOMES["accept"]
+                result.review = ReviewOutcome.ACCEPTED
         return result
 
     def _log_decisions(self, controller: Controller, take: _Take | None) -> str | None:
@@ -454,7 +448,7 @@ class Rollout:
         """
         verdict, review = None, None
         for decision in controller.decisions():
-            if take is not None and decision.kind == REVIEW and decision.details.get("verdict") in VERDICTS:
+            if take is not None and decision.kind == DecisionKind.REVIEW and decision.details.get("verdict") in Verdict:
                 verdict, review = decision.details["verdict"], decision
             else:
                 self.log_decision(decision)
@@ -542,6 +536,49 @@ class EpisodeResult:
         return {"median_n": round(float(np.median(f)), 3), "p95_n": round(float(np.percentile(f, 95)), 3), "max_n": round(float(f.max()), 3)}
 
 
+@dataclass(frozen=True)
+class ExecutionResult:
+    """What running one plan with :func:`execute_plan` did."""
+
+    transitions: tuple[Transition, ...]
+    outcome: "Outcome"
+    steps: int
+    completed: bool
+    stopped_at: int | None = None
+
+    @property
+    def n_unexpected(self) -> int:
+        """Number of unexpected transitions."""
+        return sum(t.unexpected for t in self.transitions)
+
+    @property
+    def first_unexpected(self) -> Transition | None:
+        """The first unexpected transition, if any."""
+        return next((t for t in self.transitions if t.unexpected), None)
+
+
+def execute_plan(
+    task: "Task",
+    plan: "Plan",
+    detector: AnomalyDetector | None = None,
+    config: "ExecutorConfig | None" = None,
+) -> ExecutionResult:
+    """Execute ``plan`` on ``task`` from its current state and label every transition.
+
+    The plan runs as a :class:`~patchdata.planning.executor.PlanExecutor` on the rollout loop
+    without logging and without an episode around it (no reset, no planner, no finisher);
+    with ``config.stop_on_unexpected`` it stops at the first unexpected transition.
+    """
+    from patchdata.planning.executor import ExecutorConfig, PlanExecutor
+
+    cfg = config or ExecutorConfig()
+    rollout = Rollout(task, detector)
+    rollout.resume()
+    segment = rollout.run(PlanExecutor(plan, cfg), handover=(lambda t: t.unexpected) if cfg.stop_on_unexpected else None)
+    stopped = segment.handover.index if segment.handover is not None else None
+    return ExecutionResult(tuple(segment.transitions), task.outcome(), segment.steps, stopped is None, stopped)
+
+
 PLANNER_STREAM = 11
 """Random stream of an episode's planner: ``make_planner(seed=(seed, trial, PLANNER_STREAM))``."""
 
@@ -560,8 +597,8 @@ def run_episode(
     guard: GuardHook | None = None,
     handover: HandoverHook | None = None,
     finisher: FinisherHook | None = None,
-    plan_phase: str = "plan",
-    redirect_phase: str = "replan",
+    plan_phase: str = Phase.PLAN,
+    redirect_phase: str = Phase.REPLAN,
     finisher_max_steps: int | None = None,
 ) -> EpisodeResult:
     """Reset, plan, guard, execute with hand-over, finish and judge (module docstring).
@@ -585,7 +622,7 @@ def run_episode(
             plan = planner.plan(obs)
         except NoPlanError as exc:
             result.no_plan = {"reason": exc.reason, "message": str(exc)}
-            rollout.log_decision(Decision("no_plan", {"reason": exc.reason, "message": str(exc)}))
+            rollout.log_decision(Decision(DecisionKind.NO_PLAN, {"reason": exc.reason, "message": str(exc)}))
     result.plan = plan
     guarded = guard(plan, obs, rollout) if guard is not None else plan
     redirected = isinstance(guarded, Redirect)
@@ -593,14 +630,14 @@ def run_episode(
     result.executed_plan = executed
     result.planning_time_s = time.perf_counter() - t0
     t1 = time.perf_counter()
-    reason = "no_planner" if planner is None else ("no_plan" if plan is None else None)
+    reason = FinishReason.NO_PLANNER if planner is None else (FinishReason.NO_PLAN if plan is None else None)
     if executed is not None:
         rollout.log_plan(executed)
         segment = rollout.run(PlanExecutor(executed, executor_config, phase=redirect_phase if redirected else plan_phase), handover=handover)
         result.handover = segment.handover
-        reason = "handover" if segment.handover is not None else ("redirected" if redirected else "plan_done")
+        reason = FinishReason.HANDOVER if segment.handover is not None else (FinishReason.REDIRECTED if redirected else FinishReason.PLAN_DONE)
     elif plan is not None:
-        reason = "plan_done"
+        reason = FinishReason.PLAN_DONE
     controller = finisher(reason) if finisher is not None and reason is not None else None
     if controller is not None:
         result.finisher = reason
