@@ -168,8 +168,17 @@ class InitiationSet(BaseEstimator):
         support = getattr(self, "support_", None)
         if self.support_radius is None or support is None or not len(support):
             return np.ones(len(X), dtype=bool)
-        d = np.linalg.norm(X[:, None, :3] - support[None, :, :3], axis=2)
-        return d.min(axis=1) <= self.support_radius
+        return self.support_distance(X) <= self.support_radius
+
+    def support_distance(self, X: np.ndarray) -> np.ndarray:
+        """Distance of each row's position (first three columns) to the nearest demonstrated
+        start's, in the columns' units (NaN for a set saved without its starts)."""
+        check_is_fitted(self)
+        X = np.atleast_2d(np.asarray(X, dtype=float))
+        support = getattr(self, "support_", None)
+        if support is None or not len(support):
+            return np.full(len(X), np.nan)
+        return np.linalg.norm(X[:, None, :3] - support[None, :, :3], axis=2).min(axis=1)
 
     def sample_covered(self, rng: np.random.Generator, tries: int = 200) -> np.ndarray:
         """One start state from N(mean, Sigma) that :meth:`covered` accepts; after ``tries``

@@ -104,3 +104,13 @@ def test_samples_are_kept_to_the_demonstrated_starts(tmp_path):
     iset.save(tmp_path / "i")
     assert np.array_equal(InitiationSet.load(tmp_path / "i").covered(picks), iset.covered(picks))
     assert InitiationSet(min_std=1e-3).fit(starts).covered(np.zeros((1, 3)))[0]  # no radius: any sample
+
+
+def test_support_distance_is_the_distance_to_the_nearest_demonstrated_start():
+    starts = np.array([[0.0, 0.0, 0.0], [0.1, 0.0, 0.0]])
+    iset = InitiationSet(min_std=1e-3, support_radius=0.015).fit(starts)
+    d = iset.support_distance(np.array([[0.0, 0.03, 0.04], [0.09, 0.0, 0.0]]))
+    assert np.allclose(d, [0.05, 0.01])
+    assert np.array_equal(iset.covered(np.array([[0.0, 0.03, 0.04], [0.09, 0.0, 0.0]])), d <= 0.015)
+    del iset.support_
+    assert np.isnan(iset.support_distance(np.zeros((1, 3)))).all()
