@@ -35,6 +35,10 @@ class RecorderConfig(DictConfig):
     """Step limit of the scripted expert (a person's limit is ``teleop.budget_s``)."""
     teleop: TeleopConfig = field(default_factory=TeleopConfig)
     """How keyboard and SpaceMouse input becomes actions."""
+    plan: tuple[tuple[int, int], ...] = ()
+    """The ``(trial, reset seed)`` of each episode, in order (``patchdata record --plan``, a
+    file ``patchdata suggest`` wrote); empty: episodes cycle through the trials, each with
+    :func:`episode_seed`. With a plan, ``episodes`` is its length."""
 
     def __post_init__(self) -> None:
         if self.mode not in MODES:
@@ -47,6 +51,8 @@ class RecorderConfig(DictConfig):
             raise ValueError(f"noise beta must be in [0, 0.05] metres, got {self.noise}")
         if not 16 <= self.camera_size <= 1024:
             raise ValueError(f"camera size must be in 16..1024 pixels, got {self.camera_size}")
+        if self.plan and self.episodes != len(self.plan):
+            raise ValueError(f"a plan of {len(self.plan)} episodes records {len(self.plan)} episodes, not {self.episodes}")
 
 
 
@@ -59,3 +65,12 @@ def episode_trial(episode: int, n_trials: int) -> int:
 def episode_seed(config: RecorderConfig, episode: int) -> int:
     """Each episode has its own seed (perception error, start jitter, DART noise)."""
     return config.seed * 100_003 + episode
+
+
+def episode_start(config: RecorderConfig, episode: int, n_trials: int) -> tuple[int, int]:
+    """The ``(trial, reset seed)`` of ``episode``: the plan's entry, or the usual sequence
+    (:func:`episode_trial`, :func:`episode_seed`)."""
+    if config.plan:
+        trial, seed = config.plan[episode]
+        return int(trial), int(seed)
+    return episode_trial(episode, n_trials), episode_seed(config, episode)

@@ -40,7 +40,7 @@ from patchdata.planning.executor import ExecutorConfig
 from patchdata.planning.plan import Plan
 from patchdata.rollout import EpisodeResult, Rollout, run_episode
 from patchdata.tasks.base import Observation, Task
-from recorders.config import SCRIPTED_EXPERTS, RecorderConfig, episode_seed, episode_trial
+from recorders.config import SCRIPTED_EXPERTS, RecorderConfig, episode_start
 
 if TYPE_CHECKING:
     from patchdata.viewer.live import LiveViewer
@@ -159,8 +159,7 @@ class EpisodeRunner:
     def run(self, episode: int, path: Path, attachments: dict[str, bytes]) -> dict:
         """Record one episode into ``path``; returns its summary."""
         cfg, task = self.config, self.task
-        trial = episode_trial(episode, task.n_trials)
-        seed = episode_seed(cfg, episode)
+        trial, seed = episode_start(cfg, episode, task.n_trials)
         metadata = {"episode": episode, "trial": trial, "seed": seed, "task": task.task_id, "description": task.describe_trial(trial), "mode": cfg.mode}
         with EpisodeWriter(path, fps=task.config.control_freq, metadata=metadata, attachments=attachments) as writer:
             sink = self.viewer.tee(writer, metadata) if self.viewer is not None else writer

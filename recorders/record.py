@@ -114,7 +114,9 @@ def prepare_session(root: Path, config: RecorderConfig, resume: bool, check_lock
     Refuses (SessionError, one line) a session another writer holds (unless ``check_lock`` is
     False: the caller holds the lock), an existing session
     without ``resume``, a session of a newer schema or, with ``resume``, of an older one
-    (``patchdata migrate`` it first) or of another task, obstacle or mode.
+    (``patchdata migrate`` it first) or of another task, obstacle or mode, or (with a plan,
+    ``config.plan``) one recorded without that plan. A session recorded from a plan resumes
+    its own plan.
     """
     session = Session(root)
     if check_lock and session.root.exists():
@@ -132,7 +134,11 @@ def prepare_session(root: Path, config: RecorderConfig, resume: bool, check_lock
             raise SessionError(
                 f"--resume must keep the session's task, obstacle and mode ({stored.task}, obstacle={stored.obstacle}, mode={stored.mode})"
             )
-        config = replace(stored, episodes=max(config.episodes, stored.episodes))
+        if config.plan and config.plan != stored.plan:
+            what = "from another plan" if stored.plan else "without a plan"
+            raise SessionError(f"{root} was recorded {what}; record this plan into a new --out (train on both sessions), or resume without --plan")
+        # a session recorded from a plan continues its own plan: its length is fixed
+        config = stored if stored.plan else replace(stored, episodes=max(config.episodes, stored.episodes))
     done = set(session.finished_episodes())
     todo = [e for e in range(config.episodes) if e not in done]
     return session, config, todo

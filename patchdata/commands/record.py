@@ -7,6 +7,10 @@ executed actions are both stored). Episodes without an unexpected transition are
 too. With --mode full-demo the planner only grasps the piece and the expert carries and
 inserts it the whole way (the data the DMP and imitation baselines learn from).
 
+With --plan PLAN.json (written by `patchdata suggest`) the session records exactly the plan's
+(trial, reset seed) pairs, in order, instead of that sequence; the plan is kept in the
+manifest's config, so --resume continues it. Everything else is recorded as usual.
+
 Output (docs/data-format.md): one MCAP file per episode, a LeRobot v3 dataset, a Parquet
 table of transitions and a manifest. Killing the recorder loses at most the episode in
 flight; --resume continues; `patchdata recover DIR` rebuilds the derived data.
@@ -15,6 +19,7 @@ Examples:
     patchdata record --task shape-insertion --episodes 21 --out datasets/patch-21
     patchdata record --task shape-insertion --episodes 1 --obstacle --mode full-demo --out datasets/dmp-demo
     patchdata record --episodes 42 --out datasets/patch-21 --resume --workers 2
+    patchdata record --plan runs/next.json --out datasets/suggested-1     # the pairs `patchdata suggest` chose
     patchdata record --episodes 3 --out datasets/live --viz          # watch it in a Rerun viewer
     patchdata record --episodes 3 --out datasets/live --viz rerun+http://127.0.0.1:9876/proxy
     patchdata record --episodes 200 --out datasets/big --ray                  # a local Ray instance
@@ -69,7 +74,10 @@ VIZ_SPAWN = "spawn"
 def configure(parser: argparse.ArgumentParser) -> None:
     """Options of ``patchdata record``."""
     add_task_argument(parser)
-    parser.add_argument("--episodes", type=int, default=21, help="number of episodes; they cycle through the trials in order (default: 21)")
+    parser.add_argument("--episodes", type=int, default=None, help="number of episodes; they cycle through the trials in order (default: 21)")
+    parser.add_argument("--plan", type=Path, default=None, metavar="PLAN.json",
+                        help="record exactly the (trial, reset seed) pairs of this plan, in order, instead of the usual sequence "
+                             "(a file `patchdata suggest --out` wrote; it sets the number of episodes)")
     parser.add_argument("--out", type=Path, required=True, metavar="DIR", help="session directory, e.g. datasets/NAME")
     parser.add_argument("--obstacle", action="store_true", help="place the obstacle (shape-insertion)")
     parser.add_argument("--expert", default=None, choices=("observed", "scripted", "keyboard", "spacemouse"),
@@ -131,12 +139,14 @@ def run(args: argparse.Namespace) -> int:
     from patchdata.experts.teleop import TeleopConfig
     from recorders.config import RecorderConfig
 
+    plan = _read_plan(args, spec) if args.plan is not None else ()
+    episodes = len(plan) if plan else (21 if args.episodes is None else args.episodes)
     try:
         teleop = TeleopConfig(step_m=args.teleop_step, fine_step_m=args.teleop_fine_step, budget_s=args.teleop_time, camera=args.teleop_camera,
                               noise_fraction=args.teleop_noise_fraction, press_depth_m=args.teleop_press_depth)
         config = RecorderConfig(
-            task=spec.id, episodes=args.episodes, obstacle=args.obstacle, expert=args.expert, noise=args.noise,
-            seed=args.seed, mode=args.mode, camera_size=args.camera_size, use_videos=not args.images, teleop=teleop,
+            task=spec.id, episodes=episodes, obstacle=args.obstacle, expert=args.expert, noise=args.noise,
+            seed=args.seed, mode=args.mode, camera_size=args.camera_size, use_videos=not args.images, teleop=teleop, plan=plan,
         )
     except ValueError as exc:
         raise CliError(str(exc)) from None
@@ -157,6 +167,32 @@ def run(args: argparse.Namespace) -> int:
     with contextlib.ExitStack() as stack:
         ray_options = connect_ray(stack, args.ray)  # a cluster that cannot be reached: nothing written yet
         return _record(args, spec, config, effective, todo, ray_options)
+
+
+def _read_plan(args: argparse.Namespace, spec) -> tuple[tuple[int, int], ...]:
+    """The (trial, seed) pairs of --plan, checked against --task, --obstacle and --episodes."""
+    from patchdata.tasks import UnknownTaskError
+    from patchdata.tasks import spec as task_spec
+    from recorders.plan_file import PlanFileError, read_plan
+
+    if args.episodes is not None:
+        raise CliError("--plan sets the episodes (the plan's, in order); drop --episodes")
+    try:
+        plan = read_plan(args.plan)
+    except PlanFileError as exc:
+        raise CliError(str(exc)) from None
+    try:
+        planned = task_spec(plan.task)
+    except UnknownTaskError:
+        raise CliError(f"{args.plan} is a plan for task {plan.task!r}, which this patchdata does not know; see `patchdata tasks`") from None
+    if planned.id != spec.id:
+        raise CliError(f"{args.plan} is a plan for {planned.id}, not {spec.id}; pass --task {planned.id}")
+    if plan.obstacle != args.obstacle:
+        raise CliError(f"{args.plan} is a plan {'with' if plan.obstacle else 'without'} the obstacle; {'pass' if plan.obstacle else 'drop'} --obstacle")
+    bad = [t for t, _ in plan.episodes if t >= spec.n_trials]
+    if bad:
+        raise CliError(f"{args.plan} asks for trial {bad[0]}, but {spec.id} has trials 0..{spec.n_trials - 1}; give a plan made for this task")
+    return plan.episodes
 
 
 def _record(args: argparse.Namespace, spec, config, effective, todo: list[int], ray_options) -> int:
