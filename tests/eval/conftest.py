@@ -23,3 +23,16 @@ def planner_run(tmp_path_factory):
 def planner_config() -> EvalConfig:
     """The config ``planner_run`` evaluated with."""
     return PLANNER_CONFIG
+
+
+@pytest.fixture(scope="session")
+def hybrid_bundle(refs, tmp_path_factory):
+    """A ``train all`` bundle of the shared patch session: failure map, observation skill (a
+    one-setting grid), initiation set; no paper skill, no VAE (about 5 CPU s). Do not modify."""
+    from trainers.config import SkillJob
+    from trainers.train import Jobs, train_all
+
+    grid = {"n_estimators": [10], "max_features": [1.0], "min_samples_leaf": [1], "max_depth": [8]}
+    out = tmp_path_factory.mktemp("bundles") / "hybrid"
+    path, _ = train_all(refs, [], Jobs(skill=SkillJob(param_grid=grid)), out, progress=False, imitation=False, paper_skill=False)
+    return path
