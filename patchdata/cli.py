@@ -32,6 +32,7 @@ COMMANDS: dict[str, str] = {
     "demo": "The end-to-end main job: record, train, evaluate, print one results table.",
     "train": "Train models offline from recorded sessions into bundles (failure map, VAE, skill, ...).",
     "models": "Inspect trained model bundles: what, trained on what, metrics.",
+    "suggest": "Rank (trial, seed) pairs where the next demonstration helps most; write a plan `record --plan` follows.",
 }
 """Subcommand name -> one-line help; the module is patchdata.commands.<name>."""
 
