@@ -92,6 +92,9 @@ def check_belongs(bundle: Path, doc: dict, refs: list) -> None:
     for ref in refs:
         if ref.fingerprint in by_print:
             continue
+        full = [s for s in (doc.get("config") or {}).get("full_demo_sessions", []) if isinstance(s, dict) and s.get("fingerprint") == ref.fingerprint]
+        if full:
+            raise SuggestError(f"{ref.root} is the full-demo session {bundle}'s DMP and imitation policy learned from; pass the patch session(s) it was trained on ({info})")
         tasks = sorted({str(s.get("task")) for s in trained})
         if ref.task not in tasks:
             raise SuggestError(f"{bundle} was trained on {', '.join(tasks)} sessions, but {ref.root} records {ref.task}; pass a session the bundle was trained on ({info}) or train a bundle on {ref.root}")

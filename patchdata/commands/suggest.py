@@ -65,17 +65,16 @@ def run(args: argparse.Namespace) -> int:
         raise CliError(f"{args.out} is a directory; --out names the plan file, e.g. {args.out / 'plan.json'}")
     from eval.suggest import SuggestConfig, suggest
     from eval.suggest_inputs import SuggestError, load_scoring_models, open_inputs
-    from patchdata.commands.common import parse_trials
-    from patchdata.tasks import spec
+    from patchdata.commands.common import parse_trials, resolve_task
 
     try:
         inputs = open_inputs(args.models, args.session, args.eval)
-        task_spec = spec(inputs.task)
+        task_spec = resolve_task(inputs.task)
         trials = parse_trials(args.trials, task_spec.n_trials, task_spec.id)
-        config = SuggestConfig(budget=args.budget, seed=args.seed, trials=tuple(trials), seeds_per_trial=args.seeds_per_trial)
         models = load_scoring_models(inputs.bundle)
-    except (SuggestError, ValueError) as exc:
+    except SuggestError as exc:
         raise CliError(str(exc)) from None
+    config = SuggestConfig(budget=args.budget, seed=args.seed, trials=tuple(trials), seeds_per_trial=args.seeds_per_trial)  # checked above
     from tqdm import tqdm
 
     n = len(trials) * config.seeds_per_trial

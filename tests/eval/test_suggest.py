@@ -70,23 +70,29 @@ def test_record_follows_the_plan(plan_path, tmp_path):
     assert manifest["config"]["plan"] == [[entry["trial"], entry["seed"]]] and manifest["config"]["episodes"] == 1
 
 
-def _forged_bundle(bundle, tmp_path, **changes):
+def _forged_bundle(bundle, tmp_path, as_full_demo: bool = False, **changes):
+    """A copy of ``bundle`` whose config.json records another training session."""
     copy = tmp_path / "bundle"
     shutil.copytree(bundle, copy)
     doc = json.loads((copy / "config.json").read_text())
+    if as_full_demo:  # the given session as the bundle's full-demo session
+        doc["config"]["full_demo_sessions"] = [dict(doc["sessions"][0])]
     doc["sessions"][0].update(changes)
     (copy / "config.json").write_text(json.dumps(doc))
     return copy
 
 
+OTHER = "0000000000000000"
+
+
 @pytest.mark.parametrize("changes, expected", [
-    ({"fingerprint": "0000000000000000"}, "changed since"),
-    ({"fingerprint": "0000000000000000", "name": "other", "root": "/elsewhere/other"}, "was not trained on"),
-    ({"task": "door-opening-v0"}, "was trained on door-opening-v0 sessions"),
+    ({"fingerprint": OTHER}, "changed since"),
+    ({"fingerprint": OTHER, "name": "other", "root": "/elsewhere/other"}, "was not trained on"),
+    ({"fingerprint": OTHER, "task": "door-opening-v0"}, "was trained on door-opening-v0 sessions"),
+    ({"fingerprint": OTHER, "obstacle": True}, "recorded without the obstacle"),
+    ({"fingerprint": OTHER, "as_full_demo": True}, "is the full-demo session"),
 ])
 def test_a_bundle_and_a_session_that_do_not_belong_together_are_refused(hybrid_bundle, patch_session, tmp_path, capsys, changes, expected):
-    if changes.get("task"):
-        changes = {**changes, "fingerprint": "0000000000000000"}
     forged = _forged_bundle(hybrid_bundle, tmp_path, **changes)
     out = tmp_path / "plan.json"
     err = one_line_error(capsys, suggest_argv(forged, patch_session, out))
