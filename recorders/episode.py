@@ -21,7 +21,9 @@ the person accepts it, and the episode summary says ``review: accepted`` or ``di
 
 Usage::
 
-    runner = EpisodeRunner(task, RecorderConfig())
+    config = RecorderConfig()
+    task = make_task(config)
+    runner = EpisodeRunner(task, config)
     summary = runner.run(episode=0, path=Path("episodes/episode_000000.mcap"), attachments={})
 """
 
@@ -40,10 +42,22 @@ from patchdata.planning.executor import ExecutorConfig
 from patchdata.planning.plan import Plan
 from patchdata.rollout import EpisodeResult, Rollout, run_episode
 from patchdata.tasks.base import Observation, Task
-from recorders.config import SCRIPTED_EXPERTS, RecorderConfig, episode_seed, episode_trial
+from patchdata.vocabulary import FinishReason
+from recorders.config import SCRIPTED_EXPERTS, RecorderConfig, episode_start
 
 if TYPE_CHECKING:
     from patchdata.viewer.live import LiveViewer
+
+
+def make_task(config: RecorderConfig) -> Task:
+    """The task ``config`` records: its cameras at ``camera_size``, and its obstacle setting
+    where the task supports one."""
+    from patchdata.tasks import make, spec
+
+    kwargs = {"camera_height": config.camera_size, "camera_width": config.camera_size}
+    if spec(config.task).supports_obstacle:
+        kwargs["obstacle"] = config.obstacle
+    return make(config.task, **kwargs)
 
 
 def make_expert(task: Task, config: RecorderConfig, handover: Handover | None = None, device=None) -> Controller:
@@ -90,7 +104,7 @@ class Algorithm1:
 
     def finisher(self, reason: str) -> Controller | None:
         """The expert, where Algorithm 1 asks for a demonstration."""
-        wanted = ("handover", "no_plan") if self.config.mode == "patch" else ("plan_done", "no_plan")
+        wanted = (FinishReason.HANDOVER, FinishReason.NO_PLAN) if self.config.mode == "patch" else (FinishReason.PLAN_DONE, FinishReason.NO_PLAN)
         if reason not in wanted:
             return None
         return make_expert(self.task, self.config, self.handover_info(reason), self.device)
@@ -98,7 +112,7 @@ class Algorithm1:
     def handover_info(self, reason: str) -> Handover:
         """Why the expert takes over, from what the rollout saw."""
         rollout = self.rollout
-        transition = rollout.transitions[-1] if rollout is not None and reason == "handover" and rollout.transitions else None
+        transition = rollout.transitions[-1] if rollout is not None and reason == FinishReason.HANDOVER and rollout.transitions else None
         last_action = rollout.last_action if rollout is not None else None
         return Handover.after(reason, self.task, transition, last_action)
 
@@ -159,8 +173,7 @@ class EpisodeRunner:
     def run(self, episode: int, path: Path, attachments: dict[str, bytes]) -> dict:
         """Record one episode into ``path``; returns its summary."""
         cfg, task = self.config, self.task
-        trial = episode_trial(episode, task.n_trials)
-        seed = episode_seed(cfg, episode)
+        trial, seed = episode_start(cfg, episode, task.n_trials)
         metadata = {"episode": episode, "trial": trial, "seed": seed, "task": task.task_id, "description": task.describe_trial(trial), "mode": cfg.mode}
         with EpisodeWriter(path, fps=task.config.control_freq, metadata=metadata, attachments=attachments) as writer:
             sink = self.viewer.tee(writer, metadata) if self.viewer is not None else writer

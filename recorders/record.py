@@ -72,20 +72,11 @@ class Progress:
         return self.frames / max(time.perf_counter() - self.started, 1e-9)
 
 
-def _make_task(config: RecorderConfig):
-    from patchdata.tasks import make, spec
-
-    kwargs = {"camera_height": config.camera_size, "camera_width": config.camera_size}
-    if spec(config.task).supports_obstacle:
-        kwargs["obstacle"] = config.obstacle
-    return make(config.task, **kwargs)
-
-
 def _run_episodes(root: str, config: RecorderConfig, episodes: list[int], report: Callable[[dict], None], viewer: LiveViewer | None = None) -> None:
-    from recorders.episode import EpisodeRunner
+    from recorders.episode import EpisodeRunner, make_task
 
     session = Session(Path(root))
-    task = _make_task(config)
+    task = make_task(config)
     try:
         runner = EpisodeRunner(task, config, viewer=viewer)
         attachments = runner.config_attachment()
@@ -114,7 +105,9 @@ def prepare_session(root: Path, config: RecorderConfig, resume: bool, check_lock
     Refuses (SessionError, one line) a session another writer holds (unless ``check_lock`` is
     False: the caller holds the lock), an existing session
     without ``resume``, a session of a newer schema or, with ``resume``, of an older one
-    (``patchdata migrate`` it first) or of another task, obstacle or mode.
+    (``patchdata migrate`` it first) or of another task, obstacle or mode, or (with a plan,
+    ``config.plan``) one recorded without that plan. A session recorded from a plan resumes
+    its own plan.
     """
     session = Session(root)
     if check_lock and session.root.exists():
@@ -132,7 +125,11 @@ def prepare_session(root: Path, config: RecorderConfig, resume: bool, check_lock
             raise SessionError(
                 f"--resume must keep the session's task, obstacle and mode ({stored.task}, obstacle={stored.obstacle}, mode={stored.mode})"
             )
-        config = replace(stored, episodes=max(config.episodes, stored.episodes))
+        if config.plan and config.plan != stored.plan:
+            what = "from another plan" if stored.plan else "without a plan"
+            raise SessionError(f"{root} was recorded {what}; record this plan into a new --out (train on both sessions), or resume without --plan")
+        # a session recorded from a plan continues its own plan: its length is fixed
+        config = stored if stored.plan else replace(stored, episodes=max(config.episodes, stored.episodes))
     done = set(session.finished_episodes())
     todo = [e for e in range(config.episodes) if e not in done]
     return session, config, todo

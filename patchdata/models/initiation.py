@@ -168,8 +168,17 @@ class InitiationSet(BaseEstimator):
         support = getattr(self, "support_", None)
         if self.support_radius is None or support is None or not len(support):
             return np.ones(len(X), dtype=bool)
-        d = np.linalg.norm(X[:, None, :3] - support[None, :, :3], axis=2)
-        return d.min(axis=1) <= self.support_radius
+        return self.support_distance(X) <= self.support_radius
+
+    def support_distance(self, X: np.ndarray) -> np.ndarray:
+        """Distance of each row's position (first three columns) to the nearest demonstrated
+        start's, in the columns' units (NaN for a set saved without its starts)."""
+        check_is_fitted(self)
+        X = np.atleast_2d(np.asarray(X, dtype=float))
+        support = getattr(self, "support_", None)
+        if support is None or not len(support):
+            return np.full(len(X), np.nan)
+        return np.linalg.norm(X[:, None, :3] - support[None, :, :3], axis=2).min(axis=1)
 
     def sample_covered(self, rng: np.random.Generator, tries: int = 200) -> np.ndarray:
         """One start state from N(mean, Sigma) that :meth:`covered` accepts; after ``tries``
@@ -184,10 +193,6 @@ class InitiationSet(BaseEstimator):
         if support is not None and len(support):
             out[:3] = support[np.argmin(np.linalg.norm(support - self.mean_[:3], axis=1))]
         return out
-
-    def score_samples(self, X: np.ndarray) -> np.ndarray:
-        """Negative squared Mahalanobis distance (higher is deeper inside)."""
-        return -self.mahalanobis(X)
 
     def sample(self, n: int, rng: np.random.Generator | int | None = None) -> np.ndarray:
         """``n`` start states drawn from N(mean, Sigma) (quaternion columns renormalised).
