@@ -41,6 +41,7 @@ from patchdata.planning.executor import ExecutorConfig, PlanExecutor
 from patchdata.planning.plan import NoPlanError, Plan
 from patchdata.rollout import Redirect, Rollout
 from patchdata.tasks.base import Observation, Task
+from patchdata.vocabulary import DecisionKind, FinishReason, Phase
 
 HYBRID_STREAM = 13
 """Random stream of the initiation-set samples: ``default_rng([seed, trial, HYBRID_STREAM])``."""
@@ -117,7 +118,7 @@ class StagedController(Controller):
 
     @property
     def phase(self) -> str:  # type: ignore[override]
-        return self._current.phase if self._current is not None else "plan"
+        return self._current.phase if self._current is not None else Phase.PLAN
 
     def _next(self, obs: Observation) -> bool:
         while self._factories:
@@ -161,13 +162,12 @@ class StagedController(Controller):
 class HybridHooks:
     """Algorithm 2 as ``guard`` / ``handover`` / ``finisher`` hooks (see the module docstring)."""
 
-    def __init__(self, task: Task, models: HybridModels, seed: int, trial: int, attempts: int = 5, executor: ExecutorConfig | None = None, skill_steps: int = 400) -> None:
+    def __init__(self, task: Task, models: HybridModels, seed: int, trial: int, attempts: int = 5, executor: ExecutorConfig | None = None) -> None:
         self.task = task
         self.models = models
         self.rng = np.random.default_rng([int(seed), int(trial), HYBRID_STREAM])
         self.attempts = attempts
         self.executor = executor or ExecutorConfig()
-        self.skill_steps = skill_steps
         self.rollout: Rollout | None = None
         self.record: dict = {"predicted_failure": None, "handover": None, "replans": 0, "replan_failed": 0}
 
@@ -178,15 +178,15 @@ class HybridHooks:
             return None
         for attempt in range(self.attempts):
             goal = self.models.sample_goal(obs, self.task.target_key(), self.rng)
-            log(Decision("initiation_sample", {"attempt": attempt, "pose": goal.as_dict()}))
+            log(Decision(DecisionKind.INITIATION_SAMPLE, {"attempt": attempt, "pose": goal.as_dict()}))
             try:
                 plan = planner.plan(obs, goal=goal)
             except NoPlanError as exc:
-                log(Decision("replan_failed", {"attempt": attempt, "reason": exc.reason}))
+                log(Decision(DecisionKind.REPLAN_FAILED, {"attempt": attempt, "reason": exc.reason}))
                 self.record["replan_failed"] += 1
                 continue
             self.record["replans"] += 1
-            log(Decision("replan", {"attempt": attempt, "waypoints": len(plan.waypoints), "phases": plan.phases()}))
+            log(Decision(DecisionKind.REPLAN, {"attempt": attempt, "waypoints": len(plan.waypoints), "phases": plan.phases()}))
             return plan
         return None
 
@@ -199,13 +199,13 @@ class HybridHooks:
         mean, std, transition = self.models.plan_failure(plan, obs, self.task.target_key())
         over = np.flatnonzero(mean >= self.models.threshold)
         if over.size == 0:
-            rollout.log_decision(Decision("failure_map", {"max_probability": float(mean.max()), "states": int(mean.size)}))
+            rollout.log_decision(Decision(DecisionKind.FAILURE_MAP, {"max_probability": float(mean.max()), "states": int(mean.size)}))
             return plan
         first = int(over[0])
         waypoint = plan.waypoints[int(transition[first])]
         details = {"state": first, "states": int(mean.size), "waypoint": waypoint.index, "phase": waypoint.phase, "probability": float(mean[first]), "std": float(std[first]), "max_probability": float(mean.max())}
         self.record["predicted_failure"] = details
-        rollout.log_decision(Decision("predicted_failure", details))
+        rollout.log_decision(Decision(DecisionKind.PREDICTED_FAILURE, details))
         replan = self._replan(obs, rollout.log_decision)
         if replan is None:
             return plan
@@ -217,20 +217,20 @@ class HybridHooks:
 
     def finisher(self, reason: str) -> Controller | None:
         """The skill after a redirect; replan-then-skill after a hand-over or without a plan."""
-        if reason == "plan_done":
+        if reason == FinishReason.PLAN_DONE:
             return None
         self.record["handover"] = reason
-        if reason == "redirected":
+        if reason == FinishReason.REDIRECTED:
             staged = StagedController([lambda obs: self.models.skill()])
-            staged.add_decision(Decision("handover", {"to": "skill", "reason": "initiation set reached"}))
+            staged.add_decision(Decision(DecisionKind.HANDOVER, {"to": Phase.SKILL, "reason": "initiation set reached"}))
             return staged
 
         def replan_stage(obs: Observation) -> Controller | None:
             plan = self._replan(obs, staged.add_decision)
-            return PlanExecutor(plan, self.executor, phase="replan") if plan is not None else None
+            return PlanExecutor(plan, self.executor, phase=Phase.REPLAN) if plan is not None else None
 
         staged = StagedController([replan_stage, lambda obs: self.models.skill()])
-        staged.add_decision(Decision("handover", {"to": "skill", "reason": reason}))
+        staged.add_decision(Decision(DecisionKind.HANDOVER, {"to": Phase.SKILL, "reason": reason}))
         return staged
 
     def summary(self) -> dict:

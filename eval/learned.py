@@ -33,6 +33,7 @@ from patchdata.control import Command, Controller
 from patchdata.geometry import Pose
 from patchdata.planning.plan import Plan
 from patchdata.tasks.base import Observation, Task, down_quat
+from patchdata.vocabulary import Phase
 
 HYBRID_PARTS = ("failure_map", "skill", "initiation")
 """The parts every hybrid needs (a skill that reads images also needs its VAE)."""
@@ -198,7 +199,7 @@ class ObservationSkillController(Controller):
 
     cameras: tuple[str, ...] = ()
 
-    def __init__(self, forest, phase: str = "skill", max_steps: int = 600, action_encoding: str | None = None) -> None:
+    def __init__(self, forest, phase: str = Phase.SKILL, max_steps: int = 600, action_encoding: str | None = None) -> None:
         self.forest = forest
         self.action_encoding = action_encoding
         self.phase = phase
@@ -249,7 +250,7 @@ class ExpertSkill(Controller):
         self.max_steps = max_steps
         self.search = search
         """``observed``: the demonstrator's :class:`~patchdata.experts.observed.SearchConfig` (None: its defaults)."""
-        self.phase = "skill"
+        self.phase = Phase.SKILL
         self._inner = None
 
     def start(self, task: Task, obs: Observation) -> None:
@@ -346,8 +347,8 @@ class HybridModels:
         if self.expert is not None:
             return ExpertSkill(self.expert, self.skill_steps, self.expert_search)
         if self.spec is not None and self.spec.inputs == "observation":
-            return ObservationSkillController(self.forest, "skill", self.skill_steps, self.action_encoding)
-        return ForestController(self.vae, self.forest, self.camera, self.image_size, self.skill_frame, "skill", self.skill_steps,
+            return ObservationSkillController(self.forest, Phase.SKILL, self.skill_steps, self.action_encoding)
+        return ForestController(self.vae, self.forest, self.camera, self.image_size, self.skill_frame, Phase.SKILL, self.skill_steps,
                                 action_encoding=self.action_encoding)
 
 
@@ -359,7 +360,7 @@ class DMPController(Controller):
     after the lift to the planner's place orientation along the way.
     """
 
-    phase = "dmp"
+    phase = Phase.DMP
 
     def __init__(self, dmp, goal_in_target: np.ndarray, steps: int, dt: float, place_yaw: float | None) -> None:
         self.dmp = dmp
@@ -419,7 +420,7 @@ class DMPModels:
 class LeRobotController(Controller):
     """A policy trained through lerobot, acting from the observation state and its cameras."""
 
-    phase = "policy"
+    phase = Phase.POLICY
 
     def __init__(self, policy, pre, post, cameras: tuple[str, ...], image_size: int, task_text: str, max_steps: int = 600, release_steps: int = 15) -> None:
         self.policy = policy
@@ -484,7 +485,7 @@ class ImitationModels:
             if self._loaded is None:
                 self._loaded = (load_model(self.path / "vae"), load_model(self.path))
             vae, forest = self._loaded
-            return ForestController(vae, forest, config["camera"], int(config["image_size"]), config.get("frame", "relative"), "policy",
+            return ForestController(vae, forest, config["camera"], int(config["image_size"]), config.get("frame", "relative"), Phase.POLICY,
                                     action_encoding=config.get("action_encoding"))
         if self._loaded is None:
             policy = load_model(self.path)

@@ -202,11 +202,6 @@ class FeatureSet:
         """Column names, in order."""
         return POSE_COLUMNS[self.frame] + ("contact",) + (ACTION_COLUMNS if self.with_action else ())
 
-    @property
-    def needs_target(self) -> bool:
-        """Whether the perceived target pose is an input."""
-        return self.frame == "relative"
-
     def build(
         self,
         *,
