@@ -96,7 +96,7 @@ def _attempt_lean(world: WorldModel, target: Pose, q: np.ndarray, q_ref: np.ndar
     from numpy.linalg import _umath_linalg
 
     lo, hi = world.limits[:, 0], world.limits[:, 1]
-    q = np.clip(np.array(q, dtype=float), lo, hi)
+    q = np.minimum(np.maximum(np.array(q, dtype=float), lo), hi)  # np.clip's numbers, without its dispatch
     lam2 = cfg.damping**2
     eye_q = np.eye(q.size)
     damped, tiny = lam2 * _EYE6, 1e-6 * _EYE6
@@ -113,10 +113,10 @@ def _attempt_lean(world: WorldModel, target: Pose, q: np.ndarray, q_ref: np.ndar
         dq = jac.T @ _umath_linalg.solve1(jjt + damped, err, signature="dd->d")
         j_pinv = jac.T @ _umath_linalg.inv(jjt + tiny, signature="d->d")
         dq += (eye_q - j_pinv @ jac) @ (cfg.nullspace_gain * (q_ref - q))
-        biggest = np.max(np.abs(dq))
+        biggest = np.abs(dq).max()
         if biggest > cfg.max_step_rad:
             dq *= cfg.max_step_rad / biggest
-        q = np.clip(q + dq, lo, hi)
+        q = np.minimum(np.maximum(q + dq, lo), hi)
     pose = world.grip_pose(q)
     dp, dr = pose_error(pose, target)
     if np.linalg.norm(dp) < cfg.pos_tol_m and np.linalg.norm(dr) < cfg.rot_tol_rad:
