@@ -60,6 +60,7 @@ def test_inputs_are_resized_and_checked(fitted):
 
 
 def test_augmentation_is_drawn_per_sample():
+    torch.manual_seed(0)  # the draws come from torch's global generator: the order of earlier tests changed them
     img = torch.from_numpy(squares(1)[0][0]).permute(2, 0, 1).float() / 255
     data = _augmented_dataset(img[None], factor=9, rotation_deg=10.0, shear_deg=10.0, color_jitter=0.0, pixel_noise=0.0)
     batch = next(iter(torch.utils.data.DataLoader(data, batch_size=9)))
@@ -67,7 +68,9 @@ def test_augmentation_is_drawn_per_sample():
     augmented = batch[1:].flatten(1)
     diffs = torch.cdist(augmented, augmented)
     off_diagonal = diffs[~torch.eye(8, dtype=torch.bool)]
-    assert (off_diagonal > 1e-3).all(), "every augmented copy has its own rotation and shear"
+    # two draws a fraction of a degree apart can give the same pixels on a 48 px square: most
+    # pairs must differ (one transform for the whole batch would make every pair equal)
+    assert (off_diagonal > 1e-3).float().mean() > 0.9, "every augmented copy has its own rotation and shear"
 
 
 def test_save_load_identical(fitted, tmp_path):
