@@ -42,6 +42,10 @@ class Phase(StrEnum):
     """A whole-task imitation policy acting."""
     REPLAN = "replan"
     """The hybrid's plan to a sample of the skill's initiation set."""
+    SKILL_CORRECTED = "skill_corrected"
+    """The learned skill acting while the demonstrator labels (``patchdata record --mode
+    corrections``, DAgger): the executed action is the skill's, the intended action the
+    observation-only demonstrator's for the same observation (the training label)."""
 
 
 class FinishReason(StrEnum):

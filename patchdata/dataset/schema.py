@@ -33,7 +33,10 @@ MANIFEST_FILE = "manifest.json"
 PHASES: tuple[str, ...] = tuple(phase.value for phase in Phase)
 """Per-frame phase codes: index in this tuple (append only: codes are stored), the members of
 :class:`patchdata.vocabulary.Phase` in order: ``plan`` (0), ``expert_reset``, ``expert_skill``,
-``skill``, ``dmp``, ``policy``, ``replan`` (6); each member's docstring says what it means."""
+``skill``, ``dmp``, ``policy``, ``replan`` (6), ``skill_corrected`` (7: the learned skill driving
+while the demonstrator labels, ``record --mode corrections``); each member's docstring says
+what it means. A new code is additive: sessions without it read as before, and a patchdata
+older than the code refuses a session that holds it (unknown phase)."""
 
 TOPIC_IMAGE = "/camera/{camera}"
 TOPIC_TF = "/tf"

@@ -92,6 +92,7 @@ RGB = tuple[int, int, int]
 PHASE_COLORS: dict[str, RGB] = {
     Phase.PLAN: (66, 133, 244), Phase.EXPERT_RESET: (251, 140, 0), Phase.EXPERT_SKILL: (52, 168, 83),
     Phase.SKILL: (171, 71, 188), Phase.DMP: (141, 110, 99), Phase.POLICY: (0, 172, 193), Phase.REPLAN: (121, 134, 203),
+    Phase.SKILL_CORRECTED: (233, 30, 99),
 }
 TRUE_COLOR: RGB = (40, 200, 90)
 PERCEIVED_COLOR: RGB = (255, 150, 30)

@@ -9,7 +9,7 @@ from patchdata.vocabulary import DecisionKind, FinishReason, Phase, ReviewOutcom
 
 
 def test_the_stored_strings_are_the_old_literals():
-    assert [p.value for p in Phase] == ["plan", "expert_reset", "expert_skill", "skill", "dmp", "policy", "replan"]
+    assert [p.value for p in Phase] == ["plan", "expert_reset", "expert_skill", "skill", "dmp", "policy", "replan", "skill_corrected"]
     assert [r.value for r in FinishReason] == ["handover", "no_plan", "plan_done", "redirected", "no_planner"]
     assert {k.value for k in DecisionKind} == {"no_plan", "review", "failure_map", "predicted_failure", "initiation_sample", "replan", "replan_failed", "handover"}
     assert [v.value for v in Verdict] == ["accept", "discard", "redo"]
@@ -17,7 +17,7 @@ def test_the_stored_strings_are_the_old_literals():
 
 
 def test_phase_codes_are_unchanged_and_plain_strings():
-    assert schema.PHASES == ("plan", "expert_reset", "expert_skill", "skill", "dmp", "policy", "replan")
+    assert schema.PHASES == ("plan", "expert_reset", "expert_skill", "skill", "dmp", "policy", "replan", "skill_corrected")
     assert all(type(p) is str for p in schema.PHASES)
     assert schema.PHASES.index(Phase.EXPERT_SKILL) == 2
 
