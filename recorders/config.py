@@ -7,7 +7,11 @@ from dataclasses import dataclass, field
 from patchdata.config import DictConfig
 from patchdata.experts.teleop import TeleopConfig
 
-MODES = ("patch", "full-demo")
+MODES = ("patch", "full-demo", "corrections")
+"""``patch`` (Algorithm 1), ``full-demo`` (the expert from the grasp on) and ``corrections``
+(DAgger: the hybrid of Algorithm 2 with ``models``' skill driving, the observation-only
+demonstrator labelling every state it visits; run by :mod:`eval.corrections`)."""
+PERSON_EXPERTS = ("keyboard", "spacemouse")
 EXPERTS = ("observed", "scripted", "keyboard", "spacemouse")
 SCRIPTED_EXPERTS = ("observed", "scripted")
 """Experts that run without a person: the observation-only one and the true-state one."""
@@ -40,11 +44,31 @@ class RecorderConfig(DictConfig):
     file ``patchdata suggest`` wrote); empty: episodes cycle through the trials, each with
     :func:`episode_seed`. With a plan, ``episodes`` is its length."""
 
+    models: str = ""
+    """``corrections`` mode: the ``patchdata train all`` bundle whose learned skill drives (its
+    failure map and initiation set run the hybrid around it); empty in the other modes."""
+    trials: tuple[int, ...] = ()
+    """The trials episodes cycle through, in order (``patchdata record --trials``); empty: all
+    of the task's trials."""
+
     def __post_init__(self) -> None:
         if self.mode not in MODES:
             raise ValueError(f"mode must be one of {', '.join(MODES)}, got {self.mode!r}")
         if self.expert not in EXPERTS:
             raise ValueError(f"expert must be one of {', '.join(EXPERTS)}, got {self.expert!r}")
+        if self.mode == "corrections":
+            if not self.models:
+                raise ValueError("--mode corrections needs --models BUNDLE: the `patchdata train all` bundle whose learned skill drives while the demonstrator labels")
+            if self.expert in PERSON_EXPERTS:
+                raise ValueError(f"--mode corrections with --expert {self.expert} is not supported yet: corrections are labelled by the scripted "
+                                 "observation-only demonstrator (--expert observed); a person taking over (HG-DAgger) is left for later")
+            if self.expert != "observed":
+                raise ValueError(f"--mode corrections is labelled by the observation-only demonstrator, whose action is a function of the "
+                                 f"skill's observation alone; --expert {self.expert} cannot label the skill's states: use --expert observed (the default)")
+        elif self.models:
+            raise ValueError(f"--models is read in --mode corrections only (the learned skill that drives); drop it for --mode {self.mode}")
+        if self.plan and self.trials:
+            raise ValueError("--plan sets each episode's trial; drop --trials")
         if self.episodes < 1:
             raise ValueError(f"episodes must be at least 1, got {self.episodes}")
         if not 0.0 <= self.noise <= 0.05:
@@ -57,9 +81,9 @@ class RecorderConfig(DictConfig):
 
 
 
-def episode_trial(episode: int, n_trials: int) -> int:
-    """Episodes cycle through the task's trials in order."""
-    return episode % n_trials
+def episode_trial(episode: int, n_trials: int, trials: tuple[int, ...] = ()) -> int:
+    """Episodes cycle through the task's trials (or ``trials``) in order."""
+    return int(trials[episode % len(trials)]) if trials else episode % n_trials
 
 
 def episode_seed(config: RecorderConfig, episode: int) -> int:
@@ -73,4 +97,4 @@ def episode_start(config: RecorderConfig, episode: int, n_trials: int) -> tuple[
     if config.plan:
         trial, seed = config.plan[episode]
         return int(trial), int(seed)
-    return episode_trial(episode, n_trials), episode_seed(config, episode)
+    return episode_trial(episode, n_trials, tuple(config.trials)), episode_seed(config, episode)

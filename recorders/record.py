@@ -16,6 +16,12 @@ Usage::
 ``workers`` > 1 runs episodes in local spawned processes; ``ray`` (a
 :class:`recorders.ray_pool.RayOptions`) runs them on Ray actors instead, locally or on a
 cluster (:mod:`recorders.ray_record`, docs/scaling.md).
+
+``runner`` replaces the episode runner (:class:`recorders.episode.EpisodeRunner`, Algorithm 1)
+by another with the same ``run`` / ``config_attachment``: a module-level callable
+``runner(task, config, viewer)``, so spawned workers can import it by name. A layer above
+passes its own episodes this way and keeps the recorder's lock, manifest, resume and
+full-disk handling (``--mode corrections``: :func:`eval.corrections.record_corrections`).
 """
 
 from __future__ import annotations
@@ -72,13 +78,14 @@ class Progress:
         return self.frames / max(time.perf_counter() - self.started, 1e-9)
 
 
-def _run_episodes(root: str, config: RecorderConfig, episodes: list[int], report: Callable[[dict], None], viewer: LiveViewer | None = None) -> None:
+def _run_episodes(root: str, config: RecorderConfig, episodes: list[int], report: Callable[[dict], None], viewer: LiveViewer | None = None,
+                  make_runner: Callable | None = None) -> None:
     from recorders.episode import EpisodeRunner, make_task
 
     session = Session(Path(root))
     task = make_task(config)
     try:
-        runner = EpisodeRunner(task, config, viewer=viewer)
+        runner = make_runner(task, config, viewer) if make_runner is not None else EpisodeRunner(task, config, viewer=viewer)
         attachments = runner.config_attachment()
         for episode in episodes:
             report(runner.run(episode, session.episode_path(episode), attachments))
@@ -86,12 +93,12 @@ def _run_episodes(root: str, config: RecorderConfig, episodes: list[int], report
         task.close()
 
 
-def _worker(root: str, config: RecorderConfig, episodes: list[int], queue, viewer: LiveViewer | None = None) -> None:
+def _worker(root: str, config: RecorderConfig, episodes: list[int], queue, viewer: LiveViewer | None = None, make_runner: Callable | None = None) -> None:
     from patchdata._runtime import limit_threads
 
     limit_threads(1)  # one simulator per core
     try:
-        _run_episodes(root, config, episodes, queue.put, viewer)
+        _run_episodes(root, config, episodes, queue.put, viewer, make_runner)
         queue.put({"worker_done": True})
     except KeyboardInterrupt:
         queue.put({"worker_done": True, "interrupted": True})
@@ -125,6 +132,8 @@ def prepare_session(root: Path, config: RecorderConfig, resume: bool, check_lock
             raise SessionError(
                 f"--resume must keep the session's task, obstacle and mode ({stored.task}, obstacle={stored.obstacle}, mode={stored.mode})"
             )
+        if stored.mode == "corrections" and Path(stored.models).resolve() != Path(config.models).resolve():
+            raise SessionError(f"{root} records the corrections of {stored.models}; resume it with --models {stored.models}, or record these into a new --out")
         if config.plan and config.plan != stored.plan:
             what = "from another plan" if stored.plan else "without a plan"
             raise SessionError(f"{root} was recorded {what}; record this plan into a new --out (train on both sessions), or resume without --plan")
@@ -210,6 +219,7 @@ def record_session(
     viewer: LiveViewer | None = None,
     command: str | None = None,
     ray: RayOptions | None = None,
+    runner: Callable | None = None,
 ) -> Progress:
     """Record the missing episodes of a session, then build its derived views.
 
@@ -218,11 +228,14 @@ def record_session(
     ``command`` is what the lock file shows (default: this process's command line).
     ``ray`` runs the episodes on Ray actors, ``workers`` of them (<= 0: one per CPU of the
     cluster); the driver alone writes the session. ``viewer`` cannot be combined with it.
+    ``runner`` replaces the episode runner (module docstring); not with ``ray``.
     Raises SessionLockedError if another writer holds the session, DiskFullError when a
     write fails for lack of space.
     """
     if ray is not None and viewer is not None:
         raise ValueError("a live viewer streams from local workers only; record without Ray or without the viewer")
+    if ray is not None and runner is not None:
+        raise ValueError("Ray actors run the recorder's own episodes only; record these without Ray")
     prepare_session(root, config, resume)
     Path(root).mkdir(parents=True, exist_ok=True)
     with SessionLock(Path(root), command):
@@ -230,7 +243,7 @@ def record_session(
         for partial in session.partial_files():
             partial.unlink()
         try:
-            return _record_locked(session, config, todo, resume, workers, on_episode, on_rebuild, viewer, ray)
+            return _record_locked(session, config, todo, resume, workers, on_episode, on_rebuild, viewer, ray, runner)
         except _WriteFailed as exc:
             raise _disk_full(session, config, exc.code, exc.filename, exc.building) from None
         except OSError as exc:
@@ -239,7 +252,7 @@ def record_session(
             raise _disk_full(session, config, exc.errno, exc.filename) from None
 
 
-def _record_locked(session: Session, config: RecorderConfig, todo: list[int], resume: bool, workers: int, on_episode, on_rebuild, viewer, ray=None) -> Progress:
+def _record_locked(session: Session, config: RecorderConfig, todo: list[int], resume: bool, workers: int, on_episode, on_rebuild, viewer, ray=None, runner=None) -> Progress:
     root = session.root
     session.episode_dir.mkdir(parents=True, exist_ok=True)
     progress = Progress()
@@ -263,9 +276,9 @@ def _record_locked(session: Session, config: RecorderConfig, todo: list[int], re
 
             record_on_ray(session, config, todo, workers, report, ray)
         elif workers <= 1 or len(todo) <= 1:
-            _run_episodes(str(root), config, todo, report, viewer)
+            _run_episodes(str(root), config, todo, report, viewer, runner)
         else:
-            _run_parallel(str(root), config, todo, workers, report, viewer)
+            _run_parallel(str(root), config, todo, workers, report, viewer, runner)
     except KeyboardInterrupt:
         interrupted = True
     from patchdata.tasks.base import TaskConfig
@@ -281,11 +294,12 @@ def _record_locked(session: Session, config: RecorderConfig, todo: list[int], re
     return progress
 
 
-def _run_parallel(root: str, config: RecorderConfig, todo: list[int], workers: int, report: Callable[[dict], None], viewer: LiveViewer | None = None) -> None:
+def _run_parallel(root: str, config: RecorderConfig, todo: list[int], workers: int, report: Callable[[dict], None], viewer: LiveViewer | None = None,
+                  runner: Callable | None = None) -> None:
     ctx = mp.get_context("spawn")
     queue = ctx.Queue()
     shards = [todo[i::workers] for i in range(workers) if todo[i::workers]]
-    procs = [ctx.Process(target=_worker, args=(root, config, shard, queue, viewer), daemon=True) for shard in shards]
+    procs = [ctx.Process(target=_worker, args=(root, config, shard, queue, viewer, runner), daemon=True) for shard in shards]
     for p in procs:
         p.start()
     running = len(procs)

@@ -174,7 +174,8 @@ def manifest_entry(summary: dict, path: Path, digest=None) -> dict:
 
     keys = ("episode", "trial", "seed", "frames", "outcome", "reason", "transitions", "unexpected", "demo", "status")
     digest = digest or hash_file(path)
-    return {**{k: summary.get(k) for k in keys}, "file": f"{schema.EPISODE_DIR}/{path.name}", "size": digest.size, "sha256": digest.sha256}
+    extra = {"corrected_frames": summary["corrected_frames"]} if "corrected_frames" in summary else {}  # corrections mode
+    return {**{k: summary.get(k) for k in keys}, **extra, "file": f"{schema.EPISODE_DIR}/{path.name}", "size": digest.size, "sha256": digest.sha256}
 
 
 def resume_command(root: Path, config: dict) -> str:
@@ -187,6 +188,10 @@ def resume_command(root: Path, config: dict) -> str:
         parts.append("--obstacle")
     if config.get("mode") and config.get("mode") != "patch":
         parts.append(f"--mode {config['mode']}")
+    if config.get("models"):
+        parts.append(f"--models {config['models']}")
+    if config.get("trials"):
+        parts.append("--trials " + ",".join(str(t) for t in config["trials"]))
     if config.get("episodes"):
         parts.append(f"--episodes {config['episodes']}")
     return " ".join(parts + ["--resume"])
