@@ -109,6 +109,8 @@ class StagedController(Controller):
     def __init__(self, stages: list) -> None:
         self._factories = list(stages)
         self._current: Controller | None = None
+        self._issuer: Controller | None = None
+        """The stage whose command the loop executes next (None: the staged controller's own hold)."""
         self._task: Task | None = None
         self._pending: list[Decision] = []
 
@@ -142,12 +144,22 @@ class StagedController(Controller):
             out = self._current.act(obs, images)
             self._pending.extend(self._current.decisions())
             if out is not None:
+                self._issuer = self._current
                 return out
             self._next(obs)
             if self._current is not None and set(self._current.cameras) - set(images):
                 # the new stage reads cameras the loop did not render for this step: hold once
+                self._issuer = None
                 return Command(np.concatenate([np.zeros(3), obs.eef_quat, [1.0 if obs.gripper_width < 0.03 else -1.0]]), self._current.phase)
         return None
+
+    def execute(self, action: np.ndarray, noise) -> np.ndarray:
+        """The executed action as the stage that gave the command executes it (a stage may
+        drive with another action than the one it logs as intended:
+        :class:`eval.corrections.CorrectedSkill`)."""
+        if self._issuer is not None:
+            return self._issuer.execute(action, noise)
+        return super().execute(action, noise)
 
     def decisions(self) -> list[Decision]:
         """Decisions of the stages since the last call."""

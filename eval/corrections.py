@@ -1,0 +1,239 @@
+"""Corrections (DAgger): the learned skill drives, the observation-only demonstrator labels.
+
+``patchdata record --mode corrections --models BUNDLE`` records ordinary session episodes of
+the hybrid controller (Algorithm 2, :class:`eval.hybrid.HybridHooks`) with ``BUNDLE``'s failure
+map, initiation set and observation skill: plan on the approximate model, check the plan
+against the failure map, replan to a sample of the initiation set (or hand over after an
+unexpected transition), and then the learned skill acts. While it acts, every frame is
+labelled with the action the observation-only demonstrator would take for that same
+observation (:func:`patchdata.experts.observed.search_action`, a memoryless function of the
+skill's observation row, with its own touch-down latch):
+
+* the frame's **intended** action (the training label) is the demonstrator's;
+* its **executed** action is the skill's (the learner drives; no DART noise while it does);
+* its phase is ``skill_corrected`` (:attr:`patchdata.vocabulary.Phase.SKILL_CORRECTED`), so
+  ``patchdata view`` shows who drove: the learner, labelled by the demonstrator.
+
+The planner's part of the episode is exactly the hybrid's (phases ``plan`` and ``replan``).
+The rollout loop logs ``Command.action`` as the intended action and
+``Controller.execute(action, noise)`` as the executed one, so :class:`CorrectedSkill` fits
+the data contract unchanged. The episodes are recorded by the recorder itself
+(:func:`recorders.record.record_session` with this module's runner): same lock, manifest
+(``config.mode: corrections``, ``config.models``), ``--resume``, ``--workers`` and derived
+views. ``patchdata train skill`` / ``train all`` use the ``skill_corrected`` frames beside the
+demonstrations' ``expert_skill`` frames (docs/training.md).
+
+Usage::
+
+    check_bundle(Path("models/patch-21"), "shape-insertion-v0")
+    config = RecorderConfig(mode="corrections", models="models/patch-21", expert="observed", noise=0.0, episodes=21)
+    record_corrections(Path("datasets/corrections-21"), config)
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from eval.hybrid import HybridHooks
+from patchdata.control import Command, Controller
+from patchdata.dataset.mcap_episode import EpisodeWriter
+from patchdata.rollout import Rollout, run_episode
+from patchdata.vocabulary import Phase
+from recorders.config import RecorderConfig, episode_start
+from recorders.episode import EpisodeRunner, episode_summary
+
+if TYPE_CHECKING:
+    from patchdata.tasks.base import Observation, Task
+
+MAX_STEPS = 800
+"""Step budget of the hybrid's finishing controller (replan, then the skill): the evaluator's
+(:attr:`eval.protocol.EvalConfig.max_steps`)."""
+
+
+class CorrectionsError(ValueError):
+    """A bundle or option cannot record corrections; the message says why and the fix (one line)."""
+
+
+def check_bundle(path: Path, task: str) -> None:
+    """CorrectionsError (one line) unless ``path`` is a ``train all`` bundle of ``task`` whose
+    skill is the observation formulation (the one the demonstrator's labels are for)."""
+    from eval.conditions import ConditionError, parse_condition
+    from eval.learned import check_models
+    from patchdata.models.bundle import BundleError, read_config
+    from patchdata.models.skill_spec import SkillSpec, SkillSpecError
+
+    path = Path(path)
+    try:
+        doc = read_config(path)
+        if doc["model_type"] != "hybrid":
+            raise CorrectionsError(f"{path} is a {doc['model_type']} bundle; --mode corrections needs a bundle written by `patchdata train all`")
+        if "skill" not in set(doc.get("parts", [])):
+            raise CorrectionsError(f"{path} has no skill part; --mode corrections needs a `patchdata train all` bundle with the learned skill")
+        spec = SkillSpec.from_bundle_config(read_config(path / "skill")["config"])
+    except (BundleError, SkillSpecError) as exc:
+        raise CorrectionsError(str(exc)) from None
+    if spec.inputs != "observation":
+        raise CorrectionsError(f"{path}'s skill is the {spec.inputs!r} formulation; the demonstrator labels the observation skill's rows: "
+                               "train the bundle with --skill-inputs observation (the default)")
+    try:
+        check_models(parse_condition("hybrid"), path, task)
+    except ConditionError as exc:
+        raise CorrectionsError(str(exc)) from None
+
+
+class CorrectedSkill(Controller):
+    """The learned skill driving, every frame labelled by the observation-only demonstrator.
+
+    :meth:`act` asks the skill for its command and the demonstrator
+    (:func:`patchdata.experts.observed.search_action`) for its action on the same observation,
+    and returns the demonstrator's as the intended action; :meth:`execute` returns the skill's.
+    It ends when the skill does.
+    """
+
+    phase = Phase.SKILL_CORRECTED
+    noisy = False
+
+    def __init__(self, skill: Controller, search=None) -> None:
+        from patchdata.experts.observed import SearchConfig
+
+        self.skill = skill
+        self.search = search or SearchConfig()
+        self.frames = 0
+        self._executed: np.ndarray | None = None
+        self._key = ""
+        self._held = None
+        self._latch = None
+
+    @property
+    def cameras(self) -> tuple[str, ...]:  # type: ignore[override]
+        return tuple(self.skill.cameras)
+
+    def start(self, task: "Task", obs: "Observation") -> None:
+        """Start the skill, and a fresh touch-down latch for the demonstrator."""
+        from patchdata.models.features import TouchDown
+
+        self.skill.start(task, obs)
+        self._key, self._held = task.target_key(), task.held_object()
+        self._latch = TouchDown()
+        self.frames = 0
+
+    def act(self, obs: "Observation", images: dict[str, np.ndarray]) -> Command | None:
+        """The demonstrator's action as the intended one; the skill's is kept for :meth:`execute`."""
+        from patchdata.experts.observed import search_action
+
+        out = self.skill.act(obs, images)
+        if out is None:
+            return None
+        if not isinstance(out, Command):  # a skill never checkpoints; pass anything else through
+            return out
+        _, label = search_action(obs, self._key, self._held, self._latch, self.search)
+        self._executed = np.asarray(out.action, dtype=float)
+        self.frames += 1
+        return Command(np.asarray(label, dtype=float), self.phase)
+
+    def execute(self, action: np.ndarray, noise) -> np.ndarray:
+        """The skill's action for this step (the learner drives), never noised."""
+        if self._executed is None:
+            raise RuntimeError("execute() before act()")
+        return self._executed
+
+    def decisions(self):
+        """The skill's decisions."""
+        return self.skill.decisions()
+
+    def summary(self) -> dict:
+        """The number of corrected frames, with the skill's own summary."""
+        return {**self.skill.summary(), "corrected_frames": self.frames}
+
+
+class CorrectionModels:
+    """A bundle's hybrid models whose skill is wrapped in :class:`CorrectedSkill`
+    (:class:`eval.hybrid.HybridModels`)."""
+
+    def __init__(self, models, search=None) -> None:
+        self.models = models
+        self.threshold = models.threshold
+        self.search = search
+        self.skills: list[CorrectedSkill] = []
+        """The skills handed out since the last :meth:`reset` (one an episode)."""
+
+    def plan_failure(self, plan, obs, target_key: str):
+        """The bundle's failure map along the plan."""
+        return self.models.plan_failure(plan, obs, target_key)
+
+    def sample_goal(self, obs, target_key: str, rng):
+        """A sample of the bundle's initiation set."""
+        return self.models.sample_goal(obs, target_key, rng)
+
+    def skill(self) -> Controller:
+        """The bundle's skill, labelled by the demonstrator."""
+        skill = CorrectedSkill(self.models.skill(), self.search)
+        self.skills.append(skill)
+        return skill
+
+    def reset(self) -> None:
+        """Forget the skills of the last episode."""
+        self.skills = []
+
+    def corrected_frames(self) -> int:
+        """Frames the skills of this episode drove."""
+        return sum(s.frames for s in self.skills)
+
+
+class CorrectionsRunner(EpisodeRunner):
+    """Runs and logs corrections episodes (module docstring); a drop-in for the recorder's
+    :class:`recorders.episode.EpisodeRunner`."""
+
+    def __init__(self, task: "Task", config: RecorderConfig, viewer=None) -> None:
+        from eval.learned import HybridModels
+
+        super().__init__(task, config, viewer=viewer)
+        check_bundle(Path(config.models), config.task)
+        self.models = CorrectionModels(HybridModels.load(Path(config.models)))
+
+    def run(self, episode: int, path: Path, attachments: dict[str, bytes]) -> dict:
+        """Record one corrections episode into ``path``; returns its summary."""
+        cfg, task = self.config, self.task
+        trial, seed = episode_start(cfg, episode, task.n_trials)
+        metadata = {"episode": episode, "trial": trial, "seed": seed, "task": task.task_id, "description": task.describe_trial(trial),
+                    "mode": cfg.mode, "models": cfg.models}
+        self.models.reset()
+        with EpisodeWriter(path, fps=task.config.control_freq, metadata=metadata, attachments=attachments) as writer:
+            sink = self.viewer.tee(writer, metadata) if self.viewer is not None else writer
+            rollout = Rollout(task, self.detector, writer=sink, noise=0.0)
+            hooks = HybridHooks(task, self.models, seed=seed, trial=trial, executor=self.executor)
+            result = run_episode(rollout, trial, seed, task.spec.make_planner, self.executor, guard=hooks.guard, handover=hooks.handover,
+                                 finisher=hooks.finisher, finisher_max_steps=MAX_STEPS)
+            summary = episode_summary(episode, result)
+            summary.update({
+                "demo": False,  # nobody demonstrated: the learned skill drove
+                "corrected_frames": self.models.corrected_frames(),
+                "finisher": result.finisher,
+                "finisher_steps": result.finisher_steps,
+                **hooks.summary(),
+            })
+            sink.write_phase(result.frames, "done", result.outcome.outcome)
+            sink.write_summary(result.frames, summary)
+        return summary
+
+
+def corrections_runner(task: "Task", config: RecorderConfig, viewer=None) -> CorrectionsRunner:
+    """The recorder's ``runner`` for corrections (:func:`recorders.record.record_session`)."""
+    return CorrectionsRunner(task, config, viewer=viewer)
+
+
+def record_corrections(root: Path, config: RecorderConfig, resume: bool = False, workers: int = 1, on_episode=None, on_rebuild=None,
+                       viewer=None, command: str | None = None):
+    """Record (or resume) a corrections session with the recorder's machinery; returns its
+    :class:`recorders.record.Progress`. CorrectionsError (one line) for a bundle that cannot
+    drive, before anything is written."""
+    from recorders.record import record_session
+
+    if config.mode != "corrections":
+        raise CorrectionsError(f"record_corrections records --mode corrections sessions, not {config.mode}")
+    check_bundle(Path(config.models), config.task)
+    return record_session(Path(root), config, resume=resume, workers=workers, on_episode=on_episode, on_rebuild=on_rebuild,
+                          viewer=viewer, command=command, runner=corrections_runner)
