@@ -7,6 +7,16 @@ executed actions are both stored). Episodes without an unexpected transition are
 too. With --mode full-demo the planner only grasps the piece and the expert carries and
 inserts it the whole way (the data the DMP and imitation baselines learn from).
 
+With --mode corrections --models BUNDLE (DAgger) the episodes run the hybrid controller of
+Algorithm 2 with BUNDLE's failure map, initiation set and learned observation skill, and while
+the skill acts the scripted observation-only demonstrator labels every state it visits: each
+such frame (phase skill_corrected) stores the demonstrator's action for that observation as
+the intended action (the training label) and the skill's as the executed one -- the learner
+drives, without DART noise. The planner's part is the hybrid's. `patchdata train` uses these
+frames with the demonstrations (train all --session PATCH --session CORRECTIONS). A person
+taking over instead (HG-DAgger, --expert keyboard or spacemouse) is not supported yet.
+--trials picks the trials the episodes cycle through (any mode).
+
 With --plan PLAN.json (written by `patchdata suggest`) the session records exactly the plan's
 (trial, reset seed) pairs, in order, instead of that sequence; the plan is kept in the
 manifest's config, so --resume continues it. Everything else is recorded as usual.
@@ -20,6 +30,8 @@ Examples:
     patchdata record --task shape-insertion --episodes 1 --obstacle --mode full-demo --out datasets/dmp-demo
     patchdata record --episodes 42 --out datasets/patch-21 --resume --workers 2
     patchdata record --plan runs/next.json --out datasets/suggested-1     # the pairs `patchdata suggest` chose
+    patchdata record --mode corrections --models models/patch-21 --episodes 21 --seed 1 --out datasets/corrections-21
+    patchdata record --mode corrections --models models/patch-21 --trials 3,7 --episodes 4 --workers 2 --out datasets/corrections-4
     patchdata record --episodes 3 --out datasets/live --viz          # watch it in a Rerun viewer
     patchdata record --episodes 3 --out datasets/live --viz rerun+http://127.0.0.1:9876/proxy
     patchdata record --episodes 200 --out datasets/big --ray                  # a local Ray instance
@@ -84,9 +96,14 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="who finishes after a model failure: observed (a scripted demonstrator that acts only on what the learned skill "
                              "observes: the default where the task has one, shape-insertion), scripted (the scripted expert on the true state: "
                              "the default for the door), keyboard or spacemouse (a person)")
-    parser.add_argument("--noise", type=float, default=0.005, metavar="BETA", help="DART noise: uniform in [-BETA, BETA] metres on each executed expert translation (default: 0.005, the authors' 5 mm)")
+    parser.add_argument("--noise", type=float, default=None, metavar="BETA", help="DART noise: uniform in [-BETA, BETA] metres on each executed expert translation (default: 0.005, the authors' 5 mm; none in corrections mode, where the learner drives)")
     parser.add_argument("--seed", type=int, default=0, help="session seed (default: 0)")
-    parser.add_argument("--mode", default="patch", choices=("patch", "full-demo"), help="patch: expert only after a model failure (default); full-demo: expert from the grasp on")
+    parser.add_argument("--mode", default="patch", choices=("patch", "full-demo", "corrections"),
+                        help="patch: expert only after a model failure (default); full-demo: expert from the grasp on; corrections: the hybrid "
+                             "with --models' learned skill driving while the observation-only demonstrator labels every state it visits (DAgger)")
+    parser.add_argument("--models", type=Path, default=None, metavar="BUNDLE",
+                        help="corrections: the `patchdata train all` bundle whose failure map, initiation set and observation skill run the hybrid")
+    parser.add_argument("--trials", default=None, metavar="TRIALS", help="trials the episodes cycle through: all, 3, 0,3,7 or 0-6 (default: all)")
     parser.add_argument("--camera-size", type=int, default=128, metavar="PX", help="camera height and width (default: 128)")
     parser.add_argument("--images", action="store_true", help="store LeRobot camera frames as images instead of video")
     parser.add_argument("--resume", action="store_true", help="continue the session in --out, recording only the missing episodes")
@@ -128,8 +145,15 @@ def run(args: argparse.Namespace) -> int:
         raise CliError(f"--workers {args.workers} is invalid; use 1 or more")
     if args.ray is not None and args.viz is not None:
         raise CliError("--viz streams from local workers only; drop --ray, or drop --viz and view the episodes afterwards with `patchdata view`")
+    corrections = args.mode == "corrections"
+    if corrections:
+        _check_corrections(args, spec)
+    elif args.models is not None:
+        raise CliError(f"--models is read in --mode corrections only (the learned skill that drives); drop it for --mode {args.mode}")
     if args.expert is None:
-        args.expert = spec.default_expert
+        args.expert = "observed" if corrections else spec.default_expert
+    if args.noise is None:
+        args.noise = 0.0 if corrections else 0.005
     if args.ray is not None and args.expert not in ("scripted", "observed"):
         raise CliError(f"--expert {args.expert} needs a person at this machine; drop --ray (Ray workers run the scripted expert only)")
     if args.expert == "scripted" and spec.expert is None:
@@ -140,13 +164,22 @@ def run(args: argparse.Namespace) -> int:
     from recorders.config import RecorderConfig
 
     plan = _read_plan(args, spec) if args.plan is not None else ()
-    episodes = len(plan) if plan else (21 if args.episodes is None else args.episodes)
+    trials: tuple[int, ...] = ()
+    if args.trials is not None:
+        from patchdata.commands.common import parse_trials
+
+        if plan:
+            raise CliError("--plan sets each episode's trial; drop --trials")
+        trials = tuple(parse_trials(args.trials, spec.n_trials, spec.id))
+    default_episodes = len(trials) if trials else 21
+    episodes = len(plan) if plan else (default_episodes if args.episodes is None else args.episodes)
     try:
         teleop = TeleopConfig(step_m=args.teleop_step, fine_step_m=args.teleop_fine_step, budget_s=args.teleop_time, camera=args.teleop_camera,
                               noise_fraction=args.teleop_noise_fraction, press_depth_m=args.teleop_press_depth)
         config = RecorderConfig(
             task=spec.id, episodes=episodes, obstacle=args.obstacle, expert=args.expert, noise=args.noise,
             seed=args.seed, mode=args.mode, camera_size=args.camera_size, use_videos=not args.images, teleop=teleop, plan=plan,
+            models=str(args.models) if args.models is not None else "", trials=trials,
         )
     except ValueError as exc:
         raise CliError(str(exc)) from None
@@ -167,6 +200,30 @@ def run(args: argparse.Namespace) -> int:
     with contextlib.ExitStack() as stack:
         ray_options = connect_ray(stack, args.ray)  # a cluster that cannot be reached: nothing written yet
         return _record(args, spec, config, effective, todo, ray_options)
+
+
+def _check_corrections(args: argparse.Namespace, spec) -> None:
+    """--mode corrections: one line for what it cannot do, before anything is written."""
+    if args.expert in ("keyboard", "spacemouse"):
+        raise CliError(f"--mode corrections with --expert {args.expert} is not supported yet: corrections are labelled by the scripted "
+                       "observation-only demonstrator (--expert observed, the default); a person taking over (HG-DAgger) is left for later")
+    if args.expert not in (None, "observed"):
+        raise CliError(f"--mode corrections is labelled by the observation-only demonstrator, a function of the skill's observation alone; "
+                       f"--expert {args.expert} cannot label the skill's states: drop --expert (or pass --expert observed)")
+    if args.models is None:
+        raise CliError("--mode corrections needs --models BUNDLE: the `patchdata train all` bundle whose learned skill drives while the demonstrator labels")
+    if spec.observed_expert is None:
+        raise CliError(f"{spec.id} has no observation-only demonstrator to label corrections; --mode corrections runs on shape-insertion")
+    if args.noise is not None and args.noise != 0.0:
+        raise CliError("--noise: corrections add no DART noise (the learned skill drives, the demonstrator only labels); drop --noise")
+    if args.ray is not None:
+        raise CliError("--mode corrections runs on local workers only (--workers K); drop --ray")
+    from eval.corrections import CorrectionsError, check_bundle
+
+    try:
+        check_bundle(args.models, spec.id)
+    except CorrectionsError as exc:
+        raise CliError(f"--models: {exc}") from None
 
 
 def _read_plan(args: argparse.Namespace, spec) -> tuple[tuple[int, int], ...]:
@@ -226,11 +283,22 @@ def _record(args: argparse.Namespace, spec, config, effective, todo: list[int], 
         ray_options = dataclasses.replace(ray_options, on_event=on_ray_event)
     workers = args.workers if args.workers is not None else (0 if ray_options is not None else 1)
     try:
-        record_session(args.out, config, resume=args.resume, workers=workers, on_episode=on_episode, on_rebuild=on_rebuild, viewer=viewer, ray=ray_options)
+        if config.mode == "corrections":
+            from eval.corrections import record_corrections
+
+            record_corrections(args.out, config, resume=args.resume, workers=workers, on_episode=on_episode, on_rebuild=on_rebuild, viewer=viewer)
+        else:
+            record_session(args.out, config, resume=args.resume, workers=workers, on_episode=on_episode, on_rebuild=on_rebuild, viewer=viewer, ray=ray_options)
     except KeyboardInterrupt:
         bar.close()
         done = len(Session(args.out).episode_paths())
-        print(f"interrupted: {done} finished episodes kept in {args.out}; continue with `patchdata record --out {args.out} --episodes {effective.episodes} --resume`")
+        if config.mode == "corrections":
+            from patchdata.dataset.session import resume_command
+
+            again = resume_command(args.out, effective.to_dict())
+        else:
+            again = f"patchdata record --out {args.out} --episodes {effective.episodes} --resume"
+        print(f"interrupted: {done} finished episodes kept in {args.out}; continue with `{again}`")
         return 130
     except SessionError as exc:
         raise CliError(str(exc)) from None

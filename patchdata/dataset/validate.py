@@ -132,6 +132,7 @@ def session_info(root: Path, quick: bool = False) -> dict:
             problems.append(f"{rel}: its summary says {summary.get('frames')} frames, the file holds {c.frames}; {recover}")
     outcomes = Counter(s.get("outcome") for s in summaries)
     demos = sum(bool(s.get("demo")) for s in summaries)
+    corrected = [int(s.get("corrected_frames") or 0) for s in summaries]
 
     lerobot_frames = lerobot_episodes = table_n = None
     if not findings:
@@ -175,6 +176,9 @@ def session_info(root: Path, quick: bool = False) -> dict:
         "transitions": transitions,
         "unexpected": unexpected,
         "demos": demos,
+        "mode": config.get("mode", "patch") if config else None,
+        "corrected_frames": sum(corrected),
+        "corrected_episodes": sum(1 for c in corrected if c > 0),
         "lerobot_episodes": lerobot_episodes,
         "lerobot_frames": lerobot_frames,
         "table_rows": table_n,
