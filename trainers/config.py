@@ -104,8 +104,10 @@ class SkillJob(_Config):
     """The skill's step budget when it acts (evaluation)."""
     camera: str = DEFAULT_CAMERA
     frame: str = DEFAULT_FRAME
-    phases: tuple[str, ...] = (Phase.EXPERT_SKILL.value,)
-    """Demonstration segments the skill learns from (it acts from its initiation set on)."""
+    phases: tuple[str, ...] = (Phase.EXPERT_SKILL.value, Phase.SKILL_CORRECTED.value)
+    """Segments the skill learns from (it acts from its initiation set on): the demonstrations'
+    ``expert_skill`` frames and the corrections sessions' ``skill_corrected`` frames (the
+    learned skill driving, the demonstrator's action the label), one weight per frame."""
     cv_folds: int = 3
     param_grid: dict | None = field(default_factory=lambda: dict(SKILL_GRID))
     """None: the ForestSkill default grid."""

@@ -7,7 +7,9 @@ Two tables come out of the recorded sessions:
   transition (Algorithm 1 adds s_t to D~_s), the episode and trial, and the *perceived*
   target pose at the start frame, joined from the MCAP ``/tf`` topic.
 - :class:`Demonstrations` — every frame of the expert's segments (``expert_reset`` and
-  ``expert_skill``; with ``whole_episode`` every frame of the episode): the intended action
+  ``expert_skill``), and of a corrections session every ``skill_corrected`` frame (the
+  learned skill drove, the demonstrator's action is the intended one); with
+  ``whole_episode`` every frame of the episode: the intended action
   (the training label), the executed one, the end-effector pose, contact, gripper, the
   perceived target, and where the frame sits in the session's LeRobot dataset so camera
   frames can be looked up in the decoded-video cache (:mod:`trainers.frames`).
@@ -32,9 +34,12 @@ import numpy as np
 from patchdata.dataset import schema
 from patchdata.dataset.mcap_episode import DamagedEpisodeError, EpisodeData, read_episode
 from patchdata.vocabulary import Phase
-from trainers.sessions import DataError, SessionRef, first_demos, open_sessions
+from trainers.sessions import DataError, SessionRef, correction_episodes, first_demos, open_sessions
 
 EXPERT_PHASES = (Phase.EXPERT_RESET, Phase.EXPERT_SKILL)
+LABELLED_PHASES = EXPERT_PHASES + (Phase.SKILL_CORRECTED,)
+"""Frames whose intended action is the expert's: its demonstrations, and the corrections
+sessions' frames where the learned skill drove and the demonstrator labelled."""
 SKILL_CODE = schema.PHASES.index(Phase.EXPERT_SKILL)
 
 
@@ -282,7 +287,7 @@ def failure_table(refs: list[SessionRef], episodes: list[tuple[int, int]] | None
 
 def _episode_frames(s: int, ref: SessionRef, e: int, whole_episode: bool) -> Demonstrations | None:
     ep = _episode(ref, e)
-    rows = np.arange(ep.n_frames) if whole_episode else np.flatnonzero([p in EXPERT_PHASES for p in ep.phase])
+    rows = np.arange(ep.n_frames) if whole_episode else np.flatnonzero([p in LABELLED_PHASES for p in ep.phase])
     if rows.size == 0:
         return None
     trial = int(ep.summary.get("trial", ref.trials.get(e, -1)))
@@ -324,15 +329,19 @@ def _episode_frames(s: int, ref: SessionRef, e: int, whole_episode: bool) -> Dem
 
 def demonstrations(refs: list[SessionRef], n_demos: int | None = None, whole_episode: bool = False, what: str = "this model",
                    progress: bool = False) -> Demonstrations:
-    """Frames of the first ``n_demos`` demonstrations (all when None), in episode order.
+    """Frames of the first ``n_demos`` demonstrations (all when None), in episode order, and
+    the ``skill_corrected`` frames of every episode of the corrections sessions among ``refs``
+    (``n_demos`` counts demonstrations only: corrections are added whole).
 
     With ``whole_episode`` every frame of each demonstrated episode is kept (the planner's
     grasp included): the data of a whole-task imitation policy.
     """
+    corrections = [] if whole_episode else correction_episodes(refs)
     picked = first_demos(refs, None)
-    if not picked:
+    if not picked and not corrections:
         raise DataError(f"{what} needs demonstrations but {', '.join(str(r.root) for r in refs)} hold none; record episodes that reach a model failure (patch mode) or use --mode full-demo")
-    picked = first_demos(refs, n_demos)
+    demos = first_demos(refs, n_demos) if picked or n_demos is not None else []
+    picked = sorted(set(demos) | set(corrections))
     parts = []
     with _bar(len(picked), "read demonstrations", progress) as bar:
         for s, e in picked:
@@ -340,7 +349,7 @@ def demonstrations(refs: list[SessionRef], n_demos: int | None = None, whole_epi
                 parts.append(d)
             bar.update()
     if not parts:
-        raise DataError(f"the demonstrations of {', '.join(str(r.root) for r in refs)} hold no expert frames; re-record the session")
+        raise DataError(f"the demonstrations of {', '.join(str(r.root) for r in refs)} hold no expert frames (nor skill_corrected ones); re-record the session")
     return Demonstrations.concat(parts)
 
 

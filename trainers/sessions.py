@@ -138,13 +138,36 @@ def open_sessions(roots: list[Path]) -> list[SessionRef]:
     return refs
 
 
-def require_mode(refs: list[SessionRef], mode: str, what: str) -> None:
-    """Refuse sessions of the wrong recording mode (e.g. a full-demo model from a patch session)."""
-    wrong = [r for r in refs if r.mode != mode]
+SKILL_MODES = ("patch", "corrections")
+"""Sessions the skill learns from: the demonstrations of patch sessions and the demonstrator's
+labels of corrections sessions (the learned skill driving)."""
+
+
+def require_mode(refs: list[SessionRef], mode: str | tuple[str, ...], what: str) -> None:
+    """Refuse sessions of the wrong recording mode (e.g. a full-demo model from a patch session);
+    ``mode`` may name several accepted modes."""
+    modes = (mode,) if isinstance(mode, str) else tuple(mode)
+    wrong = [r for r in refs if r.mode not in modes]
     if wrong:
         r = wrong[0]
-        how = "patchdata record --mode full-demo" if mode == "full-demo" else "patchdata record (patch mode)"
-        raise DataError(f"{what} needs a {mode} session but {r.root} was recorded in {r.mode} mode; record one with `{how}`")
+        how = "patchdata record --mode full-demo" if modes[0] == "full-demo" else "patchdata record (patch mode)"
+        also = f" (or a {' or '.join(modes[1:])} one)" if len(modes) > 1 else ""
+        raise DataError(f"{what} needs a {modes[0]} session{also} but {r.root} was recorded in {r.mode} mode; record one with `{how}`")
+
+
+def patch_only(refs: list[SessionRef], what: str) -> list[SessionRef]:
+    """The patch sessions of ``refs`` (corrections sessions set aside), or DataError if none."""
+    require_mode(refs, SKILL_MODES, what)
+    patch = [r for r in refs if r.mode == "patch"]
+    if not patch:
+        raise DataError(f"{what} needs a patch session (Algorithm 1's demonstrations and plan transitions); {refs[0].root} holds corrections only: "
+                        f"pass the patch session too (--session PATCH --session {refs[0].root})")
+    return patch
+
+
+def correction_episodes(refs: list[SessionRef]) -> list[tuple[int, int]]:
+    """(session index, episode) of every episode of the corrections sessions of ``refs``."""
+    return [(i, e) for i, ref in enumerate(refs) if ref.mode == "corrections" for e in ref.episodes]
 
 
 def first_demos(refs: list[SessionRef], n: int | None) -> list[tuple[int, int]]:

@@ -1,10 +1,13 @@
 """The skill and initiation-set jobs (paper IV-E).
 
-- Skill: frames of the demonstrations' ``expert_skill`` segment -> VAE z of the camera frame
+- Skill: frames of the demonstrations' ``expert_skill`` segment, and the corrections
+  sessions' ``skill_corrected`` frames (the learned skill drove, the label is the
+  demonstrator's action for that observation), each frame weighted alike -> VAE z of the camera frame
   and the end-effector pose (world, or relative to the perceived target slot) -> random
   forest to the intended action in the same frame (translation, grip-yaw change, gripper:
   :func:`patchdata.models.features.skill_targets`), grid search with folds grouped by episode.
-- Initiation set: the first ``expert_skill`` state of each demonstration -> N(mean, Σ) with
+- Initiation set: the first ``expert_skill`` state of each demonstration (never a corrected
+  frame: where the learned skill happened to start is not a demonstrated start) -> N(mean, Σ) with
   shrinkage; its columns are the end-effector position, orientation and contact in the
   chosen frame (:func:`initiation_states`, inverse :func:`initiation_to_world`).
 
@@ -184,12 +187,18 @@ def _skill_frames(demos: Demonstrations, phases: tuple[str, ...]) -> Demonstrati
 
 def _fit_metrics(model, X: np.ndarray, sub: Demonstrations, fit_wall: float, fit_cpu: float) -> dict:
     """The metrics both skill formulations report of a fitted forest."""
+    from patchdata.vocabulary import Phase
+
+    corrected = sub.phase == schema.PHASES.index(Phase.SKILL_CORRECTED)
     return {
+        "corrected_frames": int(corrected.sum()),
+        "corrected_episodes": int(np.unique(sub.groups[corrected]).size),
+        "weighting": "one weight per frame: demonstration (expert_skill) and corrected (skill_corrected) frames alike",
         "cv_score": float(model.cv_score_),
         "cv_scoring": "R² per varying action dimension, averaged; folds grouped by episode",
         "best_params": model.best_params_,
         "cv_test_groups": model.cv_test_groups_,
-        "demonstrations": int(sub.n_episodes()),
+        "demonstrations": int(np.unique(sub.groups[~corrected]).size),
         "frames": int(len(X)),
         "fit_wall_s": fit_wall,
         "fit_cpu_s": fit_cpu,
@@ -262,7 +271,8 @@ def initiation_states(demos: Demonstrations, frame: str) -> np.ndarray:
     """
     rows = demos.skill_starts()
     if rows.size == 0:
-        raise DataError("the demonstrations hold no expert_skill frame; the initiation set needs the skill's start states")
+        raise DataError("the demonstrations hold no expert_skill frame; the initiation set needs the skill's start states "
+                        "(it is fit on demonstrations only, never on corrections: pass a patch session)")
     d = demos.take(rows)
     pos, quat = d.eef_pos, d.eef_quat
     if frame == "relative":

@@ -5,7 +5,8 @@ job            what it fits, from what
 =============  =================================================================================
 failure-map    GP on g(s_t) over every plan transition's start state (patch sessions)
 vae            the paper's VAE on the demonstrations' camera frames
-skill          random forest on the ``expert_skill`` frames: the robot's own sensing -> the
+skill          random forest on the ``expert_skill`` frames (and corrections sessions'
+               ``skill_corrected`` frames, weighted alike): the robot's own sensing -> the
                setpoint's lead (``observation``, default) or the paper's [z, eef pose] ->
                intended action (``paper``; the bundle holds its VAE as the part ``vae/``)
 initiation     N(mean, Σ) of the first ``expert_skill`` state of each demonstration
@@ -34,7 +35,7 @@ from pathlib import Path
 from trainers.config import DMPJob, FailureMapJob, ImitationJob, InitiationJob, SkillJob, VAEJob
 from trainers.data import demonstrations
 from trainers.result import Trained
-from trainers.sessions import DataError, SessionRef, require_mode
+from trainers.sessions import SKILL_MODES, DataError, SessionRef, patch_only, require_mode
 
 JOBS = ("failure-map", "vae", "skill", "initiation", "dmp", "imitation", "all")
 
@@ -65,7 +66,8 @@ class Jobs:
 
 
 def _patch_demos(refs: list[SessionRef], n_demos: int | None, what: str, progress: bool = False):
-    require_mode(refs, "patch", what)
+    """Demonstrations of the patch sessions, with the corrections sessions' corrected frames."""
+    require_mode(refs, SKILL_MODES, what)
     return demonstrations(refs, n_demos, what=what, progress=progress)
 
 
@@ -76,9 +78,12 @@ def run_job(name: str, refs: list[SessionRef], jobs: Jobs, n_demos: int | None =
     from trainers.skill import fit_initiation, fit_skill
     from trainers.vision import fit_vae
 
-    if name == "failure-map":
-        require_mode(refs, "patch", "the failure map")
-        return fit_failure_map(refs, jobs.failure_map, n_demos, progress)
+    if name == "failure-map":  # Algorithm 1's labels: the corrections sessions' transitions are not used
+        patch = patch_only(refs, "the failure map")
+        result = fit_failure_map(patch, jobs.failure_map, n_demos, progress)
+        if len(patch) < len(refs):
+            result.sessions = [r.to_dict() for r in patch]
+        return result
     if name == "vae":
         return fit_vae(refs, demonstrations(refs, n_demos, what="the VAE", progress=progress), jobs.vae, progress)
     if name == "skill":
@@ -87,6 +92,7 @@ def run_job(name: str, refs: list[SessionRef], jobs: Jobs, n_demos: int | None =
             vae = fit_vae(refs, demos, replace(jobs.vae, camera=jobs.skill.camera), progress)
         return fit_skill(refs, demos, jobs.skill, vae, progress)
     if name == "initiation":
+        patch_only(refs, "the initiation set")
         return fit_initiation(refs, _patch_demos(refs, n_demos, "the initiation set", progress), jobs.initiation, progress)
     if name == "dmp":
         return fit_dmp(refs, jobs.dmp, progress)
@@ -124,7 +130,7 @@ def train_all(refs: list[SessionRef], full_refs: list[SessionRef], jobs: Jobs, o
     from patchdata.models.bundle import check_new
 
     check_new(out)
-    require_mode(refs, "patch", "train all (the hybrid's failure map, skill and initiation set)")
+    patch_only(refs, "train all (the hybrid's failure map, skill and initiation set)")
     if full_refs:
         require_mode(full_refs, "full-demo", "the DMP and imitation baselines (--full-demo-session)")
     timings: dict[str, dict] = {}

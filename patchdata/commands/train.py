@@ -1,14 +1,19 @@
 """Train models offline from recorded sessions (the simulator never runs) into bundles.
 
 Jobs:
-    failure-map   GP on g(s_t) over every plan transition (patch sessions)
+    failure-map   GP on g(s_t) over every plan transition (patch sessions; a corrections
+                  session's transitions are not used)
     vae           the paper's VAE on the demonstrations' camera frames
-    skill         random forest on the expert_skill frames: --skill-inputs observation (the
+    skill         random forest on the expert_skill frames, and the skill_corrected frames of
+                  corrections sessions (record --mode corrections: the learned skill drove, the
+                  demonstrator's action is the label; one weight per frame, like a
+                  demonstration's): --skill-inputs observation (the
                   default: the robot's own sensing -- pose relative to the perceived slot,
                   gripper opening, contact, wrist force, depth below the touch-down, the
                   carried piece's perceived turn and offset -> the setpoint's lead) or paper
                   (the paper's formulation: VAE z of 5 + end-effector pose -> action, + its VAE)
-    initiation    Gaussian initiation set of the skill's start states
+    initiation    Gaussian initiation set of the skill's start states (the first expert_skill
+                  state of each demonstration; never a corrections frame)
     dmp           goal-scaled DMP from one full-demo demonstration (needs --mode full-demo data)
     imitation     whole-task policy from full-demo sessions: --policy forest | act | diffusion
     all           failure map, VAE, skill, skill_paper (the paper's formulation, for the
@@ -21,7 +26,12 @@ Examples:
     patchdata train dmp --session datasets/full-21-obstacle --out models/dmp
     patchdata train imitation --policy act --steps 300 --session datasets/full-21-obstacle --out models/act
     patchdata train all --session datasets/patch-21 --full-demo-session datasets/full-21-obstacle --out models/hybrid
+    patchdata train all --session datasets/patch-21 --session datasets/corrections-21 --out models/patch-21-corrected
     patchdata models info models/hybrid
+
+A corrections session (record --mode corrections) trains together with the patch session(s)
+(repeat --session); --demos N counts demonstrations only, and adds every corrections episode.
+Alone it trains a skill (train skill), but not a failure map, initiation set or `train all`.
 
 A bundle (docs/training.md) is a directory with config.json (every hyper-parameter, the
 sessions with their fingerprints, library versions), the weights (safetensors / skops /
