@@ -161,3 +161,23 @@ def test_models_outside_corrections_mode_is_one_line(hybrid_bundle, tmp_path, ca
     assert exc.value.code == 2
     assert "--mode corrections only" in capsys.readouterr().err
     assert not (tmp_path / "x").exists()
+
+
+def test_resume_keeps_the_bundle(corrections_session, hybrid_bundle, tmp_path):
+    from patchdata.dataset.session import SessionError
+    from recorders.config import RecorderConfig
+    from recorders.record import prepare_session
+
+    config = RecorderConfig(task="shape-insertion-v0", episodes=2, camera_size=48, mode="corrections", expert="observed", noise=0.0,
+                            models=str(hybrid_bundle), trials=(TRIAL,))
+    _, effective, todo = prepare_session(corrections_session, config, resume=True)
+    assert todo == [1] and effective.mode == "corrections" and effective.models == str(hybrid_bundle)
+    with pytest.raises(SessionError, match="resume it with --models"):
+        prepare_session(corrections_session, RecorderConfig.from_dict({**config.to_dict(), "models": str(tmp_path / "other")}), resume=True)
+
+
+def test_record_help_explains_corrections(capsys):
+    with pytest.raises(SystemExit):
+        main(["record", "--help"])
+    out = " ".join(capsys.readouterr().out.split())
+    assert "--mode corrections --models BUNDLE" in out and "skill_corrected" in out and "not supported yet" in out
