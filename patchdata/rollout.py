@@ -487,8 +487,22 @@ def _jsonable(value: Any) -> Any:
 
 
 # -- the episode skeleton -------------------------------------------------------------------
+class _UnexpectedCounts:
+    """The unexpected transitions of a result's ``transitions`` field (an episode's or a plan's)."""
+
+    @property
+    def n_unexpected(self) -> int:
+        """Number of unexpected transitions."""
+        return sum(t.unexpected for t in self.transitions)
+
+    @property
+    def first_unexpected(self) -> Transition | None:
+        """The first unexpected transition, if any."""
+        return next((t for t in self.transitions if t.unexpected), None)
+
+
 @dataclass
-class EpisodeResult:
+class EpisodeResult(_UnexpectedCounts):
     """How one episode went (see :func:`run_episode`)."""
 
     trial: int
@@ -518,16 +532,6 @@ class EpisodeResult:
     controller_summary: dict = field(default_factory=dict)
     error: str | None = None
 
-    @property
-    def n_unexpected(self) -> int:
-        """Number of unexpected transitions."""
-        return sum(t.unexpected for t in self.transitions)
-
-    @property
-    def first_unexpected(self) -> Transition | None:
-        """The first unexpected transition, if any."""
-        return next((t for t in self.transitions if t.unexpected), None)
-
     def force_stats(self) -> dict:
         """Median, 95th percentile and maximum of the external wrist force (N) over the steps."""
         if not self.forces:
@@ -537,7 +541,7 @@ class EpisodeResult:
 
 
 @dataclass(frozen=True)
-class ExecutionResult:
+class ExecutionResult(_UnexpectedCounts):
     """What running one plan with :func:`execute_plan` did."""
 
     transitions: tuple[Transition, ...]
@@ -545,16 +549,6 @@ class ExecutionResult:
     steps: int
     completed: bool
     stopped_at: int | None = None
-
-    @property
-    def n_unexpected(self) -> int:
-        """Number of unexpected transitions."""
-        return sum(t.unexpected for t in self.transitions)
-
-    @property
-    def first_unexpected(self) -> Transition | None:
-        """The first unexpected transition, if any."""
-        return next((t for t in self.transitions if t.unexpected), None)
 
 
 def execute_plan(
