@@ -190,8 +190,7 @@ class CorrectionsRunner(EpisodeRunner):
     def __init__(self, task: "Task", config: RecorderConfig, viewer=None) -> None:
         from eval.learned import HybridModels
 
-        super().__init__(task, config, viewer=viewer)
-        check_bundle(Path(config.models), config.task)
+        super().__init__(task, config, viewer=viewer)  # the bundle is checked once, by record_corrections
         self.models = CorrectionModels(HybridModels.load(Path(config.models)))
 
     def run(self, episode: int, path: Path, attachments: dict[str, bytes]) -> dict:
@@ -220,11 +219,6 @@ class CorrectionsRunner(EpisodeRunner):
         return summary
 
 
-def corrections_runner(task: "Task", config: RecorderConfig, viewer=None) -> CorrectionsRunner:
-    """The recorder's ``runner`` for corrections (:func:`recorders.record.record_session`)."""
-    return CorrectionsRunner(task, config, viewer=viewer)
-
-
 def record_corrections(root: Path, config: RecorderConfig, resume: bool = False, workers: int = 1, on_episode=None, on_rebuild=None,
                        viewer=None, command: str | None = None):
     """Record (or resume) a corrections session with the recorder's machinery; returns its
@@ -236,4 +230,4 @@ def record_corrections(root: Path, config: RecorderConfig, resume: bool = False,
         raise CorrectionsError(f"record_corrections records --mode corrections sessions, not {config.mode}")
     check_bundle(Path(config.models), config.task)
     return record_session(Path(root), config, resume=resume, workers=workers, on_episode=on_episode, on_rebuild=on_rebuild,
-                          viewer=viewer, command=command, runner=corrections_runner)
+                          viewer=viewer, command=command, runner=CorrectionsRunner)

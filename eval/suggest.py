@@ -56,7 +56,6 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from eval.suggest_inputs import SuggestInputs
 from patchdata.config import DictConfig
@@ -192,8 +191,10 @@ def prior_sigma(failure_map) -> float:
 
 
 def _initiation_frame(models, pos: np.ndarray, target_pos: np.ndarray, target_yaw: float) -> np.ndarray:
+    from patchdata.models.features import to_target_frame
+
     if models.init_frame == "relative":
-        return Rotation.from_euler("z", -float(target_yaw)).apply(np.asarray(pos, dtype=float) - np.asarray(target_pos, dtype=float))
+        return to_target_frame((np.asarray(pos, dtype=float) - np.asarray(target_pos, dtype=float))[None], np.array([target_yaw]))[0]
     return np.asarray(pos, dtype=float)
 
 

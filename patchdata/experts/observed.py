@@ -177,13 +177,12 @@ def search_output(row: np.ndarray, config: SearchConfig) -> np.ndarray:
         dyaw = 0.0  # a piece tipped into the slot is held by its walls: turning the hand only turns the knob in the fingers
     u_axis, v_axis = finger_axes(c2)
     p = np.array([x, y])
-    if config.strategy == "slide":  # aim the piece's centre, not the hand's
+    if config.strategy == "slide" or config.raster_on_piece:  # aim the piece's centre, not the hand's
         p = p + np.array([_col(row, "held_dx"), _col(row, "held_dy")])
+    if config.strategy == "slide":
         distance = float(np.linalg.norm(p))
         lead = -p if distance <= config.slide_step_m else -p * (config.slide_step_m / distance)
         return np.array([lead[0], lead[1], -config.press_m, dyaw, 1.0])
-    if config.raster_on_piece:
-        p = p + np.array([_col(row, "held_dx"), _col(row, "held_dy")])
     caught = _col(row, "sink") < -config.caught_m
     if caught:
         du, dv = 0.0, config.caught_step_m

@@ -331,6 +331,7 @@ class InsertionPlanner:
         piece_yaw = frames["piece"].yaw
         slot_yaw = frames["slot"].yaw
         sym = SYMMETRY[shape]
+        check_finish = goal is not None and "obstacle_top_z" in frames
         out: list[GraspCandidate] = []
         for k in range(cfg.grasp_yaws):
             rel = -math.pi + 2 * math.pi * k / cfg.grasp_yaws
@@ -352,7 +353,7 @@ class InsertionPlanner:
                 rejected[why] = rejected.get(why, 0) + 1
                 continue
             cost = float(np.linalg.norm(q0 - qs["seat"]))
-            clash = self._finish_clash(world, Pose.of(seated, poses["seat"].quat), qs["seat"], q0) if goal is not None and "obstacle_top_z" in frames else 0
+            clash = self._finish_clash(world, Pose.of(seated, poses["seat"].quat), qs["seat"], q0) if check_finish else 0
             world.reset_objects()
             pick_in_halo = self._in_halo(world, qs["grasp"])
             out.append(GraspCandidate(grasp_yaw, place_yaw, rel, poses, qs, cost, clash, pick_in_halo, quarter_turns))
