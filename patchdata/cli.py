@@ -33,6 +33,7 @@ COMMANDS: dict[str, str] = {
     "train": "Train models offline from recorded sessions into bundles (failure map, VAE, skill, ...).",
     "models": "Inspect trained model bundles: what, trained on what, metrics.",
     "suggest": "Rank (trial, seed) pairs where the next demonstration helps most; write a plan `record --plan` follows.",
+    "improve": "The data-centric loop: train, evaluate, suggest or correct, record, repeat; success against demonstrations.",
 }
 """Subcommand name -> one-line help; the module is patchdata.commands.<name>."""
 
