@@ -119,14 +119,16 @@ def demo_count(sessions: list[Path]) -> int:
     return sum(len(r.demo_episodes) for r in _refs(sessions))
 
 
-def train_round(sessions: list[Path], n_demos: int, out: Path, seed: int) -> Path:
+def train_round(sessions: list[Path], n_demos: int, out: Path, jobs=None, seed: int = 0) -> Path:
     """``train all --demos n_demos`` on ``sessions`` (their demonstrations in session order),
-    without the baselines; an existing bundle at ``out`` is kept (resume)."""
+    without the baselines, with ``jobs`` (a :class:`trainers.train.Jobs`; default its defaults
+    with ``seed``); an existing bundle at ``out`` is kept (resume)."""
     if (out / "config.json").exists():
         return out
     from trainers.train import Jobs, train_all
 
-    bundle, _ = train_all(_refs(sessions), [], Jobs().with_seed(seed), out, n_demos=n_demos, progress=False, imitation=False, paper_skill=False)
+    jobs = Jobs().with_seed(seed) if jobs is None else jobs
+    bundle, _ = train_all(_refs(sessions), [], jobs, out, n_demos=n_demos, progress=False, imitation=False, paper_skill=False)
     return bundle
 
 
@@ -203,13 +205,13 @@ def _row(strategy: str, k: int, n_demos: int, sessions: list[Path], bundle: Path
 
 
 def start_round(base: Path, out: Path, config: ImproveConfig, log: Callable[[str], None] = print,
-                on_episode: Callable[[dict], None] | None = None) -> tuple[RoundRow, dict]:
+                on_episode: Callable[[dict], None] | None = None, jobs=None) -> tuple[RoundRow, dict]:
     """Round 0, every line's start: the first ``demos[0]`` demonstrations of ``base``."""
     started, cpu0 = time.perf_counter(), _cpu_s()
     rdir = out / "round-0"
     n = config.demos[0]
     log(f"[start] train on the first {n} demonstration(s) of {base}")
-    bundle = train_round([base], n, rdir / "models", config.seed)
+    bundle = train_round([base], n, rdir / "models", jobs, config.seed)
     log(f"[start] evaluate the hybrid on {len(config.eval_trials)} trials x {len(config.eval_seeds)} seeds")
     row = evaluate_round(bundle, rdir / "eval", config, on_episode)
     result = _row("start", 0, n, [base], bundle, row, started, cpu0)
@@ -218,7 +220,7 @@ def start_round(base: Path, out: Path, config: ImproveConfig, log: Callable[[str
 
 
 def run_line(strategy: str, base: Path, out: Path, config: ImproveConfig, start: tuple[RoundRow, dict],
-             log: Callable[[str], None] = print, on_episode: Callable[[dict], None] | None = None) -> list[RoundRow]:
+             log: Callable[[str], None] = print, on_episode: Callable[[dict], None] | None = None, jobs=None) -> list[RoundRow]:
     """Rounds 1, 2, ... of one strategy's line from the shared ``start`` (module docstring)."""
     first, start_eval = start
     rows = [RoundRow(**{**first.to_dict(), "strategy": strategy})]
@@ -249,7 +251,7 @@ def run_line(strategy: str, base: Path, out: Path, config: ImproveConfig, start:
             extra.insert(0, record_corrections_round(bundle, trials, config.corrections, seed, rdir, config, on_episode))
         sessions = [*extra, base]
         log(f"[{strategy} {k}] train on {n_demos} demonstrations" + (f" + {len(extra)} corrections session(s)" if strategy == "corrections" else ""))
-        bundle = train_round(sessions, n_demos, rdir / "models", config.seed)
+        bundle = train_round(sessions, n_demos, rdir / "models", jobs, config.seed)
         log(f"[{strategy} {k}] evaluate the hybrid on {len(config.eval_trials)} trials x {len(config.eval_seeds)} seeds")
         eval_dir = rdir / "eval"
         row = evaluate_round(bundle, eval_dir, config, on_episode)
@@ -260,8 +262,9 @@ def run_line(strategy: str, base: Path, out: Path, config: ImproveConfig, start:
 
 
 def improve(base: Path, out: Path, config: ImproveConfig, log: Callable[[str], None] = print,
-            on_episode: Callable[[dict], None] | None = None) -> list[RoundRow]:
-    """Every line of ``config.strategies`` from the shared start; writes OUT/improve.{json,md,png}."""
+            on_episode: Callable[[dict], None] | None = None, jobs=None) -> list[RoundRow]:
+    """Every line of ``config.strategies`` from the shared start; writes OUT/improve.{json,md,png}.
+    ``jobs`` (a :class:`trainers.train.Jobs`) trains every round (default: the defaults, ``config.seed``)."""
     base, out = Path(base), Path(out)
     out.mkdir(parents=True, exist_ok=True)
     saved = out / "improve-config.json"
@@ -271,10 +274,10 @@ def improve(base: Path, out: Path, config: ImproveConfig, log: Callable[[str], N
         if {k: v for k, v in old.items() if k != "strategies"} != {k: v for k, v in doc.items() if k != "strategies"}:
             raise ImproveError(f"{out} holds a loop with other options ({saved}); resume it with the same options or choose another --out")
     saved.write_text(json.dumps(doc, indent=2))
-    start = start_round(base, out, config, log, on_episode)
+    start = start_round(base, out, config, log, on_episode, jobs)
     rows: list[RoundRow] = []
     for strategy in config.strategies:
-        rows += run_line(strategy, base, out, config, start, log, on_episode)
+        rows += run_line(strategy, base, out, config, start, log, on_episode, jobs)
         write_improve(out, rows)
     write_improve(out, rows)
     return rows
