@@ -129,7 +129,16 @@ def _away_from(direction: np.ndarray, to_base: np.ndarray) -> np.ndarray:
     return direction if float(direction @ to_base) <= 0.0 else -direction
 
 
-def handover_views(target: np.ndarray, piece: np.ndarray, base: np.ndarray, fingers: np.ndarray | None = None) -> tuple[View, View]:
+def _nearest_axis(direction: np.ndarray, yaw: float) -> np.ndarray:
+    """The axis of a frame turned ``yaw`` about the vertical (its x or y, either sign) that
+    points most nearly along ``direction`` (horizontal)."""
+    axes = (np.array([math.cos(yaw), math.sin(yaw), 0.0]), np.array([-math.sin(yaw), math.cos(yaw), 0.0]))
+    best = max(axes, key=lambda a: abs(float(a @ direction)))
+    return best if float(best @ direction) >= 0.0 else -best
+
+
+def handover_views(target: np.ndarray, piece: np.ndarray, base: np.ndarray, fingers: np.ndarray | None = None,
+                   target_yaw: float | None = None) -> tuple[View, View]:
     """The goal view and its side view at a right angle, from perceived positions.
 
     ``target`` and ``piece`` are the perceived goal (e.g. the slot) and the perceived piece
@@ -144,7 +153,10 @@ def handover_views(target: np.ndarray, piece: np.ndarray, base: np.ndarray, fing
     somewhere within the perception error) it looks across the fingers' closing axis: the
     fingers stand side by side and the hand's narrow side faces the camera, so the board
     around the piece, where the open part of the slot shows, is not hidden behind the hand.
-    The side view stands a quarter turn away, low, for depth.
+    With ``target_yaw`` (the perceived slot's turn about the vertical) that axis is snapped
+    to the slot's own axis nearest to it, so the arrow keys move the piece along the slot's
+    edges (Left/Right along one, Up/Down along the other) and the edges run square on
+    screen. The side view stands a quarter turn away, low, for depth.
     """
     target, piece, base = (np.asarray(v, dtype=float) for v in (target, piece, base))
     lookat = (target + piece) / 2
@@ -156,6 +168,8 @@ def handover_views(target: np.ndarray, piece: np.ndarray, base: np.ndarray, fing
         line = gap
     elif fingers is not None and float(np.linalg.norm(np.asarray(fingers, dtype=float)[:2])) > 1e-6:
         line = np.array([fingers[0], fingers[1], 0.0])
+        if target_yaw is not None:
+            line = _nearest_axis(_unit(line), target_yaw)
     else:
         line = -to_base                                     # the robot's reach: view from its side
     line = _unit(line)
@@ -221,7 +235,8 @@ class TeleopViewer:
         hand = np.asarray(task.eef_pose().position, dtype=float)
         base = np.array(task.sim.data.body_xpos[task.sim.model.body_name2id(task.robot.robot_model.root_body)])
         fingers = task.eef_pose().rotation.apply([1.0, 0.0, 0.0])
-        self.views = handover_views(self.goal, perceived_piece(objects, task.target_key(), hand), base, fingers)
+        target_yaw = objects[task.target_key()].yaw if task.target_key().startswith("slot/") else None
+        self.views = handover_views(self.goal, perceived_piece(objects, task.target_key(), hand), base, fingers, target_yaw)
         """(goal view, side view) as framed at the hand-over."""
         self._goal_view = self.views[0]
         """The goal view as the person last left it."""
