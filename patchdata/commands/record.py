@@ -49,8 +49,10 @@ episodes. docs/scaling.md has the cluster set-up and what to expect at scale.
 A human session (--expert keyboard or spacemouse) opens MuJoCo's viewer at each hand-over
 and prints the keys (docs/recording.md, "Giving a demonstration"). The view frames the piece
 and the goal from the side (chosen from the perceived poses), with a side view inset at a
-right angle; the panel shows the recorder's outcome check live (in the slot, partly, not) and
-what to do next. DART noise on a key step is --teleop-noise-fraction of the step (at most
+right angle (square to the perceived slot at a patch hand-over); the panel shows the
+recorder's outcome check live (in the slot, partly, not; where the piece is from the slot in
+the view's directions: mm right/left, away/towards you, degrees turned) and what to do next:
+lift it 3 mm, turn and move it by those numbers in fine steps, lower it. DART noise on a key step is --teleop-noise-fraction of the step (at most
 --noise), so a 1 mm fine step stays about 1 mm; pressing down stops --teleop-press-depth below
 the contact (no wind-up).
     patchdata record --expert keyboard --episodes 3 --out datasets/human-3

@@ -14,7 +14,7 @@ a 1 mm step; and while the hand is in contact the commanded position never goes 
 At the hand-over it prints, and draws in the viewer window, what a person needs: the keys
 (:mod:`patchdata.experts.teleop_keys`), why the plan was stopped (:class:`Handover`, filled in
 by the recorder), the phase (``reset`` until Shift+M marks the start of the skill, then
-``skill``), what to do next (for an insertion, the press-and-slide method), the recorder's
+``skill``), what to do next (for an insertion: lift, align by the outcome line, lower), the recorder's
 own outcome check of the piece, live (in the slot, partly, not; tilt, offset: the person's
 eyes, shown to the person only, never to a learned controller), and the time left, which
 ``+`` extends. Shift+H hides the panels. When the time is up the robot holds and waits. The person ends the take: Enter keeps the demonstration, Delete (twice) discards it,
@@ -193,12 +193,15 @@ def key_table(config: TeleopConfig) -> list[tuple[str, str]]:
 
 
 INSERTION_METHOD = (
-    ("How to insert", "piece on the board beside the slot, Shift+M, then again and"),
-    ("", "again Ctrl+Shift+Down, Ctrl+Left/Right towards the open slot"),
+    ("How to insert", "Shift+M, lift it 3 mm (Ctrl+Shift+Up), turn and move it as"),
+    ("", "the Piece line says (Ctrl: 1 deg, 1 mm), lower it: it drops in"),
 )
-"""The press-and-slide method (what the scripted expert does), for a ``slot/...`` target: along
-the fingers' closing axis, which runs left-right in the goal view (across it, a piece held
-by its knob pivots about the pads)."""
+"""The on-screen method for a ``slot/...`` target: lift the piece just clear of the board,
+square it and bring it over the hole by what the live outcome line reports (in the goal
+view's own directions: the view is square to the slot at a patch hand-over, so each arrow
+moves along one of its edges), and lower it; the 2 mm clearance a side takes a fine step's
+noise. The paper's press-and-slide (what the scripted expert does) stays in the docs as a
+fallback: typed blind it seated 1 of 3 guided hand-overs (docs/recording.md)."""
 
 
 def judge_line(outcome: Outcome) -> str:
@@ -215,6 +218,19 @@ def judge_line(outcome: Outcome) -> str:
         return f"partly in the slot: {d['fraction_in_slot']:.0%}{edge} ({how})"
     where = "hit the obstacle" if outcome.reason == "hit_obstacle" else "not in the slot"
     return f"{where} ({how})"
+
+
+def where_line(offset: np.ndarray, right: np.ndarray, away: np.ndarray, turn_deg: float | None) -> str:
+    """Where the piece is from its slot, in the view's terms: ``3 mm right, 1 mm towards
+    you, turned 9 deg counter-clockwise`` (``offset`` the piece's centre less the slot's,
+    metres; ``right``/``away`` the view's horizontal axes; ``turn_deg`` the piece's turn
+    from the slot's, counter-clockwise seen from above, None for a round piece)."""
+    r, a = float(np.asarray(offset) @ right) * 1000, float(np.asarray(offset) @ away) * 1000
+    parts = [f"{abs(r):.0f} mm {'right' if r > 0 else 'left'}" if round(abs(r)) else "",
+             f"{abs(a):.0f} mm {'away from you' if a > 0 else 'towards you'}" if round(abs(a)) else ""]
+    if turn_deg is not None and round(abs(turn_deg)):
+        parts.append(f"turned {abs(turn_deg):.0f} deg {'counter-clockwise' if turn_deg > 0 else 'clockwise'}")
+    return ", ".join(p for p in parts if p) or "right over the slot"
 
 
 class TeleopExpert(Controller):
@@ -504,6 +520,24 @@ class TeleopExpert(Controller):
         self._judged = outcome
         return outcome
 
+    def where(self) -> str | None:
+        """Where the piece is from its slot, in the view's terms (:func:`where_line`), from
+        the true state the outcome check judges; None unless the goal is a slot."""
+        held = self.task.held_object() if self.inserting else None
+        if held is None or self.viewer is None:
+            return None
+        objects = self.task.true_objects()
+        piece, slot = objects.get(held[0]), objects.get(self.task.target_key())
+        if piece is None or slot is None:
+            return None
+        offset = piece.position - slot.position
+        offset[2] = 0.0
+        period = held[1]
+        turn = None
+        if period > 0:
+            turn = math.degrees((piece.yaw - slot.yaw + period / 2) % period - period / 2)
+        return where_line(offset, *self.viewer.axes(), turn)
+
     def next_step(self, outcome: Outcome) -> str:
         """What to do next, from the phase and the outcome check."""
         if outcome.outcome == "success":
@@ -511,10 +545,12 @@ class TeleopExpert(Controller):
         if not self.inserting:
             return {"reset": "get to where the skill starts, then Shift+M", "skill": "do it, then Enter"}[self.segment]
         if self.segment == "reset":
-            return "put the piece on the board beside the slot, then Shift+M"
+            return "Shift+M where the skill starts: the piece beside the slot"
         if outcome.outcome == "partial":
-            return "press it home (Ctrl+Shift+Down); tilted: lift a little and slide again"
-        return "Ctrl+Shift+Down, then Ctrl+Left/Right towards the open part of the slot; again"
+            if outcome.reason == "tilted_on_edge":
+                return "tilted: lift 3 mm, align as the Piece line says, lower it"
+            return "press it home (Ctrl+Shift+Down)"
+        return "lift 3 mm, turn and move it as the Piece line says, lower it"
 
     def status(self) -> list[tuple[str, str]]:
         """The status lines: take, why, phase, the outcome check, next step, time, and the
@@ -529,7 +565,7 @@ class TeleopExpert(Controller):
             ("Demonstration", take + (f" - {self.handover.trial}" if self.handover.trial else "")),
             ("Why", self.handover.message),
             ("Phase", phase),
-            ("Piece" if self.inserting else "Outcome", judge_line(outcome)),
+            ("Piece" if self.inserting else "Outcome", judge_line(outcome) + (f"; {where}" if (where := self.where()) and outcome.reason != "seated" else "")),
             ("Next", self.next_step(outcome)),
             ("Time left", f"{self._left_s():.0f} s ({max(self.budget - self.steps, 0)} steps), + adds {self.config.extend_s:g} s"),
             ("Hand", f"step {step}, gripper {'closed' if self.gripper > 0 else 'open'}, {CAMERA_TITLES[camera]}"),

@@ -415,6 +415,26 @@ def test_the_views_are_framed_from_perceived_poses_across_the_gap():
     assert abs((side.azimuth - main.azimuth) % 180 - 90) < 1e-6, "the side view is a quarter turn away"
     moved, _ = handover_views(slot + [0.05, 0, 0], piece + [0.05, 0, 0], base)
     np.testing.assert_allclose(np.array(moved.lookat) - main.lookat, [0.05, 0, 0], atol=1e-12)
+    # a patch hand-over (piece on the slot's edge): square to the slot's own axes, the one
+    # nearest the fingers' closing axis running left-right on screen, whatever the fingers' error
+    yaw = math.radians(30.0)
+    for fingers_deg in (20.0, 40.0, 200.0):
+        f = math.radians(fingers_deg)
+        near, _ = handover_views(slot, slot + [0.002, 0.003, 0], base, np.array([math.cos(f), math.sin(f), 0.0]), target_yaw=yaw)
+        right, _ = free_camera_axes(near.azimuth, near.elevation)
+        assert abs(abs(float(right @ [math.cos(yaw), math.sin(yaw), 0.0])) - 1.0) < 1e-9, (fingers_deg, right)
+    unsnapped, _ = handover_views(slot, slot + [0.002, 0.003, 0], base, np.array([math.cos(0.35), math.sin(0.35), 0.0]))
+    assert abs(abs(float(free_camera_axes(unsnapped.azimuth, unsnapped.elevation)[0] @ [math.cos(yaw), math.sin(yaw), 0.0])) - 1.0) > 1e-3
+
+
+def test_where_the_piece_is_reads_in_the_views_directions():
+    from patchdata.experts.teleop import where_line
+
+    right, away = np.array([0.0, 1.0, 0.0]), np.array([-1.0, 0.0, 0.0])
+    assert where_line(np.array([-0.002, -0.004, 0.0]), right, away, 9.2) == "4 mm left, 2 mm away from you, turned 9 deg counter-clockwise"
+    assert where_line(np.array([0.003, 0.0004, 0.0]), right, away, -4.0) == "3 mm towards you, turned 4 deg clockwise"
+    assert where_line(np.array([0.0002, 0.0001, 0.0]), right, away, 0.3) == "right over the slot"
+    assert where_line(np.array([0.0, 0.006, 0.0]), right, away, None) == "6 mm right", "a round piece has no turn"
 
 
 def test_the_viewer_uses_the_observation_not_the_true_state(insertion_task):
@@ -467,6 +487,7 @@ def test_the_panel_shows_the_outcome_check_live_and_takes_after_a_redo(insertion
     expert.out = printed.append
     rollout.run(expert)
     assert seen[1]["Piece"].startswith("not in the slot (tilt") and "offset" in seen[1]["Piece"]
+    assert " mm " in seen[1]["Piece"].split("; ")[1], "where the piece is, in the view's directions"
     assert "beside the slot" in seen[1]["Next"]
     assert seen[-1]["Demonstration"].startswith("take 2 of demonstration 1")
     assert printed[-1].startswith("patchdata: take 2 of demonstration 1 kept"), printed[-1]
