@@ -4,7 +4,8 @@
 the viewer window with xdotool (real X input events, read by the recorder's pynput
 listener), screenshots are taken from the X server. The person follows the on-screen guide
 with a fixed key sequence per trial, written from what the hand-over screen shows, on
-three trials; every key must reach the recorder and do what the guide says. A second test opens the operator's
+three trials; every key must reach the recorder and do what the guide says, and the piece
+must be seated in all three. A second test opens the operator's
 viewer and types every patchdata key into it, checking with the viewer's own API that none
 of them changes the viewer (and that its own keys, as a control, do).
 
@@ -130,17 +131,24 @@ def _keys(display: str, window: str, *keys: str, pause: float = 0.6) -> None:
         time.sleep(pause)
 
 
-def _press_and_slide(direction: str) -> list[str]:
-    """The on-screen guide's method, as keys: mark the skill; six times press a little and
-    slide one fine step along the fingers towards the open part of the slot; press it home;
-    let go, lift the hand, keep it."""
-    return ["shift+m", *["ctrl+shift+Down", f"ctrl+{direction}"] * 6, *["ctrl+shift+Down"] * 3, "space", "shift+Up", "Return"]
+def _lift_align_lower(turn: str, turns: int, moves: list[tuple[str, int]]) -> list[str]:
+    """The on-screen guide's method, as keys: mark the skill; lift the piece 3 mm clear of the
+    board; turn it and move it, one degree and one millimetre a tap, by what the hand-over's
+    Piece line says; lower it until it drops in (and presses home); let go, lift the hand,
+    keep it."""
+    return ["shift+m", *["ctrl+shift+Up"] * 3, *[f"ctrl+shift+{turn}"] * turns, *[f"ctrl+{key}" for key, n in moves for _ in range(n)],
+            *["ctrl+shift+Down"] * 6, "space", "shift+Up", "Return"]
 
 
-GUIDED = {1: _press_and_slide("Right"), 3: _press_and_slide("Right"), 5: _press_and_slide("Left")}
+GUIDED = {
+    1: _lift_align_lower("Right", 4, [("Right", 4)]),                 # "4 mm left, turned 4 deg counter-clockwise"
+    3: _lift_align_lower("Right", 0, [("Right", 4), ("Down", 2)]),    # "4 mm left, 2 mm away from you"
+    5: _lift_align_lower("Right", 9, [("Left", 3)]),                  # "3 mm right, turned 9 deg counter-clockwise"
+}
 """Trial -> the keys a person types, following the guide, from what the hand-over screen shows:
-in trials 1 and 3 the open part of the slot shows on the right of the piece, in trial 5 on its
-left (docs/recording.md has the screenshots). No mouse, no pose but what is on screen."""
+the Piece line of the panel (quoted beside each; the recorder's outcome check of the state
+the plan left, in the goal view's directions, which the screen shows the same on every run:
+the plan part is seeded). No mouse, no pose but what is on screen."""
 MAX_TAPS = 40
 
 
@@ -166,7 +174,7 @@ def _next_hand_over(display: str, log, seen: int, proc, timeout: float) -> tuple
 def test_a_person_seats_the_piece_following_the_on_screen_guide(display, tmp_path):
     """Six patch episodes; trials 1, 3 and 5 are demonstrated with the guide's keys (each in
     at most 40 taps): each is kept, with its skill start marked, the gripper opened at the end,
-    fine steps only and the piece at the slot; the others are looked at and discarded."""
+    fine steps only, and the piece seated; the others are looked at and discarded."""
     from PIL import Image
 
     from patchdata.dataset.mcap_episode import read_episode
@@ -227,17 +235,14 @@ def test_a_person_seats_the_piece_following_the_on_screen_guide(display, tmp_pat
             expert = np.array([p.startswith("expert_") for p in episode.phase])
             assert "expert_skill" in episode.phase, "Shift+M marked the skill's start"
             assert episode.intended[expert][-1, 7] < 0, "Space opened the gripper"
-            assert summary["details"]["offset_from_slot_m"] < 0.02, ("the slides kept the piece at the slot", summary)
             steps = np.linalg.norm(episode.intended[expert][1:, :3], axis=1)
             assert np.all(steps[steps > 1e-7] < 0.0105), "fine steps and one 10 mm lift; presses stop at the floor"
         elif summary["trial"] in taps:
             assert summary["review"] == "discarded", summary
     assert text.count("demonstration 1 kept") == len(GUIDED)
     assert sorted(seated) == sorted(GUIDED), seated
-    # Whether the blind keys seat the piece is not asserted: the same 19 keys seated 3, 2 and 0
-    # of these three trials on different runs (docs/recording.md). What must hold is the input
-    # path: every key reached the recorder and did what the guide says.
     print(f"guided trials' outcomes: {seated}")
+    assert all(v == ("success", "seated") for v in seated.values()), f"the guide's keys seat the piece in every guided trial: {seated}"
 
 
 VIEWER_PROBE = r"""
