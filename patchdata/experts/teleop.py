@@ -201,7 +201,8 @@ square it and bring it over the hole by what the live outcome line reports (in t
 view's own directions: the view is square to the slot at a patch hand-over, so each arrow
 moves along one of its edges), and lower it; the 2 mm clearance a side takes a fine step's
 noise. The paper's press-and-slide (what the scripted expert does) stays in the docs as a
-fallback: typed blind it seated 1 of 3 guided hand-overs (docs/recording.md)."""
+fallback: typed blind it seated 1 of 7 patch hand-overs, the method above 7 of 7
+(benchmarks/teleop_guide.py, docs/recording.md)."""
 
 
 def judge_line(outcome: Outcome) -> str:
