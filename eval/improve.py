@@ -329,7 +329,7 @@ def improve_plot(rows: list[RoundRow], path: Path) -> Path | None:
     ax.set_ylim(0, 1.05)
     ax.set_xlabel("expert demonstrations")
     ax.set_ylabel("hybrid success rate")
-    ax.set_title(f"Hybrid success against demonstrations ({rows[0].episodes} paired episodes a point)")
+    ax.set_title(f"Hybrid success against demonstrations\n({rows[0].episodes} paired episodes a point, 95 % Wilson intervals)", fontsize=10)
     ax.legend(fontsize=7, loc="lower right")
     fig.tight_layout()
     fig.savefig(path, dpi=120)
