@@ -95,7 +95,7 @@ def _run(index: int, job: tuple[str, list[int], int, str, int, bool], queue) -> 
     """Run one job's trials in this (spawned) process; a line per episode on ``queue``."""
     variant, trials, seed, bundle, camera_size, obstacle = job
     limit_threads(1)
-    from eval.conditions import episode_hooks, parse_condition
+    from eval.conditions import parse_condition
     from eval.protocol import EVAL_SEED_BASE
     from patchdata.anomaly import AnomalyDetector
     from patchdata.rollout import Rollout, run_episode
@@ -104,7 +104,7 @@ def _run(index: int, job: tuple[str, list[int], int, str, int, bool], queue) -> 
     condition = parse_condition("hybrid")
     for trial in trials:
         t0, c0 = time.perf_counter(), time.process_time()
-        hooks = episode_hooks(condition, task, models, EVAL_SEED_BASE + seed, trial)
+        hooks = condition.episode_hooks(task, models, EVAL_SEED_BASE + seed, trial)
         result = run_episode(Rollout(task, AnomalyDetector(), cameras=()), trial, EVAL_SEED_BASE + seed, **hooks.run_kwargs())
         queue.put((index, variant, trial, result.outcome.outcome, result.outcome.reason, time.perf_counter() - t0, time.process_time() - c0))
     queue.put((index, variant, None, None, None, 0.0, 0.0))

@@ -47,7 +47,6 @@ def main() -> None:
     parser.add_argument("--full", action="store_true", help="also run the paper protocol itself with 2 workers and time it")
     args = parser.parse_args()
 
-    from eval.learned import check_models
     from eval.conditions import ConditionError, parse_condition
     from eval.protocol import EvalConfig, cells_for, paper_cells
 
@@ -59,7 +58,7 @@ def main() -> None:
             try:
                 if args.models is None:
                     raise ConditionError("no --models")
-                check_models(condition, args.models, "shape-insertion-v0")
+                condition.check_models(args.models, "shape-insertion-v0")
             except ConditionError as exc:
                 print(f"skipping {name}: {exc}")
                 continue

@@ -61,7 +61,6 @@ def check_bundle(path: Path, task: str) -> None:
     """CorrectionsError (one line) unless ``path`` is a ``train all`` bundle of ``task`` whose
     skill is the observation formulation (the one the demonstrator's labels are for)."""
     from eval.conditions import ConditionError, parse_condition
-    from eval.learned import check_models
     from patchdata.models.bundle import BundleError, read_config
     from patchdata.models.skill_spec import SkillSpec, SkillSpecError
 
@@ -79,7 +78,7 @@ def check_bundle(path: Path, task: str) -> None:
         raise CorrectionsError(f"{path}'s skill is the {spec.inputs!r} formulation; the demonstrator labels the observation skill's rows: "
                                "train the bundle with --skill-inputs observation (the default)")
     try:
-        check_models(parse_condition("hybrid"), path, task)
+        parse_condition("hybrid").check_models(path, task)
     except ConditionError as exc:
         raise CorrectionsError(str(exc)) from None
 

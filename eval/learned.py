@@ -14,11 +14,13 @@ A skill or policy ends after its step budget, or once it has released the piece:
 gripper command open for ``release_steps`` steps after having been closed (every
 demonstration ends with release and retreat).
 
+Which condition needs which parts, and which of these classes loads them, is said by the
+condition classes of :mod:`eval.conditions`.
+
 Usage::
 
-    check_models(parse_condition("hybrid"), Path("models/demo"), "shape-insertion-v0")
-    models = load_models(parse_condition("hybrid"), Path("models/demo"), "shape-insertion-v0")
-    mean, std = models.plan_failure(plan, obs, "slot/circle")
+    models = HybridModels.load(Path("models/demo"))
+    mean, std, transition = models.plan_failure(plan, obs, "slot/circle")
 """
 
 from __future__ import annotations
@@ -28,91 +30,14 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
-from eval.conditions import Condition, ConditionError
 from patchdata.control import Command, Controller
 from patchdata.geometry import Pose
 from patchdata.planning.plan import Plan
 from patchdata.tasks.base import Observation, Task, down_quat
 from patchdata.vocabulary import Phase
 
-HYBRID_PARTS = ("failure_map", "skill", "initiation")
-"""The parts every hybrid needs (a skill that reads images also needs its VAE)."""
 MAX_STEP_M = 0.01
 """Largest translation a learned controller commands per step (the expert's free-motion step)."""
-
-
-def bundle_path(condition: Condition, root: Path, extra: list[Path] | None = None) -> Path:
-    """The bundle directory a condition loads its models from."""
-    if condition.kind == "hybrid" and condition.demos is not None:
-        for candidate in [Path(root) / "sweep" / f"demos-{condition.demos}", *[Path(d) / f"demos-{condition.demos}" for d in extra or []]]:
-            if candidate.exists():
-                return candidate
-        return Path(root) / "sweep" / f"demos-{condition.demos}"
-    return Path(root)
-
-
-def _read(path: Path) -> dict:
-    from patchdata.models.bundle import BundleError, read_config
-
-    try:
-        return read_config(path)
-    except BundleError as exc:
-        raise ConditionError(str(exc)) from None
-
-
-def check_models(condition: Condition, root: Path, task: str, extra: list[Path] | None = None, camera_size: int | None = None) -> None:
-    """Raise ConditionError (one line) unless the bundle holds what ``condition`` runs (and, with
-    ``camera_size``, unless its skill reads images of that size)."""
-    path = bundle_path(condition, root, extra)
-    if condition.kind == "hybrid" and condition.demos is not None and not path.exists():
-        raise ConditionError(
-            f"condition {condition.name} needs models trained on {condition.demos} demonstrations at {path}; "
-            f"train them with `patchdata train all --session SESSION --demos {condition.demos} --out {path}`")
-    doc = _read(path)
-    if doc["model_type"] != "hybrid":
-        raise ConditionError(f"{path} is a {doc['model_type']} bundle; condition {condition.name} needs a bundle written by `patchdata train all`")
-    parts = set(doc.get("parts", []))
-    needed = {"hybrid": HYBRID_PARTS, "dmp": ("dmp",), "imitation": ("imitation",)}[condition.kind]
-    if condition.variant == "paper":
-        needed = tuple(p for p in HYBRID_PARTS if p != "skill") + ("skill_paper",)
-    if condition.kind == "hybrid" and "skill" in parts and "skill" in needed:
-        from patchdata.models.skill_spec import SkillSpec
-
-        if SkillSpec.from_bundle_config(_read(path / "skill")["config"]).reads_image and not (path / "skill" / "vae").exists():
-            needed = needed + ("vae",)
-    missing = [p for p in needed if p not in parts]
-    if missing:
-        hint = " (train all with --full-demo-session DIR adds the DMP and imitation policy)" if condition.kind in ("dmp", "imitation") else ""
-        if "skill_paper" in missing:
-            hint = " (train all writes it unless --no-paper-skill was given; retrain the bundle without it)"
-        raise ConditionError(f"{path} has no {', '.join(missing)} part, which condition {condition.name} needs{hint}")
-    trained_on = {s.get("task") for s in doc.get("sessions", []) if s.get("task")}
-    if trained_on and task not in trained_on:
-        raise ConditionError(f"{path} was trained on {', '.join(sorted(trained_on))} sessions, not {task}; evaluate it on that task or train on {task}")
-    if camera_size is not None and condition.kind == "hybrid" and condition.learned:
-        from patchdata.models.skill_spec import SkillSpec, SkillSpecError
-
-        part = "skill_paper" if condition.variant == "paper" else "skill"
-        try:
-            SkillSpec.from_bundle_config(_read(path / part)["config"]).check_render_size(camera_size)
-        except SkillSpecError as exc:
-            raise ConditionError(f"{path / part}: {exc}") from None
-
-
-def load_models(condition: Condition, root: Path | None, task: str, extra: list[Path] | None = None):
-    """The models object a condition's hooks use (:mod:`eval.conditions`)."""
-    if root is None:
-        raise ConditionError(f"condition {condition.name} needs trained models: pass --models DIR")
-    check_models(condition, root, task, extra)
-    path = bundle_path(condition, root, extra)
-    if condition.kind == "hybrid":
-        if condition.variant == "paper":
-            return HybridModels.load(path, "skill_paper")
-        expert = {"expert-observed": "observed", "expert-true": "true"}.get(condition.variant or "")
-        return HybridModels.load(path, expert=expert)
-    if condition.kind == "dmp":
-        return DMPModels.load(path / "dmp")
-    return ImitationModels.load(path / "imitation")
 
 
 def _image(images: dict[str, np.ndarray], camera: str, size: int) -> np.ndarray:

@@ -176,14 +176,11 @@ class Evaluator:
             return None
         key = (cell.condition.name, cell.task)
         if key not in self._models:
-            from eval.learned import load_models
-
-            self._models[key] = load_models(cell.condition, Path(self.config.models) if self.config.models else None, cell.task)
+            self._models[key] = cell.condition.load_models(Path(self.config.models) if self.config.models else None, cell.task)
         return self._models[key]
 
     def run(self, item: Item) -> dict:
         """Run and log one episode; returns its summary."""
-        from eval.conditions import episode_hooks
         from patchdata.anomaly import AnomalyDetector
         from patchdata.dataset.mcap_episode import EpisodeWriter
         from patchdata.dataset.session import Session
@@ -197,7 +194,7 @@ class Evaluator:
         seed = EVAL_SEED_BASE + item.seed
         metadata = {"episode": item.episode, "trial": item.trial, "seed": seed, "task": task.task_id,
                     "description": task.describe_trial(item.trial), "mode": "eval", "condition": cell.condition.name}
-        hooks = episode_hooks(cell.condition, task, self.models(cell), seed, item.trial, config.max_steps)
+        hooks = cell.condition.episode_hooks(task, self.models(cell), seed, item.trial, config.max_steps)
         t0 = time.perf_counter()
         with EpisodeWriter(session.episode_path(item.episode), fps=task.config.control_freq, metadata=metadata) as writer:
             cameras = None if config.images else ()

@@ -1,11 +1,8 @@
 """Evaluate the hybrid controller (Algorithm 2) against the planner, DMP and imitation baselines.
 
 Every condition runs the same (trial, seed) pairs -- the same start, the same perception
-error, the same plan where a planner plans -- so the comparison is paired. Conditions:
-``planner`` (the pure planner), ``hybrid`` (Algorithm 2 with the --models bundle),
-``hybrid-N`` (its models trained on N demonstrations: the bundle's ``sweep/demos-N``),
-``dmp`` (the planner grasps, the DMP transports and inserts) and ``imitation`` (the
-bundle's whole-task imitation policy). Evaluation seed s resets each trial with seed
+error, the same plan where a planner plans -- so the comparison is paired; the conditions
+(eval/conditions.py) are listed below. Evaluation seed s resets each trial with seed
 1000000 + s, never a recorded training episode's.
 
 Every evaluated episode is recorded as a session in the recorder's format under
@@ -48,11 +45,14 @@ from patchdata.commands.common import add_parallel_arguments, add_task_argument,
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
-    """Options of ``patchdata eval``."""
+    """Options of ``patchdata eval``; the conditions are listed from their registry."""
+    from eval.conditions import condition_names, describe_conditions
+
+    parser.epilog = f"conditions (--conditions):\n{describe_conditions()}"
     add_task_argument(parser)
-    parser.add_argument("--models", type=Path, default=None, metavar="DIR", help="bundle written by `patchdata train all` (needed by hybrid, dmp, imitation)")
+    parser.add_argument("--models", type=Path, default=None, metavar="DIR", help="bundle written by `patchdata train all` (needed by every condition but planner)")
     parser.add_argument("--obstacle", action="store_true", help="place the obstacle (shape-insertion)")
-    parser.add_argument("--conditions", default="planner,hybrid", help="comma-separated: planner, hybrid, hybrid-N, dmp, imitation (default: planner,hybrid)")
+    parser.add_argument("--conditions", default="planner,hybrid", help=f"comma-separated: {', '.join(condition_names())} (default: planner,hybrid)")
     parser.add_argument("--trials", default="all", help="'all' (default), an index, a list 0,3,7 or a range 0-6")
     parser.add_argument("--seeds", default="0", help="evaluation seeds: a number, a list 0,1,2 or a range 0-4 (default: 0)")
     parser.add_argument("--protocol", choices=("paper",), default=None, help="run the paper's whole protocol (see above); --task/--obstacle/--trials are then fixed")
@@ -84,7 +84,7 @@ def parse_seeds(text: str) -> tuple[int, ...]:
 
 def build_cells(args: argparse.Namespace):
     """The cells and the EvalConfig the options ask for, or a CliError."""
-    from eval.conditions import ConditionError, parse_condition
+    from eval.conditions import ConditionError, condition_names, parse_condition
     from eval.protocol import EvalConfig, cells_for, paper_cells
 
     names = [n.strip() for n in args.conditions.split(",") if n.strip()]
@@ -94,7 +94,7 @@ def build_cells(args: argparse.Namespace):
     except ConditionError as exc:
         raise CliError(str(exc)) from None
     if not names:
-        raise CliError("--conditions is empty; name at least one of planner, hybrid, hybrid-N, dmp, imitation")
+        raise CliError(f"--conditions is empty; name at least one of {', '.join(condition_names())}")
     seeds = parse_seeds(args.seeds)
     if args.workers is not None and args.workers < 1:
         raise CliError(f"--workers {args.workers} is invalid; use 1 or more")
@@ -115,8 +115,6 @@ def build_cells(args: argparse.Namespace):
 
 def check_models(cells, config) -> None:
     """Every learned condition finds its models, or a CliError naming what is missing."""
-    from eval.learned import check_models as check
-
     from eval.conditions import ConditionError
 
     needing = sorted({c.condition.name for c in cells if c.condition.needs_models})
@@ -125,7 +123,7 @@ def check_models(cells, config) -> None:
     try:
         for cell in cells:
             if cell.condition.needs_models:
-                check(cell.condition, Path(config.models), cell.task, camera_size=config.camera_size)
+                cell.condition.check_models(Path(config.models), cell.task, camera_size=config.camera_size)
     except ConditionError as exc:
         raise CliError(str(exc)) from None
 
