@@ -41,7 +41,8 @@ def main() -> None:
 
     from trainers.frames import CACHE_DIR
     from trainers.sessions import open_sessions
-    from trainers.train import Jobs, train_all
+    from trainers.jobs import Jobs
+    from trainers.train import train_all
 
     if args.cold:
         for root in args.session + args.full_demo_session:

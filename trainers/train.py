@@ -1,22 +1,10 @@
-"""The training jobs: sessions -> tables -> fit -> bundle.
+"""Training: sessions -> tables -> fit -> bundle; ``all`` trains a hybrid's every model.
 
-=============  =================================================================================
-job            what it fits, from what
-=============  =================================================================================
-failure-map    GP on g(s_t) over every plan transition's start state (patch sessions)
-vae            the paper's VAE on the demonstrations' camera frames
-skill          random forest on the ``expert_skill`` frames (and corrections sessions'
-               ``skill_corrected`` frames, weighted alike): the robot's own sensing -> the
-               setpoint's lead (``observation``, default) or the paper's [z, eef pose] ->
-               intended action (``paper``; the bundle holds its VAE as the part ``vae/``)
-initiation     N(mean, Σ) of the first ``expert_skill`` state of each demonstration
-dmp            goal-scaled DMP from one full-demo demonstration (transport and insertion)
-imitation      whole-task policy from full-demo sessions: ``forest`` (VAE z + eef pose -> RF)
-               or lerobot's ``act`` / ``diffusion`` through lerobot's training script
-all            failure map + VAE + skill + skill_paper (the paper's formulation) + initiation
-               set (the hybrid), and the DMP and the
-               imitation policy when full-demo sessions are given: one bundle of sub-bundles
-=============  =================================================================================
+The single jobs (failure-map, vae, skill, initiation, dmp, imitation) are registered in
+:mod:`trainers.jobs` (name -> config class and fit function); :func:`run_job` runs one of
+them. :func:`train_all` (``patchdata train all``) runs the failure map, VAE, skill,
+skill_paper (the paper's formulation) and initiation set (the hybrid), and the DMP and the
+imitation policy when full-demo sessions are given, into one bundle of sub-bundles.
 
 Usage::
 
@@ -29,83 +17,12 @@ Usage::
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field, replace
+from dataclasses import replace
 from pathlib import Path
 
-from trainers.config import DMPJob, FailureMapJob, ImitationJob, InitiationJob, SkillJob, VAEJob
-from trainers.data import demonstrations
+from trainers.jobs import Jobs, patch_demonstrations, run_job
 from trainers.result import Trained
-from trainers.sessions import SKILL_MODES, DataError, SessionRef, patch_only, require_mode
-
-JOBS = ("failure-map", "vae", "skill", "initiation", "dmp", "imitation", "all")
-
-
-@dataclass(frozen=True)
-class Jobs:
-    """The configuration of every job (one run may use several)."""
-
-    failure_map: FailureMapJob = field(default_factory=FailureMapJob)
-    vae: VAEJob = field(default_factory=VAEJob)
-    skill: SkillJob = field(default_factory=SkillJob)
-    initiation: InitiationJob = field(default_factory=InitiationJob)
-    dmp: DMPJob = field(default_factory=DMPJob)
-    imitation: ImitationJob = field(default_factory=ImitationJob)
-
-    def with_seed(self, seed: int) -> "Jobs":
-        """Every job with ``seed``."""
-        return Jobs(*(replace(getattr(self, name), seed=seed) for name in ("failure_map", "vae", "skill", "initiation", "dmp", "imitation")))
-
-    def with_jobs(self, n: int) -> "Jobs":
-        """The failure map's folds and the grid searches in ``n`` processes."""
-        return replace(self, failure_map=replace(self.failure_map, n_jobs=n), skill=replace(self.skill, n_jobs=n),
-                       imitation=replace(self.imitation, n_jobs=n))
-
-    def with_camera(self, camera: str) -> "Jobs":
-        """The VAE, the skill and the forest imitation policy on ``camera``."""
-        return replace(self, vae=replace(self.vae, camera=camera), skill=replace(self.skill, camera=camera), imitation=replace(self.imitation, camera=camera))
-
-
-def _patch_demos(refs: list[SessionRef], n_demos: int | None, what: str, progress: bool = False):
-    """Demonstrations of the patch sessions, with the corrections sessions' corrected frames."""
-    require_mode(refs, SKILL_MODES, what)
-    return demonstrations(refs, n_demos, what=what, progress=progress)
-
-
-def run_job(name: str, refs: list[SessionRef], jobs: Jobs, n_demos: int | None = None, progress: bool = True, vae: Trained | None = None) -> Trained:
-    """Run one job (not ``all``) on ``refs``; ``vae`` reuses a fitted VAE for the skill."""
-    from trainers.baselines import fit_dmp, fit_imitation_forest
-    from trainers.failure import fit_failure_map
-    from trainers.skill import fit_initiation, fit_skill
-    from trainers.vision import fit_vae
-
-    if name == "failure-map":  # Algorithm 1's labels: the corrections sessions' transitions are not used
-        patch = patch_only(refs, "the failure map")
-        result = fit_failure_map(patch, jobs.failure_map, n_demos, progress)
-        if len(patch) < len(refs):
-            result.sessions = [r.to_dict() for r in patch]
-        return result
-    if name == "vae":
-        return fit_vae(refs, demonstrations(refs, n_demos, what="the VAE", progress=progress), jobs.vae, progress)
-    if name == "skill":
-        demos = _patch_demos(refs, n_demos, "the skill", progress)
-        if vae is None and jobs.skill.inputs == "paper":
-            vae = fit_vae(refs, demos, replace(jobs.vae, camera=jobs.skill.camera), progress)
-        return fit_skill(refs, demos, jobs.skill, vae, progress)
-    if name == "initiation":
-        patch_only(refs, "the initiation set")
-        return fit_initiation(refs, _patch_demos(refs, n_demos, "the initiation set", progress), jobs.initiation, progress)
-    if name == "dmp":
-        return fit_dmp(refs, jobs.dmp, progress)
-    if name == "imitation":
-        require_mode(refs, "full-demo", "the imitation policy")
-        if jobs.imitation.policy == "forest":
-            return fit_imitation_forest(refs, jobs.imitation, replace(jobs.vae, camera=jobs.imitation.camera), n_demos, progress)
-        from trainers.lerobot_policy import fit_lerobot_policy
-
-        if n_demos is not None:
-            raise DataError("--demos selects demonstrations for patchdata's own models; a lerobot policy trains on the whole LeRobot dataset (record a session of N episodes instead)")
-        return fit_lerobot_policy(refs, jobs.imitation, progress)
-    raise DataError(f"unknown job {name!r}; one of {', '.join(JOBS)}")
+from trainers.sessions import SessionRef, patch_only, require_mode
 
 
 def _timed(timings: dict, name: str, fn):
@@ -136,7 +53,7 @@ def train_all(refs: list[SessionRef], full_refs: list[SessionRef], jobs: Jobs, o
     timings: dict[str, dict] = {}
     parts: dict[str, Trained] = {}
     parts["failure_map"] = _timed(timings, "failure_map", lambda: run_job("failure-map", refs, jobs, n_demos, progress))
-    demos = _timed(timings, "tables", lambda: _patch_demos(refs, n_demos, "the skill", progress))
+    demos = _timed(timings, "tables", lambda: patch_demonstrations(refs, n_demos, "the skill", progress))
     vae_job = replace(jobs.vae, camera=jobs.skill.camera)
     from trainers.skill import fit_initiation, fit_skill
     from trainers.vision import fit_vae, image_size

@@ -98,8 +98,9 @@ def run(args: argparse.Namespace) -> int:
 
     t = _step("2/3 train all (offline, from the recorded sessions only)")
     from patchdata._runtime import limit_threads
+    from trainers.jobs import Jobs
     from trainers.sessions import open_sessions
-    from trainers.train import Jobs, train_all
+    from trainers.train import train_all
 
     limit_threads(2)
     refs = open_sessions([patch])

@@ -1,24 +1,7 @@
 """Train models offline from recorded sessions (the simulator never runs) into bundles.
 
-Jobs:
-    failure-map   GP on g(s_t) over every plan transition (patch sessions; a corrections
-                  session's transitions are not used)
-    vae           the paper's VAE on the demonstrations' camera frames
-    skill         random forest on the expert_skill frames, and the skill_corrected frames of
-                  corrections sessions (record --mode corrections: the learned skill drove, the
-                  demonstrator's action is the label; one weight per frame, like a
-                  demonstration's): --skill-inputs observation (the
-                  default: the robot's own sensing -- pose relative to the perceived slot,
-                  gripper opening, contact, wrist force, depth below the touch-down, the
-                  carried piece's perceived turn and offset -> the setpoint's lead) or paper
-                  (the paper's formulation: VAE z of 5 + end-effector pose -> action, + its VAE)
-    initiation    Gaussian initiation set of the skill's start states (the first expert_skill
-                  state of each demonstration; never a corrections frame)
-    dmp           goal-scaled DMP from one full-demo demonstration (needs --mode full-demo data)
-    imitation     whole-task policy from full-demo sessions: --policy forest | act | diffusion
-    all           failure map, VAE, skill, skill_paper (the paper's formulation, for the
-                  hybrid-paper condition) and initiation set (the hybrid), plus the DMP and
-                  the imitation policy from --full-demo-session: one bundle of sub-bundles
+The jobs (listed below) are registered in trainers/jobs.py: each job's name, its config
+class and its fit function; `all` trains a hybrid's every model into one bundle.
 
 Examples:
     patchdata train failure-map --session datasets/patch-21 --out models/fm
@@ -46,8 +29,6 @@ from pathlib import Path
 
 from patchdata.cli import CliError
 
-JOBS = ("failure-map", "vae", "skill", "initiation", "dmp", "imitation", "all")
-
 
 def _key_value(text: str) -> tuple[str, str]:
     if "=" not in text:
@@ -57,8 +38,11 @@ def _key_value(text: str) -> tuple[str, str]:
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
-    """Options of ``patchdata train``."""
-    parser.add_argument("job", choices=JOBS, help="what to train")
+    """Options of ``patchdata train``; the jobs are listed from their registry."""
+    from trainers.jobs import describe_jobs, job_names
+
+    parser.epilog = f"jobs:\n{describe_jobs()}"
+    parser.add_argument("job", choices=job_names(), help="what to train (listed below)")
     parser.add_argument("--session", type=Path, action="append", default=[], metavar="DIR", help="a recorded session (repeat to combine sessions)")
     parser.add_argument("--full-demo-session", type=Path, action="append", default=[], metavar="DIR", help="all: full-demo session(s) for the DMP and the imitation policy")
     parser.add_argument("--out", type=Path, required=True, metavar="DIR", help="the new bundle directory, e.g. models/NAME (must not exist)")
@@ -88,7 +72,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
 def _jobs(args: argparse.Namespace):
     from dataclasses import replace
 
-    from trainers.train import Jobs
+    from trainers.jobs import Jobs
 
     jobs = Jobs().with_seed(args.seed).with_jobs(args.threads_resolved)
     if args.camera:
@@ -167,7 +151,7 @@ def run(args: argparse.Namespace) -> int:
             total = timings["total"]
             print(f"wrote {path}  ({', '.join(f'{k} {v['wall_s']:.1f} s' for k, v in timings.items() if k != 'total')}; total {total['wall_s']:.1f} s wall, {total['cpu_s']:.1f} s CPU)")
         else:
-            from trainers.train import run_job
+            from trainers.jobs import run_job
 
             result = run_job(args.job, refs, jobs, args.demos, progress)
             path = result.save(args.out, sessions=[r.to_dict() for r in refs])

@@ -30,7 +30,8 @@ def hybrid_bundle(refs, tmp_path_factory):
     """A ``train all`` bundle of the shared patch session: failure map, observation skill (a
     one-setting grid), initiation set; no paper skill, no VAE (about 5 CPU s). Do not modify."""
     from trainers.config import SkillJob
-    from trainers.train import Jobs, train_all
+    from trainers.jobs import Jobs
+    from trainers.train import train_all
 
     grid = {"n_estimators": [10], "max_features": [1.0], "min_samples_leaf": [1], "max_depth": [8]}
     out = tmp_path_factory.mktemp("bundles") / "hybrid"

@@ -87,8 +87,9 @@ def test_train_uses_the_corrected_frames_with_the_demonstrations(patch_session, 
     from patchdata.models.bundle import read_config, read_metrics
     from trainers.config import SkillJob
     from trainers.data import SKILL_CODE, demonstrations
+    from trainers.jobs import Jobs
     from trainers.sessions import open_sessions
-    from trainers.train import Jobs, train_all
+    from trainers.train import train_all
 
     refs = open_sessions([patch_session, corrections_session])
     corrected = int(json.loads((corrections_session / "manifest.json").read_text())["episodes"][0]["corrected_frames"])
@@ -107,7 +108,7 @@ def test_train_uses_the_corrected_frames_with_the_demonstrations(patch_session, 
 
 def test_training_refuses_a_corrections_session_alone_where_it_cannot_help(corrections_session):
     from trainers.sessions import DataError, open_sessions
-    from trainers.train import Jobs, run_job
+    from trainers.jobs import Jobs, run_job
 
     refs = open_sessions([corrections_session])
     for job in ("failure-map", "initiation"):

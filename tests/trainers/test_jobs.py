@@ -12,7 +12,8 @@ import pytest
 from patchdata.models.bundle import describe, load_model, load_parts, read_config, read_metrics
 from trainers.config import DMPJob, FailureMapJob, ImitationJob, InitiationJob, SkillJob, VAEJob
 from trainers.data import demonstrations, failure_table
-from trainers.train import Jobs, run_job, train_all
+from trainers.jobs import Jobs, run_job
+from trainers.train import train_all
 
 pytestmark = pytest.mark.slow  # the fixtures record sessions
 
