@@ -32,7 +32,6 @@ from __future__ import annotations
 
 import contextlib
 import hashlib
-import importlib
 import os
 import shutil
 import socket
@@ -43,6 +42,8 @@ from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
+
+from patchdata.entry_points import load_entry_point
 
 SCRATCH_DIR = "patchdata-ray"
 """Actors' scratch directories live under ``<tmp>/patchdata-ray/<pid>-*`` on each node."""
@@ -191,11 +192,6 @@ def _remove_stale_scratch(parent: Path) -> None:
             pass  # another user's live process
 
 
-def _load(spec: str) -> Callable:
-    module, name = spec.split(":")
-    return getattr(importlib.import_module(module), name)
-
-
 class EpisodeWorker:
     """The body of one Ray actor: runs episodes with one runner, returns their files' bytes.
 
@@ -227,7 +223,7 @@ class EpisodeWorker:
         started, cpu = time.perf_counter(), time.process_time()
         if self._runner is None:
             cls, kwargs = self._spec
-            self._runner = _load(cls)(self.scratch, **kwargs)
+            self._runner = load_entry_point(cls)(self.scratch, **kwargs)
         payload, path = self._runner.run(job)
         data = Path(path).read_bytes()
         Path(path).unlink()

@@ -23,7 +23,6 @@ Usage::
 
 from __future__ import annotations
 
-import importlib
 from typing import TYPE_CHECKING, Any
 
 from patchdata.models.io import MODEL_FORMAT_VERSION, ModelFormatError
@@ -50,5 +49,7 @@ __all__ = ["DMP", "FEATURE_SETS", "FailureMap", "ForestSkill", "ImageVAE", "Init
 
 def __getattr__(name: str) -> Any:
     if name in _LAZY:
-        return getattr(importlib.import_module(_LAZY[name]), name)
+        from patchdata.entry_points import load_entry_point
+
+        return load_entry_point(f"{_LAZY[name]}:{name}")
     raise AttributeError(f"module 'patchdata.models' has no attribute {name!r}")

@@ -179,10 +179,9 @@ def read_metrics(path: Path) -> dict:
 
 
 def _model_class(model_type: str):
-    import importlib
+    from patchdata.entry_points import load_entry_point
 
-    module, name = MODEL_TYPES[model_type].split(":")
-    return getattr(importlib.import_module(module), name)
+    return load_entry_point(MODEL_TYPES[model_type])
 
 
 def load_model(path: Path) -> Any:

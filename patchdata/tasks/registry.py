@@ -21,10 +21,11 @@ Usage::
 
 from __future__ import annotations
 
-import importlib
 import re
 from dataclasses import dataclass, field, replace
 from typing import Any
+
+from patchdata.entry_points import load_entry_point
 
 _ID = re.compile(r"^(?P<name>[a-z][a-z0-9-]*?)(?:-v(?P<version>\d+))?$")
 
@@ -34,14 +35,6 @@ class UnknownTaskError(KeyError):
 
     def __str__(self) -> str:
         return str(self.args[0])
-
-
-def load_entry_point(entry_point: str) -> Any:
-    """The object an entry point string ``"package.module:attribute"`` names."""
-    module_name, _, attribute = entry_point.partition(":")
-    if not attribute:
-        raise ValueError(f"entry point {entry_point!r} must look like 'package.module:attribute'")
-    return getattr(importlib.import_module(module_name), attribute)
 
 
 @dataclass(frozen=True)
