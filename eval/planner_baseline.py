@@ -128,12 +128,12 @@ def run_baseline(config: BaselineConfig, task=None, on_trial: Callable[[TrialRes
     ``task`` may be passed to reuse a built task (it must match ``config.task`` and
     ``config.obstacle``); ``on_trial`` is called after every trial (a progress bar, say).
     """
-    from patchdata.tasks import make, spec
+    from patchdata.tasks import make_task, spec
 
     task_spec = spec(config.task)
     own = task is None
     if own:
-        task = make(task_spec.id, obstacle=config.obstacle) if config.obstacle else make(task_spec.id)
+        task = make_task(task_spec.id, obstacle=config.obstacle)
     indices = list(trials if trials is not None else (config.trials if config.trials is not None else range(task_spec.n_trials)))
     detector = AnomalyDetector(config.transition_model)
     results = []

@@ -21,6 +21,9 @@ Episode ``seed_index * n_trials + trial`` of a cell is that trial with the seed_
 An episode file exists only once its episode finished, so an interrupted evaluation resumes
 with exactly the missing episodes. ``--workers K`` runs episodes in K processes; ``ray`` (a
 :class:`recorders.ray_pool.RayOptions`) runs them on Ray actors instead (:mod:`eval.ray_eval`).
+Every back end runs an episode with an :class:`eval.evaluator.Evaluator`; that module holds
+the types of one episode (:class:`EvalConfig`, :class:`Cell`, :class:`Item`), which this
+module re-exports.
 
 Usage::
 
@@ -34,61 +37,21 @@ from __future__ import annotations
 
 import json
 import multiprocessing as mp
-import time
 from collections.abc import Callable
-from dataclasses import dataclass
 from pathlib import Path
-
 from typing import TYPE_CHECKING
 
-from eval.conditions import Condition, parse_condition
-from patchdata.config import DictConfig
+from eval.conditions import parse_condition
+from eval.evaluator import EVAL_SEED_BASE, Cell, EvalConfig, Evaluator, Item
+
+__all__ = ["EVAL_SEED_BASE", "Cell", "EvalConfig", "Evaluator", "Item", "cells_for", "collect", "paper_cells", "run_cells", "work_items", "write_config"]
 
 if TYPE_CHECKING:
     from recorders.ray_pool import RayOptions
 
-EVAL_SEED_BASE = 1_000_000
-"""Evaluation seed s resets trials with seed ``EVAL_SEED_BASE + s``."""
 DOOR_TASK = "door-opening-v0"
 INSERTION_TASK = "shape-insertion-v0"
 PAPER_SWEEP = (1, 5, 10, 20)
-
-
-@dataclass(frozen=True)
-class EvalConfig(DictConfig):
-    """What every cell of an evaluation shares (saved in ``OUT/eval.json`` and each manifest)."""
-
-    trials: tuple[int, ...] | None = None
-    """Trial indices; None means all of each task's trials."""
-    seeds: tuple[int, ...] = (0,)
-    models: str | None = None
-    """The ``patchdata train all`` bundle the learned conditions use."""
-    images: bool = False
-    """Log every camera with every frame (off: only what a controller reads is rendered)."""
-    camera_size: int = 64
-    max_steps: int = 800
-    """Step budget of a finishing controller (skill, DMP, policy)."""
-
-
-@dataclass(frozen=True)
-class Cell:
-    """One condition on one task, with or without the obstacle."""
-
-    task: str
-    obstacle: bool
-    condition: Condition
-
-    @property
-    def key(self) -> str:
-        """``<task name>[-obstacle]/<condition>``: also the cell's directory under OUT."""
-        name = self.task.rsplit("-v", 1)[0]
-        return f"{name}{'-obstacle' if self.obstacle else ''}/{self.condition.name}"
-
-    def to_dict(self) -> dict:
-        """JSON-ready form."""
-        return {"key": self.key, "task": self.task, "obstacle": self.obstacle, "condition": self.condition.name,
-                "kind": self.condition.kind, "demos": self.condition.demos, "variant": self.condition.variant,
-                "learned": self.condition.learned, "deployable": self.condition.deployable}
 
 
 def cells_for(task: str, obstacle: bool, conditions: list[str]) -> list[Cell]:
@@ -122,17 +85,6 @@ def episode_number(cell: Cell, seed_index: int, trial: int) -> int:
     return seed_index * spec(cell.task).n_trials + trial
 
 
-@dataclass(frozen=True)
-class Item:
-    """One episode to run."""
-
-    cell: Cell
-    seed_index: int
-    seed: int
-    trial: int
-    episode: int
-
-
 def work_items(out: Path, cells: list[Cell], config: EvalConfig) -> list[Item]:
     """The episodes still to run (finished episode files are skipped: resume)."""
     from patchdata.dataset.session import Session
@@ -146,79 +98,6 @@ def work_items(out: Path, cells: list[Cell], config: EvalConfig) -> list[Item]:
                 if number not in done:
                     items.append(Item(cell, si, seed, trial, number))
     return items
-
-
-class Evaluator:
-    """Runs episodes of cells in one process, keeping one task per (task, obstacle) and one
-    set of loaded models per condition."""
-
-    def __init__(self, out: Path, config: EvalConfig) -> None:
-        self.out = Path(out)
-        self.config = config
-        self._tasks: dict = {}
-        self._models: dict = {}
-
-    def task(self, cell: Cell):
-        """The built task of a cell (built once)."""
-        key = (cell.task, cell.obstacle)
-        if key not in self._tasks:
-            from patchdata.tasks import make, spec
-
-            kwargs = {"camera_height": self.config.camera_size, "camera_width": self.config.camera_size}
-            if spec(cell.task).supports_obstacle:
-                kwargs["obstacle"] = cell.obstacle
-            self._tasks[key] = make(cell.task, **kwargs)
-        return self._tasks[key]
-
-    def models(self, cell: Cell):
-        """The loaded models of a cell's condition (None for the planner)."""
-        if not cell.condition.needs_models:
-            return None
-        key = (cell.condition.name, cell.task)
-        if key not in self._models:
-            self._models[key] = cell.condition.load_models(Path(self.config.models) if self.config.models else None, cell.task)
-        return self._models[key]
-
-    def run(self, item: Item) -> dict:
-        """Run and log one episode; returns its summary."""
-        from patchdata.anomaly import AnomalyDetector
-        from patchdata.dataset.mcap_episode import EpisodeWriter
-        from patchdata.dataset.session import Session
-        from patchdata.rollout import Rollout, run_episode
-        from recorders.episode import episode_summary
-
-        cell, config = item.cell, self.config
-        task = self.task(cell)
-        session = Session(self.out / cell.key)
-        session.episode_dir.mkdir(parents=True, exist_ok=True)
-        seed = EVAL_SEED_BASE + item.seed
-        metadata = {"episode": item.episode, "trial": item.trial, "seed": seed, "task": task.task_id,
-                    "description": task.describe_trial(item.trial), "mode": "eval", "condition": cell.condition.name}
-        hooks = cell.condition.episode_hooks(task, self.models(cell), seed, item.trial, config.max_steps)
-        t0 = time.perf_counter()
-        with EpisodeWriter(session.episode_path(item.episode), fps=task.config.control_freq, metadata=metadata) as writer:
-            cameras = None if config.images else ()
-            rollout = Rollout(task, AnomalyDetector(), writer=writer, cameras=cameras)
-            result = run_episode(rollout, item.trial, seed, **hooks.run_kwargs())
-            summary = episode_summary(item.episode, result)
-            summary.update({
-                "condition": cell.condition.name,
-                "demo": False,
-                "eval_seed": item.seed,
-                "time_s": round(time.perf_counter() - t0, 3),
-                "finisher": result.finisher,
-                "finisher_steps": result.finisher_steps,
-                **hooks.summary(),
-            })
-            writer.write_phase(result.frames, "done", result.outcome.outcome)
-            writer.write_summary(result.frames, summary)
-        return summary
-
-    def close(self) -> None:
-        """Release the simulators."""
-        for task in self._tasks.values():
-            task.close()
-        self._tasks.clear()
 
 
 def _worker(out: str, config: EvalConfig, items: list[Item], queue, threads: int) -> None:

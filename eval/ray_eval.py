@@ -1,4 +1,4 @@
-"""Evaluation on Ray: each actor keeps one :class:`eval.protocol.Evaluator` (its tasks and loaded
+"""Evaluation on Ray: each actor keeps one :class:`eval.evaluator.Evaluator` (its tasks and loaded
 models) for many episodes; the episode files stream back to the driver through
 :class:`recorders.ray_pool.RayPool`, which writes them into the cells' sessions.
 
@@ -18,7 +18,7 @@ import dataclasses
 from collections.abc import Callable
 from pathlib import Path
 
-from eval.protocol import EvalConfig, Evaluator, Item
+from eval.evaluator import EvalConfig, Evaluator, Item
 from recorders.ray_pool import RayOptions, RayPool, ray_connection
 
 

@@ -256,7 +256,7 @@ def suggest(inputs: SuggestInputs, config: SuggestConfig, task=None, models=None
     called after each candidate is scored (a progress bar, say).
     """
     from eval.suggest_inputs import SuggestError, load_scoring_models
-    from patchdata.tasks import make, spec
+    from patchdata.tasks import make_task, spec
 
     task_spec = spec(inputs.task)
     trials = list(config.trials) if config.trials is not None else list(range(task_spec.n_trials))
@@ -266,7 +266,7 @@ def suggest(inputs: SuggestInputs, config: SuggestConfig, task=None, models=None
     models = models if models is not None else load_scoring_models(inputs.bundle)
     own = task is None
     if own:
-        task = make(task_spec.id, obstacle=inputs.obstacle) if task_spec.supports_obstacle else make(task_spec.id)
+        task = make_task(task_spec.id, obstacle=inputs.obstacle)
     sigma_prior = prior_sigma(models.failure_map)
     scored: list[Candidate] = []
     try:

@@ -50,14 +50,11 @@ if TYPE_CHECKING:
 
 
 def make_task(config: RecorderConfig) -> Task:
-    """The task ``config`` records: its cameras at ``camera_size``, and its obstacle setting
-    where the task supports one."""
-    from patchdata.tasks import make, spec
+    """The task ``config`` records (:func:`patchdata.tasks.make_task`: its cameras at
+    ``camera_size``, its obstacle setting where the task supports one)."""
+    from patchdata.tasks import make_task as make
 
-    kwargs = {"camera_height": config.camera_size, "camera_width": config.camera_size}
-    if spec(config.task).supports_obstacle:
-        kwargs["obstacle"] = config.obstacle
-    return make(config.task, **kwargs)
+    return make(config.task, camera_size=config.camera_size, obstacle=config.obstacle)
 
 
 def make_expert(task: Task, config: RecorderConfig, handover: Handover | None = None, device=None) -> Controller:

@@ -3,7 +3,7 @@
 Every module's imports, at the top and inside functions, are parsed; a module may import its
 own layer and the layers below it. The CLI (``patchdata/cli.py`` and ``patchdata/commands``)
 is the one roof allowed to import every layer, and only lazily (inside functions). No two
-modules import each other (but the ones :data:`KNOWN_CYCLES` names).
+modules import each other.
 """
 
 from __future__ import annotations
@@ -87,10 +87,6 @@ def test_cli_says_it_is_the_roof():
     assert "every layer" in doc and "lazily" in doc
 
 
-KNOWN_CYCLES = {("eval.protocol", "eval.ray_eval")}
-"""Two-module import cycles not untied yet: run_cells' Ray branch imports eval.ray_eval, whose
-actors need protocol's EvalConfig, Evaluator and Item (issue 20: one episode runner)."""
-
 
 def module_imports(sources: dict[str, str]) -> dict[str, set[str]]:
     """Project modules each module imports (at the top or inside functions), by dotted name;
@@ -121,7 +117,7 @@ def two_module_cycles(sources: dict[str, str]) -> set[tuple[str, str]]:
 
 
 def test_no_two_modules_import_each_other():
-    assert two_module_cycles(project_sources()) == KNOWN_CYCLES
+    assert two_module_cycles(project_sources()) == set()
 
 
 def test_the_cycle_check_sees_imports_inside_functions():

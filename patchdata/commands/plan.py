@@ -73,11 +73,11 @@ def run(args: argparse.Namespace) -> int:
 
     from eval.planner_baseline import BaselineConfig, payload, run_baseline, totals
     from patchdata.anomaly import TransitionModel
-    from patchdata.tasks import make
+    from patchdata.tasks import make_task
 
     model = TransitionModel(k0_pos=args.k0, k0_rot=args.k0, p=args.p, z=args.z)
     config = BaselineConfig(task=spec.id, obstacle=args.obstacle, seed=args.seed, trials=tuple(trials), transition_model=model)
-    task = make(spec.id, obstacle=True) if args.obstacle else make(spec.id)
+    task = make_task(spec.id, obstacle=args.obstacle)
     bar = tqdm(total=len(trials), unit="trial", desc=f"plan {spec.name}{' +obstacle' if args.obstacle else ''}")
     start = time.perf_counter()
 

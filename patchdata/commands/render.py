@@ -49,12 +49,9 @@ def run(args: argparse.Namespace) -> int:
         raise CliError(f"--size {args.size} out of range; use 16..2048 pixels")
     from PIL import Image
 
-    from patchdata.tasks import make
+    from patchdata.tasks import make_task
 
-    kwargs = {"camera_height": args.size, "camera_width": args.size}
-    if spec.supports_obstacle:
-        kwargs["obstacle"] = args.obstacle
-    task = make(spec.id, **kwargs)
+    task = make_task(spec.id, camera_size=args.size, obstacle=args.obstacle)
     try:
         obs = task.reset(trial=args.trial, seed=args.seed)
         args.out.mkdir(parents=True, exist_ok=True)

@@ -45,9 +45,9 @@ def run(args: argparse.Namespace) -> int:
     from PIL import Image
     from tqdm import tqdm
 
-    from patchdata.tasks import load_entry_point, make
+    from patchdata.tasks import load_entry_point, make_task
 
-    task = make(spec.id, obstacle=args.obstacle)
+    task = make_task(spec.id, obstacle=args.obstacle)
     rows = []
     if args.out is not None:
         args.out.mkdir(parents=True, exist_ok=True)

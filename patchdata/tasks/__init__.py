@@ -2,11 +2,12 @@
 
 Usage::
 
-    from patchdata.tasks import make, registered
+    from patchdata.tasks import make, make_task, registered
     task = make("shape-insertion")
+    task = make_task("door-opening", camera_size=64, obstacle=True)  # the obstacle where supported
 """
 
-from patchdata.tasks.registry import TaskSpec, UnknownTaskError, load_entry_point, make, register, registered, spec, unregister
+from patchdata.tasks.registry import TaskSpec, UnknownTaskError, load_entry_point, make, make_task, register, registered, spec, unregister
 
 register(
     id="shape-insertion-v0",
@@ -33,4 +34,4 @@ register(
     pick_phases=("approach", "reach", "grasp"),
 )
 
-__all__ = ["TaskSpec", "UnknownTaskError", "load_entry_point", "make", "register", "registered", "spec", "unregister"]
+__all__ = ["TaskSpec", "UnknownTaskError", "load_entry_point", "make", "make_task", "register", "registered", "spec", "unregister"]

@@ -159,6 +159,20 @@ def spec(task_id: str) -> TaskSpec:
     raise UnknownTaskError(f"unknown task {task_id!r}; valid tasks: {valid}")
 
 
+def make_task(task_id: str, camera_size: int | None = None, obstacle: bool = False, **overrides):
+    """The task the recorder, the evaluator and the commands build: square cameras of
+    ``camera_size`` pixels (None: the :class:`TaskConfig` default) and ``obstacle`` where the
+    task supports one (a task without an obstacle option ignores it).
+
+    Other keyword arguments override :class:`TaskConfig` fields, as in :func:`make`.
+    """
+    if camera_size is not None:
+        overrides.update(camera_height=camera_size, camera_width=camera_size)
+    if spec(task_id).supports_obstacle:
+        overrides["obstacle"] = obstacle
+    return make(task_id, **overrides)
+
+
 def make(task_id: str, **overrides):
     """Build a task, with its spec stamped on it as ``task.spec`` (Gymnasium's ``env.spec``).
 
