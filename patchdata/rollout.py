@@ -61,6 +61,7 @@ import numpy as np
 from patchdata.anomaly import AnomalyDetector, RobotState, Transition
 from patchdata.control import Checkpoint, Command, Controller, Decision
 from patchdata.experts.dart import DartNoise
+from patchdata.files import jsonable
 from patchdata.vocabulary import DecisionKind, FinishReason, Phase, ReviewOutcome, Verdict
 
 if TYPE_CHECKING:
@@ -471,19 +472,8 @@ class Rollout:
 
 
 def _jsonable(value: Any) -> Any:
-    if isinstance(value, dict):
-        return {str(k): _jsonable(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_jsonable(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return [_jsonable(v) for v in value.tolist()]
-    if isinstance(value, (np.floating, float)):
-        return round(float(value), 6)
-    if isinstance(value, (np.integer,)):
-        return int(value)
-    if isinstance(value, (np.bool_,)):
-        return bool(value)
-    return value
+    """A decision's details as the episode log writes them: floats to 6 digits, NaN kept."""
+    return jsonable(value, digits=6, non_finite="keep")
 
 
 # -- the episode skeleton -------------------------------------------------------------------

@@ -24,7 +24,6 @@ Usage::
 from __future__ import annotations
 
 import json
-import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -58,12 +57,10 @@ class RecordingPlan:
 
 def write_plan(path: Path, plan: RecordingPlan) -> Path:
     """Write ``plan`` to ``path`` atomically (a temporary file, then renamed)."""
+    from patchdata.files import atomic_write
+
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(json.dumps(plan.to_dict(), indent=1) + "\n")
-    os.replace(tmp, path)
-    return path
+    return atomic_write(path, json.dumps(plan.to_dict(), indent=1) + "\n", temp=path.with_name(f".{path.name}.tmp"))
 
 
 def read_plan(path: Path) -> RecordingPlan:

@@ -157,19 +157,10 @@ def describe_loss(event: dict) -> str:
 def write_atomically(path: Path, data: bytes) -> None:
     """Write ``data`` to ``path`` as ``path.partial``, fsync, rename: a reader sees no file or all of it."""
     from patchdata.dataset.mcap_episode import PARTIAL_SUFFIX
+    from patchdata.files import atomic_write
 
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    partial = path.with_name(path.name + PARTIAL_SUFFIX)
-    try:
-        with open(partial, "wb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(partial, path)
-    except BaseException:
-        partial.unlink(missing_ok=True)  # a full disk or an interrupt leaves no half-written file
-        raise
+    atomic_write(path, data, temp=path.with_name(path.name + PARTIAL_SUFFIX))
 
 
 def _scratch_parent() -> Path:

@@ -17,13 +17,13 @@ Usage::
 from __future__ import annotations
 
 import hashlib
-import os
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from patchdata.dataset import schema
+from patchdata.files import atomic_write
 from trainers.sessions import DataError, SessionRef
 
 CACHE_DIR = "cache"
@@ -162,10 +162,8 @@ def session_frames(ref: SessionRef, camera: str, size: int | None = None, progre
             pass  # a damaged cache is decoded again
     cache = decode_session(ref, camera, size, progress)
     try:
-        path.parent.mkdir(exist_ok=True)
-        tmp = path.with_name(path.stem + ".tmp.npz")
-        np.savez_compressed(tmp, frames=cache.frames, episode=cache.episode, frame_index=cache.frame_index, fingerprint=np.array(cache.fingerprint))
-        os.replace(tmp, path)
+        atomic_write(path, lambda f: np.savez_compressed(f, frames=cache.frames, episode=cache.episode, frame_index=cache.frame_index,
+                                                         fingerprint=np.array(cache.fingerprint)), fsync=False)
     except OSError:
         pass  # read-only session: decode each time
     return cache

@@ -31,6 +31,7 @@ import numpy as np
 from patchdata.dataset import schema
 from patchdata.dataset.errors import SessionError
 from patchdata.dataset.mcap_episode import PARTIAL_SUFFIX, DamagedEpisodeError, EpisodeData, read_episode
+from patchdata.files import atomic_write
 
 EPISODE_GLOB = "episode_*.mcap"
 
@@ -44,20 +45,6 @@ def software_versions() -> dict[str, str]:
         except importlib_metadata.PackageNotFoundError:
             out[name] = "missing"
     return out
-
-
-def _atomic_write(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` through a temporary file: readers see the old or the new file."""
-    tmp = path.with_name(path.name + ".tmp")
-    try:
-        with open(tmp, "w") as f:
-            f.write(text)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except OSError:
-        tmp.unlink(missing_ok=True)  # a full disk leaves the old file, not a half-written one
-        raise
 
 
 class Session:
@@ -161,7 +148,7 @@ class Session:
             "derived": dict(sorted((derived or {}).items())),
         }
         self.root.mkdir(parents=True, exist_ok=True)
-        _atomic_write(self.manifest_path, seal_manifest(payload))
+        atomic_write(self.manifest_path, seal_manifest(payload))
 
 
 def manifest_entry(summary: dict, path: Path, digest=None) -> dict:
@@ -350,13 +337,7 @@ def build_transitions(session: Session, episodes: list[EpisodeData]) -> int:
         "start_contact", "action", "expected_pos", "expected_quat", "expected_contact", "observed_pos", "observed_quat",
         "observed_contact", "error_pos_m", "error_rot", "sigma_pos_m", "sigma_rot", "bound_z",
     ])
-    tmp = session.transitions_path.with_name(session.transitions_path.name + ".tmp")
-    try:
-        table.to_parquet(tmp, index=False, write_page_checksum=True)
-        os.replace(tmp, session.transitions_path)
-    except OSError:
-        tmp.unlink(missing_ok=True)
-        raise
+    atomic_write(session.transitions_path, lambda f: table.to_parquet(f, index=False, write_page_checksum=True), fsync=False)
     return len(table)
 
 

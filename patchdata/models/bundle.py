@@ -77,22 +77,10 @@ def library_versions() -> dict[str, str]:
 
 
 def _json(value: Any) -> Any:
-    """A JSON-ready copy (numpy scalars and arrays, tuples, paths)."""
-    import numpy as np
+    """A JSON-ready copy (numpy scalars and arrays, tuples, paths; NaN as null)."""
+    from patchdata.files import jsonable
 
-    if isinstance(value, dict):
-        return {str(k): _json(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_json(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return _json(value.tolist())
-    if isinstance(value, np.generic):
-        return value.item()
-    if isinstance(value, Path):
-        return str(value)
-    if isinstance(value, float) and value != value:
-        return None
-    return value
+    return jsonable(value, non_finite="null")
 
 
 def check_new(out: Path) -> None:

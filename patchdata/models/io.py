@@ -22,11 +22,12 @@ Usage::
 from __future__ import annotations
 
 import json
-import math
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from patchdata.files import jsonable
 
 MODEL_FORMAT_VERSION = 1
 """Version of the model directory layout; loading refuses any other value."""
@@ -39,20 +40,12 @@ class ModelFormatError(ValueError):
 
 
 def _jsonable(value: Any) -> Any:
-    """A JSON-compatible copy of a hyper-parameter or fitted value (tuples become lists)."""
-    if isinstance(value, dict):
-        return {str(k): _jsonable(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_jsonable(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return _jsonable(value.tolist())
-    if isinstance(value, np.generic):
-        return value.item()
-    if isinstance(value, float) and not math.isfinite(value):
-        return None if math.isnan(value) else ("inf" if value > 0 else "-inf")
-    if value is None or isinstance(value, (str, bool, int, float)):
-        return value
-    raise TypeError(f"cannot write {type(value).__name__} to {PARAMS_FILE}: {value!r}")
+    """A JSON-compatible copy of a hyper-parameter or fitted value (tuples become lists); a
+    value JSON cannot hold is a TypeError naming the file."""
+    try:
+        return jsonable(value, strict=True)
+    except TypeError as exc:
+        raise TypeError(f"{exc} (in {PARAMS_FILE})") from None
 
 
 def _params_from_json(params: dict[str, Any]) -> dict[str, Any]:

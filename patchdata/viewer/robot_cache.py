@@ -30,7 +30,6 @@ import importlib.metadata
 import importlib.util
 import json
 import os
-import tempfile
 import zipfile
 from collections.abc import Sequence
 from pathlib import Path
@@ -38,6 +37,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from patchdata.files import atomic_write
 from patchdata.viewer.robot_meshes import ARM_DETAIL, GHOST_DETAIL, LinkMesh, MeshDetail
 from patchdata.viewer.robot_model import RobotModel
 
@@ -88,11 +88,8 @@ def save_robot(robot: RobotModel, path: Path) -> Path:
         for mesh in robot.meshes(detail):
             for name in _FIELDS:
                 arrays[f"{k}/{mesh.body}/{name}"] = getattr(mesh, name)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with tempfile.NamedTemporaryFile(dir=path.parent, prefix=path.name, suffix=".tmp", delete=False) as tmp:
-        np.savez(tmp, **arrays)
-    os.replace(tmp.name, path)
-    return path
+    # a temporary name of this process's own: two viewers may cache the same robot at once
+    return atomic_write(path, lambda f: np.savez(f, **arrays), temp=path.with_name(f"{path.name}.{os.getpid()}.tmp"), fsync=False)
 
 
 def load_robot(path: Path) -> RobotModel:
