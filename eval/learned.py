@@ -31,13 +31,15 @@ import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
 from patchdata.control import Command, Controller
-from patchdata.geometry import Pose
+from patchdata.geometry import Pose, clip_norm, step_toward
 from patchdata.planning.plan import Plan
 from patchdata.tasks.base import Observation, Task, down_quat
 from patchdata.vocabulary import Phase
 
 MAX_STEP_M = 0.01
 """Largest translation a learned controller commands per step (the expert's free-motion step)."""
+DMP_MAX_STEP_M = 0.03
+"""Largest step of the DMP controller toward its trajectory's next point."""
 
 
 def _image(images: dict[str, np.ndarray], camera: str, size: int) -> np.ndarray:
@@ -102,10 +104,7 @@ class ForestController(Controller):
 
 def _action(a: np.ndarray, obs: Observation) -> np.ndarray:
     """A predicted action made valid: translation clipped, quaternion normalised, gripper +-1."""
-    delta = np.asarray(a[:3], dtype=float)
-    norm = float(np.linalg.norm(delta))
-    if norm > MAX_STEP_M:
-        delta *= MAX_STEP_M / norm
+    delta = clip_norm(np.asarray(a[:3], dtype=float), MAX_STEP_M)
     quat = np.asarray(a[3:7], dtype=float)
     quat = quat / np.linalg.norm(quat) if np.linalg.norm(quat) > 1e-6 else np.asarray(obs.eef_quat, dtype=float)
     return np.concatenate([delta, quat, [1.0 if a[7] > 0 else -1.0]])
@@ -316,11 +315,7 @@ class DMPController(Controller):
         if not self._plan:
             return None
         target, quat, gripper = self._plan.pop(0)
-        delta = target - self._task.commanded_position()
-        norm = float(np.linalg.norm(delta))
-        if norm > 0.03:
-            delta *= 0.03 / norm
-        return Command(np.concatenate([delta, quat, [gripper]]), self.phase)
+        return Command(np.concatenate([step_toward(target, self._task.commanded_position(), DMP_MAX_STEP_M), quat, [gripper]]), self.phase)
 
 
 class DMPModels:

@@ -2,6 +2,10 @@
 
 Quaternions are (x, y, z, w), as in scipy and robosuite; MuJoCo's (w, x, y, z) is only
 used at the boundary with the simulator (:func:`quat_wxyz`, :func:`quat_xyzw`).
+
+:func:`step_toward` (and :func:`clip_norm` under it) is the one "a step toward a target, at
+most so long" of the controllers: the plan executor, the scripted experts, the motion
+primitives, the learned controllers and the task's own action clip.
 """
 
 from __future__ import annotations
@@ -13,6 +17,17 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from patchdata.rotations import angle_between
+
+
+def clip_norm(vector: np.ndarray, max_norm: float) -> np.ndarray:
+    """``vector`` scaled down to length ``max_norm`` where it is longer (as it is otherwise)."""
+    norm = np.linalg.norm(vector)
+    return vector * (max_norm / norm) if norm > max_norm else vector
+
+
+def step_toward(target: np.ndarray, current: np.ndarray, max_step: float) -> np.ndarray:
+    """The translation from ``current`` toward ``target``: all of it, or ``max_step`` of it."""
+    return clip_norm(np.asarray(target, dtype=float) - current, max_step)
 
 
 def quat_xyzw(wxyz: np.ndarray) -> np.ndarray:

@@ -16,7 +16,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from patchdata.geometry import quat_angle
+from patchdata.geometry import quat_angle, step_toward
 from patchdata.tasks.base import Observation, Task
 
 StepHook = Callable[[np.ndarray, Observation], None]
@@ -43,10 +43,7 @@ def move_to(
         current = task.eef_pose()
         if np.linalg.norm(pos - current.position) <= tol_m and quat_angle(np.array(current.quat), quat) <= tol_rad:
             return True
-        remaining = pos - task.commanded_position()
-        norm = np.linalg.norm(remaining)
-        delta = remaining if norm <= step_m else remaining * (step_m / norm)
-        action = np.concatenate([delta, quat, [gripper]])
+        action = np.concatenate([step_toward(pos, task.commanded_position(), step_m), quat, [gripper]])
         obs = task.step(action)
         if on_step is not None:
             on_step(action, obs)

@@ -37,7 +37,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
-from patchdata.geometry import Pose
+from patchdata.geometry import Pose, step_toward
 from patchdata.tasks.door_opening import (
     LEVER_DIAMETER,
     PLAN_OPEN_ANGLE,
@@ -129,10 +129,7 @@ class ScriptedDoorExpert:
 
     # -- action generation --------------------------------------------------------------
     def _toward(self, target: np.ndarray, quat: np.ndarray, gripper: float, step: float) -> np.ndarray:
-        remaining = np.asarray(target, dtype=float) - self.task.commanded_position()
-        norm = float(np.linalg.norm(remaining))
-        delta = remaining if norm <= step else remaining * (step / norm)
-        return np.concatenate([delta, quat, [gripper]])
+        return np.concatenate([step_toward(target, self.task.commanded_position(), step), quat, [gripper]])
 
     def _travel(self, goal: Pose, gripper: float, step: float, tol: float = 0.005, limit: int = 200, settle: int = 15):
         """Walk the setpoint to ``goal``, turning the hand with the distance covered; done

@@ -56,6 +56,7 @@ import numpy as np
 
 from patchdata.config import DictConfig
 from patchdata.experts.scripted import ExpertConfig, ScriptedInsertionExpert
+from patchdata.geometry import clip_norm
 from patchdata.tasks import board
 from patchdata.tasks.base import down_quat, grip_yaw
 
@@ -180,8 +181,7 @@ def search_output(row: np.ndarray, config: SearchConfig) -> np.ndarray:
     if config.strategy == "slide" or config.raster_on_piece:  # aim the piece's centre, not the hand's
         p = p + np.array([_col(row, "held_dx"), _col(row, "held_dy")])
     if config.strategy == "slide":
-        distance = float(np.linalg.norm(p))
-        lead = -p if distance <= config.slide_step_m else -p * (config.slide_step_m / distance)
+        lead = clip_norm(-p, config.slide_step_m)
         return np.array([lead[0], lead[1], -config.press_m, dyaw, 1.0])
     caught = _col(row, "sink") < -config.caught_m
     if caught:

@@ -25,7 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from patchdata.geometry import Pose
+from patchdata.geometry import Pose, step_toward
 from patchdata.tasks import board
 from patchdata.tasks.base import down_quat, grip_yaw
 from patchdata.tasks.shape_insertion import ShapeInsertionTask
@@ -128,10 +128,7 @@ class ScriptedInsertionExpert:
 
     # -- action generation --------------------------------------------------------------
     def _toward(self, target: np.ndarray, quat: np.ndarray, gripper: float, step: float) -> np.ndarray:
-        remaining = np.asarray(target) - self.task.commanded_position()
-        norm = np.linalg.norm(remaining)
-        delta = remaining if norm <= step else remaining * (step / norm)
-        return np.concatenate([delta, quat, [gripper]])
+        return np.concatenate([step_toward(target, self.task.commanded_position(), step), quat, [gripper]])
 
     def _reach(self, target, quat, gripper, step=None, tol=0.006, limit=150, settle=15):
         """Walk the setpoint to ``target``; done when the hand is within ``tol`` or has had
@@ -262,11 +259,7 @@ class ScriptedInsertionExpert:
             bottom = floor_z if over_hole else self._surface_z()
             z = bottom - offset[2] - self.config.press_depth_m
             target = np.array([xy[0], xy[1], z])
-            delta = target - self.task.commanded_position()
-            norm = np.linalg.norm(delta)
-            if norm > self.config.step_m:
-                delta *= self.config.step_m / norm
-            yield np.concatenate([delta, quat, [1.0]])
+            yield np.concatenate([step_toward(target, self.task.commanded_position(), self.config.step_m), quat, [1.0]])
         yield from self._hold(1.0, 4, quat)
         yield from self._release(quat)
 

@@ -24,7 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from patchdata.control import Checkpoint, Command, Controller
-from patchdata.geometry import quat_angle
+from patchdata.geometry import quat_angle, step_toward
 from patchdata.planning.plan import Plan, Waypoint
 from patchdata.tasks.base import Observation, Task
 from patchdata.vocabulary import Phase
@@ -105,9 +105,7 @@ class PlanExecutor(Controller):
             self._gripper = wp.gripper
             self._begin(self._index + 1)
             return Checkpoint(wp)
-        remaining = wp.target.position - self._task.commanded_position()
-        norm = float(np.linalg.norm(remaining))
-        delta = remaining if norm <= wp.step_m else remaining * (wp.step_m / norm)
+        delta = step_toward(wp.target.position, self._task.commanded_position(), wp.step_m)
         self._steps += 1
         return Command(np.concatenate([delta, np.array(wp.target.quat), [wp.gripper]]), self.phase, wp.index)
 

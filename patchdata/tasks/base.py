@@ -36,7 +36,7 @@ from scipy.spatial.transform import Rotation
 
 from patchdata import rotations, speed
 from patchdata._runtime import import_robosuite
-from patchdata.geometry import Pose, quat_xyzw
+from patchdata.geometry import Pose, clip_norm, quat_xyzw
 from patchdata.perception import CLOSE_PREFIX, CloseRangeTagEstimator, ContactSensor, TagPoseEstimator
 from patchdata.rendering import CameraRig
 from patchdata.spaces import ACTION_NAMES, CAMERA_SOURCES, CAMERAS, STATE_NAMES  # noqa: F401  (re-exported)
@@ -235,10 +235,7 @@ class Task(abc.ABC):
         action = np.asarray(action, dtype=float)
         if action.shape != (len(ACTION_NAMES),):
             raise ValueError(f"action must have {len(ACTION_NAMES)} values {ACTION_NAMES}, got shape {action.shape}")
-        delta = action[:3]
-        norm = np.linalg.norm(delta)
-        if norm > self.config.max_step_m:
-            delta = delta * (self.config.max_step_m / norm)
+        delta = clip_norm(action[:3], self.config.max_step_m)
         measured = self.eef_pose().position
         target = self._setpoint + delta
         lead = target - measured
