@@ -183,10 +183,10 @@ class Condition:
 class Planner(Condition):
     """Plan on the approximate model and execute all of it."""
 
-    key: ClassVar[str] = "planner"
-    summary: ClassVar[str] = "the pure planner: plan on the approximate model, execute all of it"
-    kind: ClassVar[str] = "planner"
-    needs_models: ClassVar[bool] = False
+    key = "planner"
+    summary = "the pure planner: plan on the approximate model, execute all of it"
+    kind = "planner"
+    needs_models = False
 
     def check_models(self, root: Path, task: str, extra: list[Path] | None = None, camera_size: int | None = None) -> None:
         """The planner reads no models."""
@@ -204,11 +204,11 @@ class Planner(Condition):
 class Hybrid(Condition):
     """Algorithm 2 with the bundle's failure map, initiation set and skill."""
 
-    key: ClassVar[str] = "hybrid"
-    summary: ClassVar[str] = "Algorithm 2 (eval.hybrid) with a `train all` bundle"
-    kind: ClassVar[str] = "hybrid"
-    sweep: ClassVar[bool] = True
-    parts: ClassVar[tuple[str, ...]] = HYBRID_PARTS
+    key = "hybrid"
+    summary = "Algorithm 2 (eval.hybrid) with a `train all` bundle"
+    kind = "hybrid"
+    sweep = True
+    parts = HYBRID_PARTS
     skill_part: ClassVar[str] = "skill"
     """The bundle part that holds the skill."""
     expert: ClassVar[str | None] = None
@@ -273,13 +273,13 @@ class Hybrid(Condition):
 class HybridPaper(Hybrid):
     """Algorithm 2 with the paper's skill formulation (the bundle's ``skill_paper`` part)."""
 
-    key: ClassVar[str] = "hybrid-paper"
-    summary: ClassVar[str] = "Algorithm 2 with the paper's skill formulation (VAE z + eef pose -> random forest: part skill_paper)"
-    variant: ClassVar[str | None] = "paper"
-    sweep: ClassVar[bool] = False
-    parts: ClassVar[tuple[str, ...]] = ("failure_map", "initiation", "skill_paper")
-    skill_part: ClassVar[str] = "skill_paper"
-    missing_hint: ClassVar[str] = " (train all writes it unless --no-paper-skill was given; retrain the bundle without it)"
+    key = "hybrid-paper"
+    summary = "Algorithm 2 with the paper's skill formulation (VAE z + eef pose -> random forest: part skill_paper)"
+    variant = "paper"
+    sweep = False
+    parts = ("failure_map", "initiation", "skill_paper")
+    skill_part = "skill_paper"
+    missing_hint = " (train all writes it unless --no-paper-skill was given; retrain the bundle without it)"
 
     def hint(self, missing: list[str]) -> str:
         """A bundle without ``skill_paper`` is told how to get one."""
@@ -287,39 +287,44 @@ class HybridPaper(Hybrid):
 
 
 @dataclass(frozen=True)
-class ExpertObserved(Hybrid):
-    """Diagnostic: the observation-only demonstrator in the skill's place."""
+class _ScriptedSkill(Hybrid):
+    """Diagnostic: Algorithm 2 with a scripted expert in the skill's place
+    (:class:`eval.learned.ExpertSkill`, without DART noise); not a registered condition itself."""
 
-    key: ClassVar[str] = "expert-observed"
-    summary: ClassVar[str] = "diagnostic: Algorithm 2 with the observation-only demonstrator in the skill's place"
-    variant: ClassVar[str | None] = "expert-observed"
-    learned: ClassVar[bool] = False
-    sweep: ClassVar[bool] = False
-    expert: ClassVar[str | None] = "observed"
+    learned = False
+    sweep = False
 
 
 @dataclass(frozen=True)
-class ExpertTrue(Hybrid):
-    """Diagnostic: the scripted expert on the true state in the skill's place (not deployable)."""
+class ExpertObserved(_ScriptedSkill):
+    """The observation-only demonstrator in the skill's place: what a perfect copy of the
+    demonstrations can do."""
 
-    key: ClassVar[str] = "expert-true"
-    summary: ClassVar[str] = "diagnostic: the scripted expert on the true state in the skill's place (the ceiling; not deployable)"
-    variant: ClassVar[str | None] = "expert-true"
-    learned: ClassVar[bool] = False
-    deployable: ClassVar[bool] = False
-    sweep: ClassVar[bool] = False
-    expert: ClassVar[str | None] = "true"
+    key = variant = "expert-observed"
+    summary = "diagnostic: Algorithm 2 with the observation-only demonstrator in the skill's place"
+    expert = "observed"
+
+
+@dataclass(frozen=True)
+class ExpertTrue(_ScriptedSkill):
+    """The scripted expert on the simulator's true state in the skill's place: the pipeline's
+    ceiling, not deployable."""
+
+    key = variant = "expert-true"
+    summary = "diagnostic: the scripted expert on the true state in the skill's place (the ceiling; not deployable)"
+    expert = "true"
+    deployable = False
 
 
 @dataclass(frozen=True)
 class DMP(Condition):
     """The planner grasps and lifts, the DMP transports and inserts (paper V-A)."""
 
-    key: ClassVar[str] = "dmp"
-    summary: ClassVar[str] = "the planner grasps and lifts (the task's pick_phases), the DMP transports and inserts"
-    kind: ClassVar[str] = "dmp"
-    parts: ClassVar[tuple[str, ...]] = ("dmp",)
-    missing_hint: ClassVar[str] = " (train all with --full-demo-session DIR adds the DMP and imitation policy)"
+    key = "dmp"
+    summary = "the planner grasps and lifts (the task's pick_phases), the DMP transports and inserts"
+    kind = "dmp"
+    parts = ("dmp",)
+    missing_hint = " (train all with --full-demo-session DIR adds the DMP and imitation policy)"
 
     def _load(self, path: Path):
         from eval.learned import DMPModels
@@ -346,11 +351,11 @@ class DMP(Condition):
 class Imitation(Condition):
     """A whole-task imitation policy from the start (the bundle's ``imitation`` part)."""
 
-    key: ClassVar[str] = "imitation"
-    summary: ClassVar[str] = "a whole-task imitation policy from the start (part imitation: forest or lerobot policy)"
-    kind: ClassVar[str] = "imitation"
-    parts: ClassVar[tuple[str, ...]] = ("imitation",)
-    missing_hint: ClassVar[str] = DMP.missing_hint
+    key = "imitation"
+    summary = "a whole-task imitation policy from the start (part imitation: forest or lerobot policy)"
+    kind = "imitation"
+    parts = ("imitation",)
+    missing_hint = DMP.missing_hint
 
     def _load(self, path: Path):
         from eval.learned import ImitationModels
