@@ -12,6 +12,10 @@ Usage::
 from __future__ import annotations
 
 
+class IntegrityError(Exception):
+    """A file's bytes fail a check (:mod:`patchdata.dataset.integrity`); the message says which."""
+
+
 class SessionError(Exception):
     """A session cannot be used as asked; the message says why and what to do."""
 

@@ -15,6 +15,12 @@ Each damaged file becomes one :class:`Finding`: the file, what is wrong, and the
 repairs it (``patchdata recover DIR`` rebuilds derived files and sets damaged episodes aside;
 ``patchdata record --out DIR ... --resume`` records set-aside episodes again).
 
+The parts live by concept: checksums and the manifest's seal in
+:mod:`patchdata.dataset.checksums`, the MCAP record parser in
+:mod:`patchdata.dataset.mcap_records`, the Parquet checks in
+:mod:`patchdata.dataset.parquet_checks`; this module holds the verification and its report,
+and re-exports their names.
+
 Usage::
 
     digest = hash_file(Path("DIR/transitions.parquet"))        # FileDigest(size, sha256)
@@ -26,370 +32,35 @@ Usage::
 
 from __future__ import annotations
 
-import hashlib
-import io
 import json
-import os
-import re
-import struct
-import zlib
-from collections import Counter
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from patchdata.dataset import schema
+from patchdata.dataset.checksums import (
+    BLOCK_SIZE,
+    MANIFEST_CHECKSUM_KEY,
+    MANIFEST_CHECKSUMS_KEY,
+    FileDigest,
+    hash_file,
+    manifest_seal,
+    read_hashed,
+    recorded_digests,
+    seal_manifest,
+)
+from patchdata.dataset.errors import IntegrityError
+from patchdata.dataset.mcap_records import MCAP_MAGIC, McapContents, check_mcap, check_mcap_ends
+from patchdata.dataset.parquet_checks import check_parquet, parquet_rows
 from patchdata.dataset.versions import check_readable
 
-BLOCK_SIZE = 1 << 20
-"""Files are read and hashed in 1 MiB blocks."""
-
-MANIFEST_CHECKSUM_KEY = "manifest_sha256"
-"""The manifest's own SHA-256: of the file's bytes with this value replaced by 64 zeros. Every
-schema version keeps this key and this rule, so any patchdata can tell damage from a newer schema."""
-MANIFEST_CHECKSUMS_KEY = "checksums"
-"""Second marker of a sealed manifest (``"sha256"``): one flipped bit cannot remove both."""
-_ZEROS = "0" * 64
-_SEAL = re.compile(rb'"manifest_sha256": "([^"\n]*)"')
-_MARKER = re.compile(rb'"checksums": "sha256"')
-
-MCAP_MAGIC = b"\x89MCAP0\r\n"
-_FOOTER_SIZE = 1 + 8 + 8 + 8 + 4  # opcode, length, summary_start, summary_offset_start, summary_crc
-
-
-@dataclass(frozen=True)
-class FileDigest:
-    """Size in bytes and SHA-256 (hex) of one file."""
-
-    size: int
-    sha256: str
-
-    def to_dict(self) -> dict:
-        """JSON-ready form."""
-        return asdict(self)
-
-    @classmethod
-    def from_dict(cls, data: dict) -> "FileDigest":
-        """Inverse of :meth:`to_dict`."""
-        return cls(size=int(data["size"]), sha256=str(data["sha256"]))
-
-
-def hash_file(path: Path) -> FileDigest:
-    """Size and SHA-256 of ``path``, read once in 1 MiB blocks."""
-    h = hashlib.sha256()
-    buf = bytearray(BLOCK_SIZE)
-    view = memoryview(buf)
-    size = 0
-    with open(path, "rb", buffering=0) as f:
-        while n := f.readinto(buf):
-            h.update(view[:n])
-            size += n
-    return FileDigest(size, h.hexdigest())
-
-
-def read_hashed(path: Path) -> tuple[bytearray, FileDigest]:
-    """The bytes of ``path`` and their digest, from one read in 1 MiB blocks."""
-    h = hashlib.sha256()
-    with open(path, "rb", buffering=0) as f:
-        expected = os.fstat(f.fileno()).st_size
-        data = bytearray(expected)
-        view = memoryview(data)
-        pos = 0
-        while pos < expected:
-            n = f.readinto(view[pos:pos + BLOCK_SIZE])
-            if not n:
-                break
-            h.update(view[pos:pos + n])
-            pos += n
-        view.release()
-    if pos < expected:
-        del data[pos:]
-    return data, FileDigest(pos, h.hexdigest())
-
-
-# --- the manifest's own checksum -------------------------------------------------------------
-
-
-def seal_manifest(payload: dict) -> str:
-    """The manifest's JSON text with its own SHA-256 as the last key (see MANIFEST_CHECKSUM_KEY)."""
-    body = {MANIFEST_CHECKSUMS_KEY: "sha256", **{k: v for k, v in payload.items() if k not in (MANIFEST_CHECKSUM_KEY, MANIFEST_CHECKSUMS_KEY)}}
-    body[MANIFEST_CHECKSUM_KEY] = _ZEROS
-    text = json.dumps(body, indent=2) + "\n"
-    digest = hashlib.sha256(text.encode()).hexdigest()
-    head, sep, tail = text.rpartition(f'"{MANIFEST_CHECKSUM_KEY}": "{_ZEROS}"')
-    return head + f'"{MANIFEST_CHECKSUM_KEY}": "{digest}"' + tail
-
-
-def manifest_seal(data: bytes) -> str:
-    """``"ok"``, ``"damaged"`` (the checksum does not match or is missing) or ``"unsealed"``.
-
-    Unsealed manifests were written before checksums existed: they carry neither marker.
-    """
-    matches = list(_SEAL.finditer(data))
-    if not matches:
-        return "damaged" if _MARKER.search(data) else "unsealed"
-    m = matches[-1]
-    recorded = m.group(1).decode("ascii", "replace")
-    zeroed = data[:m.start(1)] + _ZEROS.encode() + data[m.end(1):]
-    return "ok" if hashlib.sha256(zeroed).hexdigest() == recorded else "damaged"
-
-
-# --- MCAP -------------------------------------------------------------------------------------
-
-
-class IntegrityError(Exception):
-    """A file's bytes fail a check; the message says which."""
-
-
-@dataclass
-class McapContents:
-    """What the verification pass learns from an episode file: message counts and the summary."""
-
-    topics: Counter = field(default_factory=Counter)
-    summary: dict | None = None
-    transitions: int = 0
-    unexpected: int = 0
-    schema_version: str | None = None
-
-    @property
-    def frames(self) -> int:
-        """Frames (one /robot/state message each)."""
-        return int(self.topics.get(schema.TOPIC_STATE, 0))
-
-    def frame_counts_agree(self) -> bool:
-        """Whether every per-frame channel holds the same number of messages."""
-        per_frame = [schema.TOPIC_ACTION, schema.TOPIC_SIM_STATE]
-        counts = [self.topics.get(t, 0) for t in per_frame]
-        counts += [n for t, n in self.topics.items() if t.startswith("/camera/") and n]
-        return all(c == self.frames for c in counts)
-
-
-def _parse_footer(tail: bytes) -> tuple[int, int, int]:
-    """(summary_start, summary_offset_start, summary_crc) from the file's last 37 bytes."""
-    if len(tail) < 8 + _FOOTER_SIZE:
-        raise IntegrityError("too short to be an MCAP file")
-    if tail[-8:] != MCAP_MAGIC:
-        raise IntegrityError("no MCAP magic at the end (truncated)")
-    opcode, length, summary_start, offset_start, crc = struct.unpack("<BQQQI", tail[-8 - _FOOTER_SIZE:-8])
-    if opcode != 0x02 or length != 20:
-        raise IntegrityError("no MCAP footer before the closing magic")
-    return summary_start, offset_start, crc
-
-
-def _footer(data: bytes | bytearray) -> tuple[int, int, int]:
-    if len(data) < 2 * len(MCAP_MAGIC) + _FOOTER_SIZE:
-        raise IntegrityError("too short to be an MCAP file")
-    return _parse_footer(bytes(data[-8 - _FOOTER_SIZE:]))
-
-
-def _check_summary_crc(data: bytes | bytearray, summary_start: int, crc: int) -> None:
-    footer_at = len(data) - 8 - _FOOTER_SIZE
-    start = summary_start or footer_at
-    if not len(MCAP_MAGIC) <= start <= footer_at:
-        raise IntegrityError("the footer points outside the file")
-    if crc and zlib.crc32(memoryview(data)[start:footer_at + _FOOTER_SIZE - 4]) != crc:
-        raise IntegrityError("summary CRC mismatch")
-
-
-_OP_CHANNEL, _OP_MESSAGE, _OP_CHUNK, _OP_METADATA, _OP_DATA_END = 0x04, 0x05, 0x06, 0x0C, 0x0F
-_RECORD = struct.Struct("<BQ")
-_CHUNK_HEAD = struct.Struct("<QQQI")
-_MAX_CHUNK = 1 << 30
-"""No chunk is larger uncompressed (writers use about 1 MiB): a bigger claim is damage, not a size to allocate."""
-
-
-def _string(buf, pos: int) -> tuple[str, int]:
-    """A length-prefixed UTF-8 string of an MCAP record, and the position after it."""
-    (n,) = struct.unpack_from("<I", buf, pos)
-    end = pos + 4 + n
-    if end > len(buf):
-        raise IntegrityError("a string runs past its record")
-    return str(buf[pos + 4:end], "utf-8"), end
-
-
-def _string_map(buf, pos: int) -> dict[str, str]:
-    (n,) = struct.unpack_from("<I", buf, pos)
-    pos, end, out = pos + 4, pos + 4 + n, {}
-    while pos < end:
-        key, pos = _string(buf, pos)
-        out[key], pos = _string(buf, pos)
-    return out
-
-
-def _decompress(compression: str, data, size: int) -> bytes:
-    if compression == "":
-        return bytes(data)
-    if compression == "zstd":
-        import zstandard
-
-        return zstandard.decompress(data, max_output_size=size)
-    if compression == "lz4":
-        import lz4.frame
-
-        return lz4.frame.decompress(data)
-    raise IntegrityError(f"unknown chunk compression {compression!r}")
-
-
-def check_mcap(data: bytes | bytearray) -> McapContents:
-    """Verify an MCAP file's bytes and count its messages.
-
-    The checks ``mcap``'s reader makes with ``validate_crcs=True`` (the data-section CRC over
-    every byte before the DataEnd record; each chunk's CRC over its decompressed records) plus
-    both magics, the footer and the summary-section CRC, so that every byte is covered. Records
-    are walked with ``struct`` over the buffer, not parsed into objects: the mcap reader's
-    per-record Python cost is ten times the hashing's. Raises IntegrityError saying what failed.
-    """
-    mv = memoryview(data)
-    size = len(mv)
-    if bytes(mv[:8]) != MCAP_MAGIC:
-        raise IntegrityError("no MCAP magic at the start")
-    summary_start, _, crc = _footer(data)
-    _check_summary_crc(data, summary_start, crc)
-    out = McapContents()
-    topics: dict[int, str] = {}
-    wanted: dict[int, str] = {}
-
-    def channel(buf, body: int) -> None:
-        cid = struct.unpack_from("<H", buf, body)[0]
-        topic, _ = _string(buf, body + 4)
-        topics[cid] = topic
-        if topic in (schema.TOPIC_TRANSITION, schema.TOPIC_SUMMARY):
-            wanted[cid] = topic
-
-    def message(buf, body: int, end: int) -> None:
-        cid = struct.unpack_from("<H", buf, body)[0]
-        topic = topics.get(cid)
-        if topic is None:
-            raise IntegrityError(f"a message on unknown channel {cid}")
-        out.topics[topic] += 1
-        if cid in wanted:
-            payload = json.loads(bytes(buf[body + 22:end]))
-            if topic == schema.TOPIC_TRANSITION:
-                out.transitions += 1
-                out.unexpected += payload["transition"]["label"] == "unexpected"
-            else:
-                out.summary = payload
-
-    pos = 8
-    try:
-        while True:
-            if pos + 9 > size:
-                raise IntegrityError("the data section ends without a DataEnd record (truncated)")
-            opcode, length = _RECORD.unpack_from(mv, pos)
-            body, end = pos + 9, pos + 9 + length
-            if end > size:
-                raise IntegrityError(f"a record at byte {pos} runs past the end of the file (truncated)")
-            if opcode == _OP_DATA_END:
-                (expected,) = struct.unpack_from("<I", mv, body)
-                if expected and zlib.crc32(mv[:pos]) != expected:
-                    raise IntegrityError("data section CRC mismatch")
-                break
-            if opcode == _OP_CHUNK:
-                _start, _end, usize, ucrc = _CHUNK_HEAD.unpack_from(mv, body)
-                compression, p = _string(mv, body + _CHUNK_HEAD.size)
-                (rlen,) = struct.unpack_from("<Q", mv, p)
-                if p + 8 + rlen > end:
-                    raise IntegrityError(f"the chunk at byte {pos} runs past its record")
-                if usize > _MAX_CHUNK:
-                    raise IntegrityError(f"the chunk at byte {pos} claims {usize} bytes uncompressed")
-                inner = _decompress(compression, mv[p + 8:p + 8 + rlen], usize)
-                if len(inner) != usize:
-                    raise IntegrityError(f"the chunk at byte {pos} decompresses to {len(inner)} bytes, not {usize}")
-                if ucrc and zlib.crc32(inner) != ucrc:
-                    raise IntegrityError(f"chunk CRC mismatch in the chunk at byte {pos}")
-                q = 0
-                while q < usize:
-                    iop, ilen = _RECORD.unpack_from(inner, q)
-                    ibody, iend = q + 9, q + 9 + ilen
-                    if iend > usize:
-                        raise IntegrityError(f"a record runs past the chunk at byte {pos}")
-                    if iop == _OP_MESSAGE:
-                        message(inner, ibody, iend)
-                    elif iop == _OP_CHANNEL:
-                        channel(inner, ibody)
-                    q = iend
-            elif opcode == _OP_CHANNEL:
-                channel(mv, body)
-            elif opcode == _OP_MESSAGE:
-                message(mv, body, end)
-            elif opcode == _OP_METADATA:
-                name, p = _string(mv, body)
-                if name == "schema":
-                    out.schema_version = _string_map(mv, p).get("version")
-            pos = end
-    except IntegrityError:
-        raise
-    except Exception as exc:  # struct.error, UnicodeDecodeError, JSON errors, zstandard.ZstdError...
-        first = str(exc).splitlines()[0] if str(exc) else "unreadable"
-        raise IntegrityError(f"{type(exc).__name__}: {first}") from None
-    return out
-
-
-def check_mcap_ends(path: Path) -> McapContents:
-    """The quick check of an MCAP file: both magics, footer, summary CRC and message counts.
-
-    Reads the first 8 bytes and the summary section only; the transition labels and the
-    episode summary are not read (they are inside the chunks).
-    """
-    from mcap.records import Channel, Statistics
-    from mcap.stream_reader import StreamReader
-
-    size = path.stat().st_size
-    if size < 2 * len(MCAP_MAGIC) + _FOOTER_SIZE:
-        raise IntegrityError("too short to be an MCAP file")
-    with open(path, "rb") as f:
-        if f.read(8) != MCAP_MAGIC:
-            raise IntegrityError("no MCAP magic at the start")
-        f.seek(size - 8 - _FOOTER_SIZE)
-        summary_start, _, crc = _parse_footer(f.read())
-        if not 8 <= summary_start < size - 8 - _FOOTER_SIZE:
-            raise IntegrityError("the footer's summary offset points outside the file")
-        f.seek(summary_start)
-        section = f.read()
-    footer_at = len(section) - 8 - _FOOTER_SIZE
-    if crc and zlib.crc32(section[:footer_at + _FOOTER_SIZE - 4]) != crc:
-        raise IntegrityError("summary CRC mismatch")
-    out = McapContents()
-    topics: dict[int, str] = {}
-    stats = None
-    try:
-        for record in StreamReader(io.BytesIO(section), skip_magic=True, record_size_limit=len(section)).records:
-            if isinstance(record, Channel):
-                topics[record.id] = record.topic
-            elif isinstance(record, Statistics):
-                stats = record
-    except Exception as exc:
-        raise IntegrityError(f"summary section unreadable ({type(exc).__name__})") from None
-    if stats is None:
-        raise IntegrityError("no statistics record in the summary")
-    for cid, n in stats.channel_message_counts.items():
-        out.topics[topics.get(cid, f"channel {cid}")] += n
-    out.transitions = int(out.topics.get(schema.TOPIC_TRANSITION, 0))
-    return out
-
-
-# --- Parquet ----------------------------------------------------------------------------------
-
-
-def check_parquet(data: bytes | bytearray, columns: list[str] | None = None):
-    """Read a Parquet file's bytes verifying page checksums (where written); returns the table."""
-    import pyarrow as pa
-    import pyarrow.parquet as pq
-
-    try:
-        return pq.ParquetFile(pa.py_buffer(data), page_checksum_verification=True).read(columns=columns)
-    except Exception as exc:  # pyarrow reports damage as OSError, ArrowInvalid, ArrowNotImplementedError...
-        raise IntegrityError(f"{type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else 'unreadable'}") from None
-
-
-def parquet_rows(path: Path) -> int:
-    """Row count from a Parquet file's footer (the quick check)."""
-    import pyarrow.parquet as pq
-
-    try:
-        return pq.ParquetFile(path).metadata.num_rows
-    except Exception as exc:
-        raise IntegrityError(f"{type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else 'unreadable'}") from None
+__all__ = [
+    "BLOCK_SIZE", "EPISODE", "LEROBOT", "MANIFEST", "MANIFEST_CHECKSUMS_KEY", "MANIFEST_CHECKSUM_KEY", "MCAP_MAGIC", "TABLE",
+    "FileDigest", "Finding", "IntegrityError", "McapContents", "Verification", "check_episode_files", "check_mcap",
+    "check_mcap_ends", "check_parquet", "derived_files", "digest_derived", "file_kind", "hash_file", "manifest_seal",
+    "parquet_rows", "read_hashed", "recorded_digests", "repair_command", "seal_manifest", "table_rows",
+    "unexpected_in_table", "verify_session",
+]
 
 
 # --- which files a session describes ----------------------------------------------------------
@@ -585,7 +256,6 @@ def table_rows(table) -> int | None:
     return table if isinstance(table, int) else int(table.num_rows)
 
 
-
 def check_episode_files(session, recorded: dict[str, FileDigest]) -> tuple[dict[str, FileDigest], list[tuple[Path, str]]]:
     """Sort a session's finished episode files into intact and damaged, reading each once.
 
@@ -625,12 +295,3 @@ def check_episode_files(session, recorded: dict[str, FileDigest]) -> tuple[dict[
         else:
             good[rel] = digest
     return good, damaged
-
-
-def recorded_digests(manifest: dict | None) -> dict[str, FileDigest]:
-    """The episode files' digests a (sealed, intact) manifest records."""
-    out = {}
-    for entry in (manifest or {}).get("episodes", []):
-        if entry.get("file") and "sha256" in entry and "size" in entry:
-            out[entry["file"]] = FileDigest(int(entry["size"]), str(entry["sha256"]))
-    return out
