@@ -37,7 +37,6 @@ Usage::
 
 from __future__ import annotations
 
-import dataclasses
 import re
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -80,12 +79,8 @@ class EpisodeHooks:
 
 def keep_pick(task: Task) -> Callable[[Plan | None, Observation, Rollout], Plan | None]:
     """A guard that keeps only the grasp of the plan (the task's ``pick_phases``)."""
-    keep = set(task.spec.pick_phases)
-
     def guard(plan: Plan | None, obs: Observation, rollout: Rollout) -> Plan | None:
-        if plan is None:
-            return None
-        return dataclasses.replace(plan, waypoints=tuple(wp for wp in plan.waypoints if wp.phase in keep))
+        return None if plan is None else plan.keeping(task.spec.pick_phases)
 
     return guard
 

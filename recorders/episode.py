@@ -92,8 +92,7 @@ class Algorithm1:
         """Full-demo mode keeps only the grasp of the plan."""
         if plan is None or self.config.mode != "full-demo":
             return plan
-        keep = set(self.task.spec.pick_phases)
-        return dataclasses.replace(plan, waypoints=tuple(wp for wp in plan.waypoints if wp.phase in keep))
+        return plan.keeping(self.task.spec.pick_phases)
 
     def handover(self, transition: Transition) -> bool:
         """Patch mode stops the plan at the first unexpected transition."""

@@ -25,7 +25,7 @@ Usage::
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -92,6 +92,12 @@ class Plan:
             if not out or out[-1] != wp.phase:
                 out.append(wp.phase)
         return out
+
+    def keeping(self, phases) -> "Plan":
+        """The plan with only the waypoints of ``phases`` (e.g. the task's ``pick_phases``:
+        the grasp that a full-demo recording and the DMP condition keep)."""
+        keep = set(phases)
+        return replace(self, waypoints=tuple(wp for wp in self.waypoints if wp.phase in keep))
 
     def to_dict(self) -> dict:
         """JSON-ready form."""
