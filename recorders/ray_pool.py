@@ -32,7 +32,6 @@ from __future__ import annotations
 
 import contextlib
 import hashlib
-import importlib
 import os
 import shutil
 import socket
@@ -43,6 +42,8 @@ from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
+
+from patchdata.entry_points import load_entry_point
 
 SCRATCH_DIR = "patchdata-ray"
 """Actors' scratch directories live under ``<tmp>/patchdata-ray/<pid>-*`` on each node."""
@@ -156,19 +157,10 @@ def describe_loss(event: dict) -> str:
 def write_atomically(path: Path, data: bytes) -> None:
     """Write ``data`` to ``path`` as ``path.partial``, fsync, rename: a reader sees no file or all of it."""
     from patchdata.dataset.mcap_episode import PARTIAL_SUFFIX
+    from patchdata.files import atomic_write
 
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    partial = path.with_name(path.name + PARTIAL_SUFFIX)
-    try:
-        with open(partial, "wb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(partial, path)
-    except BaseException:
-        partial.unlink(missing_ok=True)  # a full disk or an interrupt leaves no half-written file
-        raise
+    atomic_write(path, data, temp=path.with_name(path.name + PARTIAL_SUFFIX))
 
 
 def _scratch_parent() -> Path:
@@ -189,11 +181,6 @@ def _remove_stale_scratch(parent: Path) -> None:
             shutil.rmtree(path, ignore_errors=True)
         except PermissionError:
             pass  # another user's live process
-
-
-def _load(spec: str) -> Callable:
-    module, name = spec.split(":")
-    return getattr(importlib.import_module(module), name)
 
 
 class EpisodeWorker:
@@ -227,7 +214,7 @@ class EpisodeWorker:
         started, cpu = time.perf_counter(), time.process_time()
         if self._runner is None:
             cls, kwargs = self._spec
-            self._runner = _load(cls)(self.scratch, **kwargs)
+            self._runner = load_entry_point(cls)(self.scratch, **kwargs)
         payload, path = self._runner.run(job)
         data = Path(path).read_bytes()
         Path(path).unlink()

@@ -77,22 +77,10 @@ def library_versions() -> dict[str, str]:
 
 
 def _json(value: Any) -> Any:
-    """A JSON-ready copy (numpy scalars and arrays, tuples, paths)."""
-    import numpy as np
+    """A JSON-ready copy (numpy scalars and arrays, tuples, paths; NaN as null)."""
+    from patchdata.files import jsonable
 
-    if isinstance(value, dict):
-        return {str(k): _json(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_json(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return _json(value.tolist())
-    if isinstance(value, np.generic):
-        return value.item()
-    if isinstance(value, Path):
-        return str(value)
-    if isinstance(value, float) and value != value:
-        return None
-    return value
+    return jsonable(value, non_finite="null")
 
 
 def check_new(out: Path) -> None:
@@ -179,10 +167,9 @@ def read_metrics(path: Path) -> dict:
 
 
 def _model_class(model_type: str):
-    import importlib
+    from patchdata.entry_points import load_entry_point
 
-    module, name = MODEL_TYPES[model_type].split(":")
-    return getattr(importlib.import_module(module), name)
+    return load_entry_point(MODEL_TYPES[model_type])
 
 
 def load_model(path: Path) -> Any:

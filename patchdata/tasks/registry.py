@@ -21,10 +21,11 @@ Usage::
 
 from __future__ import annotations
 
-import importlib
 import re
 from dataclasses import dataclass, field, replace
 from typing import Any
+
+from patchdata.entry_points import load_entry_point
 
 _ID = re.compile(r"^(?P<name>[a-z][a-z0-9-]*?)(?:-v(?P<version>\d+))?$")
 
@@ -34,14 +35,6 @@ class UnknownTaskError(KeyError):
 
     def __str__(self) -> str:
         return str(self.args[0])
-
-
-def load_entry_point(entry_point: str) -> Any:
-    """The object an entry point string ``"package.module:attribute"`` names."""
-    module_name, _, attribute = entry_point.partition(":")
-    if not attribute:
-        raise ValueError(f"entry point {entry_point!r} must look like 'package.module:attribute'")
-    return getattr(importlib.import_module(module_name), attribute)
 
 
 @dataclass(frozen=True)
@@ -164,6 +157,20 @@ def spec(task_id: str) -> TaskSpec:
             return max(versions, key=lambda s: s.version)
     valid = ", ".join(sorted({s.name for s in _REGISTRY.values()} | set(_REGISTRY)))
     raise UnknownTaskError(f"unknown task {task_id!r}; valid tasks: {valid}")
+
+
+def make_task(task_id: str, camera_size: int | None = None, obstacle: bool = False, **overrides):
+    """The task the recorder, the evaluator and the commands build: square cameras of
+    ``camera_size`` pixels (None: the :class:`TaskConfig` default) and ``obstacle`` where the
+    task supports one (a task without an obstacle option ignores it).
+
+    Other keyword arguments override :class:`TaskConfig` fields, as in :func:`make`.
+    """
+    if camera_size is not None:
+        overrides.update(camera_height=camera_size, camera_width=camera_size)
+    if spec(task_id).supports_obstacle:
+        overrides["obstacle"] = obstacle
+    return make(task_id, **overrides)
 
 
 def make(task_id: str, **overrides):
