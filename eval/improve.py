@@ -121,11 +121,12 @@ def demo_count(sessions: list[Path]) -> int:
 
 def train_round(sessions: list[Path], n_demos: int, out: Path, jobs=None, seed: int = 0) -> Path:
     """``train all --demos n_demos`` on ``sessions`` (their demonstrations in session order),
-    without the baselines, with ``jobs`` (a :class:`trainers.train.Jobs`; default its defaults
+    without the baselines, with ``jobs`` (a :class:`trainers.jobs.Jobs`; default its defaults
     with ``seed``); an existing bundle at ``out`` is kept (resume)."""
     if (out / "config.json").exists():
         return out
-    from trainers.train import Jobs, train_all
+    from trainers.jobs import Jobs
+    from trainers.train import train_all
 
     jobs = Jobs().with_seed(seed) if jobs is None else jobs
     bundle, _ = train_all(_refs(sessions), [], jobs, out, n_demos=n_demos, progress=False, imitation=False, paper_skill=False)
@@ -264,7 +265,7 @@ def run_line(strategy: str, base: Path, out: Path, config: ImproveConfig, start:
 def improve(base: Path, out: Path, config: ImproveConfig, log: Callable[[str], None] = print,
             on_episode: Callable[[dict], None] | None = None, jobs=None) -> list[RoundRow]:
     """Every line of ``config.strategies`` from the shared start; writes OUT/improve.{json,md,png}.
-    ``jobs`` (a :class:`trainers.train.Jobs`) trains every round (default: the defaults, ``config.seed``)."""
+    ``jobs`` (a :class:`trainers.jobs.Jobs`) trains every round (default: the defaults, ``config.seed``)."""
     base, out = Path(base), Path(out)
     out.mkdir(parents=True, exist_ok=True)
     saved = out / "improve-config.json"

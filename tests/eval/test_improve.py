@@ -17,7 +17,7 @@ GRID = {"n_estimators": [10], "max_features": [1.0], "min_samples_leaf": [1], "m
 
 def light_jobs():
     from trainers.config import SkillJob
-    from trainers.train import Jobs
+    from trainers.jobs import Jobs
 
     return Jobs(skill=SkillJob(param_grid=GRID))
 
@@ -64,7 +64,9 @@ def test_suggest_round_records_the_plan(loop):
 
 def test_resume_runs_nothing_new(loop, patch_session):
     out, config, rows, _ = loop
-    episodes = lambda: sorted(str(p) for p in out.rglob("*.mcap"))
+    def episodes() -> list[str]:
+        return sorted(str(p) for p in out.rglob("*.mcap"))
+
     before = episodes()
     again = improve(patch_session, out, config, log=lambda line: None, jobs=light_jobs())
     assert episodes() == before

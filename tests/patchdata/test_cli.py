@@ -22,7 +22,7 @@ def test_tasks_lists_ids_with_trial_counts(capsys):
     assert main(["tasks"]) == 0
     out = capsys.readouterr().out
     assert "shape-insertion-v0" in out and "door-opening-v0" in out
-    line = next(l for l in out.splitlines() if l.startswith("shape-insertion-v0"))
+    line = next(row for row in out.splitlines() if row.startswith("shape-insertion-v0"))
     assert " 21 " in line
 
 

@@ -11,7 +11,7 @@ import pytest
 from patchdata.cli import main
 from patchdata.dataset.session import SessionError
 from recorders.config import RecorderConfig, episode_seed, episode_start
-from recorders.plan_file import PlanFileError, RecordingPlan, read_plan, write_plan
+from recorders.plan_file import RecordingPlan, read_plan, write_plan
 
 PLAN = RecordingPlan("shape-insertion-v0", False, ((7, 2_000_007), (3, 2_000_003)), ({"score": 1.5}, {"score": 1.2}), {"written_by": "test"})
 

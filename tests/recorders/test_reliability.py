@@ -77,7 +77,7 @@ def test_killed_recorder_keeps_finished_episodes_and_resume_fills_the_gap(tmp_pa
 
     assert main(["recover", str(out)]) == 2
     err = capsys.readouterr().err
-    assert f"is being written by `patchdata record --episodes 3" in err and f"pid {proc.pid} " in err, err
+    assert "is being written by `patchdata record --episodes 3" in err and f"pid {proc.pid} " in err, err
     time.sleep(random.uniform(0.5, 8.0))  # somewhere inside the next episode
     os.killpg(proc.pid, signal.SIGKILL)
     proc.wait(timeout=30)

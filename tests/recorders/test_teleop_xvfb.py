@@ -219,7 +219,6 @@ def test_a_person_seats_the_piece_following_the_on_screen_guide(display, tmp_pat
     assert (keys_box > 170).mean() > 0.03 and (keys_box < 120).mean() > 0.4, "the key table (top left): light text on a dark box"
     for name, shot in shots.items():                   # for a person to look at (docs/images has them)
         Image.fromarray(shot).save(tmp_path / f"{name}.png")
-    scene = (slice(int(0.2 * h), int(0.5 * h)), slice(int(0.4 * w), int(0.6 * w)))   # clear of the boxes and the inset
     inset = (slice(h - 270, h - 8), slice(w - 360, w - 8))
     assert _diff(handover, shots["hidden"])[inset].mean() > 0.2, "Shift+H hid the side view inset"
     board = (slice(int(0.12 * h), int(0.4 * h)), slice(int(0.72 * w), int(0.98 * w)))   # the board beyond the piece, which may settle

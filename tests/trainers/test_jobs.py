@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from patchdata.models.bundle import describe, load_model, load_parts, read_config, read_metrics
-from trainers.config import DMPJob, FailureMapJob, ImitationJob, InitiationJob, SkillJob, VAEJob
+from trainers.config import DMPJob, FailureMapJob, ImitationJob, SkillJob, VAEJob
 from trainers.data import demonstrations, failure_table
 from trainers.jobs import Jobs, run_job
 from trainers.train import train_all

@@ -43,7 +43,7 @@ def test_bulk_images_are_the_stored_png_bytes(saved_rrd, episode):
 
 def test_unexpected_marker_carries_its_reason(saved_rrd, episode):
     unexpected = [r for r in episode.transitions if r["transition"]["label"] != "expected"]
-    labels = [l for row in _column(saved_rrd, E.TRANSITION_UNEXPECTED, "Points3D:labels") for l in row]
+    labels = [label for row in _column(saved_rrd, E.TRANSITION_UNEXPECTED, "Points3D:labels") for label in row]
     assert len(labels) == len(unexpected)
     for label, record in zip(labels, unexpected):
         assert record["transition"]["reason"] in label
