@@ -54,8 +54,9 @@ def _task(variant: str, camera_size: int, obstacle: bool):
         perception = replace(perception, close=replace(perception.close, enabled=False))
     elif variant == "exact-perception":
         exact = ErrorModel(0.0, 0.0, 0.0)
-        perception = replace(perception, slot=exact, piece=exact, obstacle=exact, handle=exact, jitter_std_m=0.0,
-                             close=replace(perception.close, enabled=False))
+        perception = replace(
+            perception, slot=exact, piece=exact, obstacle=exact, handle=exact, jitter_std_m=0.0, close=replace(perception.close, enabled=False)
+        )
     return make("shape-insertion", camera_height=camera_size, camera_width=camera_size, obstacle=obstacle, perception=perception)
 
 
@@ -154,12 +155,17 @@ def main() -> None:
         cpu[variant] += cpu_s
         n = sum(len(o) for o in outcomes.values())
         elapsed = time.perf_counter() - started
-        print(f"[{n}/{total}, {elapsed:.0f} s, ~{elapsed / n * (total - n):.0f} s left] {variant:<16} trial {trial:2d}: {outcome} "
-              f"({reason}; {wall:.1f} s wall, {cpu_s:.1f} CPU s)", flush=True)
+        print(
+            f"[{n}/{total}, {elapsed:.0f} s, ~{elapsed / n * (total - n):.0f} s left] {variant:<16} trial {trial:2d}: {outcome} "
+            f"({reason}; {wall:.1f} s wall, {cpu_s:.1f} CPU s)",
+            flush=True,
+        )
     wall = time.perf_counter() - started
     base = outcomes.get("default", {})
-    print(f"\n{len(trials)} trials, evaluation seed {args.seed}{', obstacle' if args.obstacle else ''}; {wall:.0f} s wall, "
-          f"{sum(cpu.values()):.0f} CPU s in the workers ({os.cpu_count()} CPUs)")
+    print(
+        f"\n{len(trials)} trials, evaluation seed {args.seed}{', obstacle' if args.obstacle else ''}; {wall:.0f} s wall, "
+        f"{sum(cpu.values()):.0f} CPU s in the workers ({os.cpu_count()} CPUs)"
+    )
     print("| variant | success | partial | failure | vs default: gained / lost | CPU s an episode |")
     print("|---|---|---|---|---|---|")
     for v in variants:

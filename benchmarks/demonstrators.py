@@ -74,10 +74,18 @@ def run_config(name: str, spec: dict, trials: list[int], seed: int, noise: float
                 expert = ObservedInsertionExpert(task, search=search) if spec["expert"] == "observed" else task.spec.make_expert(task)
                 return GeneratorController(expert.actions)
 
-            result = run_episode(rollout, trial, seed * 100_003 + trial, task.spec.make_planner, handover=lambda t: t.unexpected,
-                                 finisher=finisher, finisher_max_steps=600)
-            rows.append({"trial": trial, "demonstrated": result.finisher is not None, "outcome": result.outcome.outcome,
-                         "steps": result.finisher_steps, "hit": bool(getattr(task, "hit_obstacle", False))})
+            result = run_episode(
+                rollout, trial, seed * 100_003 + trial, task.spec.make_planner, handover=lambda t: t.unexpected, finisher=finisher, finisher_max_steps=600
+            )
+            rows.append(
+                {
+                    "trial": trial,
+                    "demonstrated": result.finisher is not None,
+                    "outcome": result.outcome.outcome,
+                    "steps": result.finisher_steps,
+                    "hit": bool(getattr(task, "hit_obstacle", False)),
+                }
+            )
     finally:
         task.close()
     return {"name": name, "rows": rows, "cpu_s": time.process_time() - cpu}
@@ -109,8 +117,10 @@ def main() -> None:
         results = pool.map(_run, jobs)
     wall = time.perf_counter() - started
     base = None
-    print(f"{len(trials)} trials, seed {args.seed}, DART noise {args.noise * 1000:.0f} mm{', obstacle' if args.obstacle else ''}; "
-          f"{wall:.0f} s wall, {sum(r['cpu_s'] for r in results):.0f} CPU s")
+    print(
+        f"{len(trials)} trials, seed {args.seed}, DART noise {args.noise * 1000:.0f} mm{', obstacle' if args.obstacle else ''}; "
+        f"{wall:.0f} s wall, {sum(r['cpu_s'] for r in results):.0f} CPU s"
+    )
     print("| configuration | demonstrated | success | partial | failure | hit obstacle | mean steps | CPU s | successes / default |")
     print("|---|---|---|---|---|---|---|---|---|")
     for r in results:
@@ -119,8 +129,10 @@ def main() -> None:
         if r["name"] == "default" or base is None:
             base = base or max(count["success"], 1)
         steps = sum(row["steps"] for row in demo) / max(len(demo), 1)
-        print(f"| {r['name']} | {len(demo)} | {count['success']} | {count['partial']} | {count['failure']} | "
-              f"{sum(row['hit'] for row in demo)} | {steps:.0f} | {r['cpu_s']:.0f} | {count['success'] / base:.2f} |")
+        print(
+            f"| {r['name']} | {len(demo)} | {count['success']} | {count['partial']} | {count['failure']} | "
+            f"{sum(row['hit'] for row in demo)} | {steps:.0f} | {r['cpu_s']:.0f} | {count['success'] / base:.2f} |"
+        )
     if args.json:
         with open(args.json, "w") as f:
             json.dump(results, f, indent=1)

@@ -55,9 +55,18 @@ def run_trial(task, trial: int, seed: int) -> dict:
     forces, at_transition = probe.forces, probe.at_transition
     unexpected = [f"{t.phase}:{t.reason}" for t in result.transitions if t.unexpected]
     detail = [
-        {"index": t.index, "phase": t.phase, "reason": t.reason, "error_pos_m": t.error_pos_m, "bound_pos_m": t.bound_z * t.sigma_pos_m,
-         "error_rot": t.error_rot, "bound_rot": t.bound_z * t.sigma_rot, "force_n": at_transition[t.index]}
-        for t in result.transitions if t.unexpected
+        {
+            "index": t.index,
+            "phase": t.phase,
+            "reason": t.reason,
+            "error_pos_m": t.error_pos_m,
+            "bound_pos_m": t.bound_z * t.sigma_pos_m,
+            "error_rot": t.error_rot,
+            "bound_rot": t.bound_z * t.sigma_rot,
+            "force_n": at_transition[t.index],
+        }
+        for t in result.transitions
+        if t.unexpected
     ]
     return {
         "unexpected_detail": detail,
@@ -143,8 +152,10 @@ def main() -> None:
         print(f"{r['trial']:>5} {r['outcome']:>8} {r['angle_deg']:6.1f}   {cells[0]:>19}   {cells[1]:>19}  {len(r['unexpected']):>5}  {why}")
     cells = ["{:5.1f} /{:5.1f} /{:5.1f}".format(*_stats(all_f[p])) for p in PHASES]
     outcomes = Counter(r["outcome"] for r in rows)
-    print(f"{'all':>5} {outcomes['success']:>5}/{len(rows):<2} {'':6}   {cells[0]:>19}   {cells[1]:>19}  {sum(totals.values()):>5}  "
-          + (", ".join(f"{k} x{v}" for k, v in sorted(totals.items())) or "-"))
+    print(
+        f"{'all':>5} {outcomes['success']:>5}/{len(rows):<2} {'':6}   {cells[0]:>19}   {cells[1]:>19}  {sum(totals.values()):>5}  "
+        + (", ".join(f"{k} x{v}" for k, v in sorted(totals.items())) or "-")
+    )
     print(f"{len(rows)} trials in {wall:.0f} s wall, {cpu:.0f} s CPU")
     if args.json:
         with open(args.json, "w") as fh:

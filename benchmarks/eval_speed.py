@@ -79,8 +79,10 @@ def main() -> None:
         cells = paper_cells(usable)
         episodes = {c.key: (21 if c.task.startswith("shape") else 10) for c in cells}
         minutes = sum(episodes[c.key] / rates.get(c.condition.kind, rates.get("planner", 1.0)) for c in cells)
-        print(f"paper protocol: {len(cells)} cells, {sum(episodes.values())} episodes; at the 2-worker rates above about {minutes:.1f} min "
-              "(obstacle cells counted at the same rate; the hybrid sweep's training is not included)")
+        print(
+            f"paper protocol: {len(cells)} cells, {sum(episodes.values())} episodes; at the 2-worker rates above about {minutes:.1f} min "
+            "(obstacle cells counted at the same rate; the hybrid sweep's training is not included)"
+        )
         if args.full:
             full = EvalConfig(seeds=(0,), models=config.models)
             wall, cpu, n = _timed(scratch / "paper", cells, full, 2)

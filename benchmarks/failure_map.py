@@ -185,7 +185,9 @@ def main() -> None:
     jobs = [{"n": args.exact_size, "method": "exact"}] + [{"n": n, "method": "sparse"} for n in args.sizes]
     common = {"data": str(data_file), "threads": args.threads, "epochs": args.epochs, "min_steps": args.min_steps, "inducing": args.inducing}
     load = os.getloadavg()[0]
-    print(f"{args.threads} threads; load average before: {load:.2f} on {os.cpu_count()} cores; sparse: {args.inducing} inducing, batch 4096, >= {args.epochs} epochs and >= {args.min_steps} steps")
+    print(
+        f"{args.threads} threads; load average before: {load:.2f} on {os.cpu_count()} cores; sparse: {args.inducing} inducing, batch 4096, >= {args.epochs} epochs and >= {args.min_steps} steps"
+    )
     print(f"{'method':7} {'points':>9} {'steps':>6} {'wall s':>8} {'CPU s':>8} {'AUC':>7} {'peak MB':>8} {'(before fit)':>12}")
     results = []
     ctx = mp.get_context("spawn")
@@ -194,7 +196,10 @@ def main() -> None:
             with ctx.Pool(1) as pool:
                 r = pool.apply(measure, ({**common, **job},))
             results.append(r)
-            print(f"{r['method']:7} {r['n']:>9} {r['steps']:>6} {r['wall']:>8.1f} {r['cpu']:>8.1f} {r['auc']:>7.4f} {r['peak_mb']:>8.0f} {r['before_mb']:>12.0f}", flush=True)
+            print(
+                f"{r['method']:7} {r['n']:>9} {r['steps']:>6} {r['wall']:>8.1f} {r['cpu']:>8.1f} {r['auc']:>7.4f} {r['peak_mb']:>8.0f} {r['before_mb']:>12.0f}",
+                flush=True,
+            )
     finally:
         data_file.unlink(missing_ok=True)
     exact = results[0]

@@ -32,8 +32,10 @@ import numpy as np
 
 EPISODE_WALL = re.compile(r"(^|_)time_s$|wall|cpu|created|timestamp|version")
 """Keys left out of an episode's JSON topics (wall-clock times, library versions)."""
-FILE_WALL = re.compile(r"(^|_)time_s$|wall|cpu|created|updated|timestamp|version|fingerprint|^root$|^path$|^models$|"
-                       r"manifest_sha256|checksums|fit_time|score_time|seconds")
+FILE_WALL = re.compile(
+    r"(^|_)time_s$|wall|cpu|created|updated|timestamp|version|fingerprint|^root$|^path$|^models$|"
+    r"manifest_sha256|checksums|fit_time|score_time|seconds"
+)
 """Keys left out of the JSON files compared (also paths, and hashes over files with wall-clock fields)."""
 CONDITIONS = ["planner", "hybrid", "dmp", "imitation", "expert-observed"]
 
@@ -117,10 +119,15 @@ def _same_forest(p: Path, q: Path) -> bool:
     from patchdata.models.bundle import load_model
 
     fa, fb = load_model(p), load_model(q)
-    return np.array_equal(fa.y_mean_, fb.y_mean_) and np.array_equal(fa.y_scale_, fb.y_scale_) and all(
-        np.array_equal(getattr(ta.tree_, k), getattr(tb.tree_, k))
-        for ta, tb in zip(fa.forest_.estimators_, fb.forest_.estimators_, strict=True)
-        for k in ("value", "threshold", "feature", "children_left", "children_right"))
+    return (
+        np.array_equal(fa.y_mean_, fb.y_mean_)
+        and np.array_equal(fa.y_scale_, fb.y_scale_)
+        and all(
+            np.array_equal(getattr(ta.tree_, k), getattr(tb.tree_, k))
+            for ta, tb in zip(fa.forest_.estimators_, fb.forest_.estimators_, strict=True)
+            for k in ("value", "threshold", "feature", "children_left", "children_right")
+        )
+    )
 
 
 def compare(a: Path, b: Path) -> int:

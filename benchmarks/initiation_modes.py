@@ -61,8 +61,10 @@ def main() -> None:
     states = initiation_states(demonstrations(load([args.session])), "relative")
     models = HybridModels.load(args.models)
     sides = _Sides(models.initiation, states)
-    print(f"{len(states)} demonstrations' start states; sides weights {np.round(sides.weights, 2)}, "
-          f"means y {[round(float(p.mean_[1]), 3) for p in sides.parts]} m; the one Gaussian's mean y {models.initiation.mean_[1]:.3f} m")
+    print(
+        f"{len(states)} demonstrations' start states; sides weights {np.round(sides.weights, 2)}, "
+        f"means y {[round(float(p.mean_[1]), 3) for p in sides.parts]} m; the one Gaussian's mean y {models.initiation.mean_[1]:.3f} m"
+    )
     results: dict[str, Counter] = {}
     for name, initiation in (("gaussian", models.initiation), ("sides", sides)):
         models.initiation = initiation
@@ -71,8 +73,9 @@ def main() -> None:
         for trial in trials:
             seed = EVAL_SEED_BASE + args.seed
             hooks = HybridHooks(task, models, seed=seed, trial=trial)
-            result = run_episode(Rollout(task, cameras=()), trial, seed, task.spec.make_planner, guard=hooks.guard,
-                                 handover=hooks.handover, finisher=hooks.finisher)
+            result = run_episode(
+                Rollout(task, cameras=()), trial, seed, task.spec.make_planner, guard=hooks.guard, handover=hooks.handover, finisher=hooks.finisher
+            )
             counts[result.outcome.outcome] += 1
             print(f"  {name:<9} trial {trial:2d}: {result.outcome.outcome}", flush=True)
         results[name] = counts

@@ -66,7 +66,7 @@ def main() -> None:
     trials = range(21) if args.trials == "all" else [int(t) for t in args.trials.split(",")]
     task = make("shape-insertion", obstacle=True, camera_height=32, camera_width=32)
     make_expert = episode.make_expert
-    for mode in (("patch", "full-demo") if args.mode == "both" else (args.mode,)):
+    for mode in ("patch", "full-demo") if args.mode == "both" else (args.mode,):
         config = RecorderConfig(mode=mode, obstacle=True, seed=args.seed)
         hits = demos = 0
         for trial in trials:
@@ -83,9 +83,12 @@ def main() -> None:
             hit = watches[0].hit if watches else None
             demos += bool(watches)
             hits += hit is not None
-            print(f"{mode:<9} trial {trial:>2}  {result.outcome.outcome:<8} {result.outcome.reason:<16} "
-                  f"{'no plan' if result.no_plan else 'plan':<8} finisher={result.finisher or '-':<9} "
-                  f"expert steps {result.finisher_steps:>4}  hit: {hit or 'no'}  ({time.perf_counter() - t0:.0f} s)", flush=True)
+            print(
+                f"{mode:<9} trial {trial:>2}  {result.outcome.outcome:<8} {result.outcome.reason:<16} "
+                f"{'no plan' if result.no_plan else 'plan':<8} finisher={result.finisher or '-':<9} "
+                f"expert steps {result.finisher_steps:>4}  hit: {hit or 'no'}  ({time.perf_counter() - t0:.0f} s)",
+                flush=True,
+            )
         episode.make_expert = make_expert
         print(f"{mode}: {demos} demonstrations over {len(trials)} trials, {hits} touched the obstacle")
     task.close()

@@ -92,9 +92,13 @@ def main() -> None:
         rows.append((obstacle, planned, failed, checks / plan_time if plan_time else 0.0, int(np.median(per_query)) if per_query else 0))
     print()
     print(f"planning time per query, shape-insertion, {len(trials)} trials x {args.seeds} seed(s)")
-    print(f"{'scene':<10} {'plans':>5} {'median s':>8} {'p95 s':>7}   {'no plan':>7} {'median s':>8} {'p95 s':>7}   {'checks/query':>12} {'checks per planning s':>21}")
+    print(
+        f"{'scene':<10} {'plans':>5} {'median s':>8} {'p95 s':>7}   {'no plan':>7} {'median s':>8} {'p95 s':>7}   {'checks/query':>12} {'checks per planning s':>21}"
+    )
     for obstacle, planned, failed, cps, median_checks in rows:
-        print(f"{'obstacle' if obstacle else 'free':<10} {len(planned):>5} {_percentiles(planned)}   {len(failed):>7} {_percentiles(failed)}   {median_checks:>12,} {cps:>21,.0f}")
+        print(
+            f"{'obstacle' if obstacle else 'free':<10} {len(planned):>5} {_percentiles(planned)}   {len(failed):>7} {_percentiles(failed)}   {median_checks:>12,} {cps:>21,.0f}"
+        )
     print(f"raw collision checks per second (random configurations, one scene): {raw:,.0f}")
 
 
@@ -136,7 +140,9 @@ def compare(args) -> None:
                     same += plan_a == plan_b
         finally:
             task.close()
-        print(f"{'obstacle' if obstacle else 'free':<10} {len(after):>7} {np.median(before):16.3f} {np.median(after):14.3f} {np.median(before) / np.median(after):5.2f}x {np.percentile(after, 95):11.3f} {same:>6}/{len(after)}")
+        print(
+            f"{'obstacle' if obstacle else 'free':<10} {len(after):>7} {np.median(before):16.3f} {np.median(after):14.3f} {np.median(before) / np.median(after):5.2f}x {np.percentile(after, 95):11.3f} {same:>6}/{len(after)}"
+        )
     print(f"load average {os.getloadavg()[0]:.2f} at the end")
 
 

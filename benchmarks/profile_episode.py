@@ -279,7 +279,9 @@ def main() -> None:
                 task_kwargs = {"camera_height": size, "camera_width": size, **speed.task_overrides(settings)}
                 if not args.no_record:
                     label = f"recorded patch episode, trial {args.record_trial}, {size} px"
-                    results.setdefault(label, {})[variant] = p = _profile(label, lambda: record_one(task_kwargs, args.record_trial, 0, scratch / variant / "record"))
+                    results.setdefault(label, {})[variant] = p = _profile(
+                        label, lambda: record_one(task_kwargs, args.record_trial, 0, scratch / variant / "record")
+                    )
                     print(f"[{variant}]", end="")
                     print_profile(p)
                 task = make("shape-insertion", **task_kwargs)
@@ -304,7 +306,9 @@ def main() -> None:
         for label, pair in results.items():
             b, a = pair["before"], pair["after"]
             same = "" if (b.frames, b.outcome) == (a.frames, a.outcome) else f"  (before: {b.frames} frames, {b.outcome})"
-            print(f"{label:<52} {a.frames:>6} {a.outcome:>8} {b.account.total_cpu:12.2f} {a.account.total_cpu:11.2f} {b.account.total_cpu / a.account.total_cpu:5.2f}x {a.account.total_wall:12.2f}{same}")
+            print(
+                f"{label:<52} {a.frames:>6} {a.outcome:>8} {b.account.total_cpu:12.2f} {a.account.total_cpu:11.2f} {b.account.total_cpu / a.account.total_cpu:5.2f}x {a.account.total_wall:12.2f}{same}"
+            )
     else:
         print(f"\n{header} {'CPU s':>8} {'wall s':>8} {'floor CPU s':>11}")
         for label, pair in results.items():

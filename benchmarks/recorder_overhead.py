@@ -89,7 +89,9 @@ def main() -> None:
         if args.workers_episodes:
             one = record(tmp / "w1", args.workers_episodes, args.camera_size, workers=1)
             two = record(tmp / "w2", args.workers_episodes, args.camera_size, workers=2)
-            print(f"{args.workers_episodes} episodes: 1 worker {one['total']:.1f} s, 2 workers {two['total']:.1f} s, speed-up {one['total'] / two['total']:.2f}x")
+            print(
+                f"{args.workers_episodes} episodes: 1 worker {one['total']:.1f} s, 2 workers {two['total']:.1f} s, speed-up {one['total'] / two['total']:.2f}x"
+            )
         print(json.dumps({"bare_s": bare, **{f"recorder_{k}": v for k, v in rec.items()}}))
 
 

@@ -79,8 +79,12 @@ def compare_images(size: int, out: Path | None) -> None:
         print(f"{size} px, 40 states of trial 9 with the obstacle; CPU per image, {os.getloadavg()[0]:.2f} load")
         print(f"{'camera':<10} {'before ms':>10} {'after ms':>9} {'ratio':>6} {'mean |diff|':>12} {'pixels > 48':>12}")
         for camera, s in stats.items():
-            print(f"{camera:<10} {1e3 * s['before'] / n:10.2f} {1e3 * s['after'] / n:9.2f} {s['before'] / s['after']:5.2f}x {np.mean(s['diff']):12.2f} {100 * np.mean(s['far']):11.2f}%")
-        print(f"faces drawn from: {after.cameras.render_copy.faces} (coarse copy, visual and collision meshes) vs {int(sum(before.sim.model._model.mesh_facenum))}")
+            print(
+                f"{camera:<10} {1e3 * s['before'] / n:10.2f} {1e3 * s['after'] / n:9.2f} {s['before'] / s['after']:5.2f}x {np.mean(s['diff']):12.2f} {100 * np.mean(s['far']):11.2f}%"
+            )
+        print(
+            f"faces drawn from: {after.cameras.render_copy.faces} (coarse copy, visual and collision meshes) vs {int(sum(before.sim.model._model.mesh_facenum))}"
+        )
     finally:
         before.close()
         after.close()
@@ -127,8 +131,10 @@ def compare_outcomes(models: Path, conditions: list[str], trials: list[int], siz
             changed = [t for t in trials if outcomes["before"][t] != outcomes["after"][t]]
             for label in ("before", "after"):
                 c = Counter(outcomes[label].values())
-                print(f"{name:<10} {label:<7} success {c['success']:>2}  partial {c['partial']:>2}  failure {c['failure']:>2}   (trials {','.join(map(str, trials))}, eval seed 0)")
-            print(f"{name:<10} changed: {', '.join(f'trial {t}: {outcomes['before'][t]} -> {outcomes['after'][t]}' for t in changed) or 'none'}")
+                print(
+                    f"{name:<10} {label:<7} success {c['success']:>2}  partial {c['partial']:>2}  failure {c['failure']:>2}   (trials {','.join(map(str, trials))}, eval seed 0)"
+                )
+            print(f"{name:<10} changed: {', '.join(f'trial {t}: {outcomes["before"][t]} -> {outcomes["after"][t]}' for t in changed) or 'none'}")
     finally:
         shutil.rmtree(scratch, ignore_errors=True)
 

@@ -85,8 +85,14 @@ def _record(root: Path, config, workers: int, ray=None) -> dict:
     ended = time.perf_counter()
     after = os.times()
     children = (after.children_user + after.children_system) - (before.children_user + before.children_system)
-    return {"recording_s": stamps[-1] - started, "total_s": ended - started, "derived_s": ended - stamps[-1],
-            "driver_cpu_s": time.process_time() - cpu, "children_cpu_s": children, "episodes": len(stamps)}
+    return {
+        "recording_s": stamps[-1] - started,
+        "total_s": ended - started,
+        "derived_s": ended - stamps[-1],
+        "driver_cpu_s": time.process_time() - cpu,
+        "children_cpu_s": children,
+        "episodes": len(stamps),
+    }
 
 
 def _manifest_write_s(entries: int, scratch: Path) -> float:
@@ -94,8 +100,21 @@ def _manifest_write_s(entries: int, scratch: Path) -> float:
     from patchdata.dataset.session import Session
 
     session = Session(scratch / f"manifest-{entries}")
-    episode = {"episode": 0, "trial": 0, "seed": 0, "frames": 300, "outcome": "success", "reason": "in slot", "transitions": 12,
-               "unexpected": 1, "demo": True, "status": "complete", "file": "episodes/episode_000000.mcap", "size": 2_000_000, "sha256": "0" * 64}
+    episode = {
+        "episode": 0,
+        "trial": 0,
+        "seed": 0,
+        "frames": 300,
+        "outcome": "success",
+        "reason": "in slot",
+        "transitions": 12,
+        "unexpected": 1,
+        "demo": True,
+        "status": "complete",
+        "file": "episodes/episode_000000.mcap",
+        "size": 2_000_000,
+        "sha256": "0" * 64,
+    }
     listed = [{**episode, "episode": i, "file": f"episodes/episode_{i:06d}.mcap"} for i in range(entries)]
     times = []
     for _ in range(3):
@@ -138,17 +157,26 @@ def main() -> None:
     config = RecorderConfig(episodes=args.episodes, camera_size=args.camera_size, seed=0, use_videos=False)
     scratch = Path(tempfile.mkdtemp(prefix="scale-"))
     load = Load()
-    print(f"scale: {args.episodes} episodes of {config.task} at {args.camera_size} px, seed 0; this machine: {load.cores} cores, "
-          f"load average {os.getloadavg()[0]:.1f} at the start", flush=True)
-    print(f"{'run':<16} {'episodes':>8} {'record s':>9} {'ep/min':>7} {'speed-up':>9} {'+derived s':>11} {'ep/min e2e':>11} {'CPU s/ep':>9} {'others (cores)':>15}", flush=True)
+    print(
+        f"scale: {args.episodes} episodes of {config.task} at {args.camera_size} px, seed 0; this machine: {load.cores} cores, "
+        f"load average {os.getloadavg()[0]:.1f} at the start",
+        flush=True,
+    )
+    print(
+        f"{'run':<16} {'episodes':>8} {'record s':>9} {'ep/min':>7} {'speed-up':>9} {'+derived s':>11} {'ep/min e2e':>11} {'CPU s/ep':>9} {'others (cores)':>15}",
+        flush=True,
+    )
     rows: dict[str, dict] = {}
 
     def show(name: str, r: dict, ours_cpu: float, others: float) -> None:
         r["rate"] = 60 * r["episodes"] / r["recording_s"]
         base = rows.get("1 local worker", r)["rate"]
         rows[name] = r
-        print(f"{name:<16} {r['episodes']:>8} {r['recording_s']:>9.1f} {r['rate']:>7.2f} {r['rate'] / base:>8.2f}x {r['derived_s']:>11.1f} "
-              f"{60 * r['episodes'] / r['total_s']:>11.2f} {ours_cpu / r['episodes']:>9.1f} {others:>15.2f}", flush=True)
+        print(
+            f"{name:<16} {r['episodes']:>8} {r['recording_s']:>9.1f} {r['rate']:>7.2f} {r['rate'] / base:>8.2f}x {r['derived_s']:>11.1f} "
+            f"{60 * r['episodes'] / r['total_s']:>11.2f} {ours_cpu / r['episodes']:>9.1f} {others:>15.2f}",
+            flush=True,
+        )
 
     try:
         if not args.skip_local:
@@ -187,23 +215,39 @@ def main() -> None:
         done = [e for e in events if e["event"] == "done"]
         where = f"the cluster at {cluster.address}" if not cluster.started else f"a local instance ({args.ray_workers} CPUs, no dashboard)"
         total_rss, total_uss = sum(v[1] for v in ray_memory.values()), sum(v[2] for v in ray_memory.values())
-        print(f"Ray start-up: import ray {import_s:.1f} s, then {cluster.startup_s:.1f} s to {'start' if cluster.started else 'connect to'} {where}; "
-              f"its processes before any actor: {total_rss / 2**20:.0f} MiB RSS, {total_uss / 2**20:.0f} MiB USS" + (" (local processes only)" if not cluster.started else ""))
-        print("  " + ", ".join(f"{name}{f' x{n}' if n > 1 else ''} {res / 2**20:.0f}/{uniq / 2**20:.0f}" for name, (n, res, uniq) in sorted(ray_memory.items(), key=lambda kv: -kv[1][1])) + " MiB RSS/USS")
+        print(
+            f"Ray start-up: import ray {import_s:.1f} s, then {cluster.startup_s:.1f} s to {'start' if cluster.started else 'connect to'} {where}; "
+            f"its processes before any actor: {total_rss / 2**20:.0f} MiB RSS, {total_uss / 2**20:.0f} MiB USS"
+            + (" (local processes only)" if not cluster.started else "")
+        )
+        print(
+            "  "
+            + ", ".join(
+                f"{name}{f' x{n}' if n > 1 else ''} {res / 2**20:.0f}/{uniq / 2**20:.0f}"
+                for name, (n, res, uniq) in sorted(ray_memory.items(), key=lambda kv: -kv[1][1])
+            )
+            + " MiB RSS/USS"
+        )
         if rss:
             print(f"one Ray worker (simulator + renderer) after its episodes: {statistics.median(rss.values()) / 2**20:.0f} MiB resident")
         driver = sorted(e["driver_s"] for e in done)
         size = statistics.median(e["bytes"] for e in done)
-        print(f"driver per episode (Ray): median {1e3 * statistics.median(driver):.0f} ms, max {1e3 * driver[-1]:.0f} ms to check, write, fsync, hash and "
-              f"list a {size / 1e6:.1f} MB file; worker per episode: median {statistics.median(e['seconds'] for e in done):.1f} s wall, "
-              f"{statistics.median(e['cpu_s'] for e in done):.1f} s CPU; derived views (driver, at the end): {r['derived_s'] / r['episodes']:.2f} s per episode")
+        print(
+            f"driver per episode (Ray): median {1e3 * statistics.median(driver):.0f} ms, max {1e3 * driver[-1]:.0f} ms to check, write, fsync, hash and "
+            f"list a {size / 1e6:.1f} MB file; worker per episode: median {statistics.median(e['seconds'] for e in done):.1f} s wall, "
+            f"{statistics.median(e['cpu_s'] for e in done):.1f} s CPU; derived views (driver, at the end): {r['derived_s'] / r['episodes']:.2f} s per episode"
+        )
         write_s = _write_fsync_s(int(size), scratch)
         print(f"write, fsync and rename of a {size / 1e6:.1f} MB episode file alone: median {1e3 * write_s:.1f} ms ({size / 1e6 / write_s:.0f} MB/s)")
-        print("manifest rewrite after each episode: " + ", ".join(f"{n} episodes listed {1e3 * _manifest_write_s(n, scratch):.0f} ms" for n in (100, 1000, 10000)))
+        print(
+            "manifest rewrite after each episode: " + ", ".join(f"{n} episodes listed {1e3 * _manifest_write_s(n, scratch):.0f} ms" for n in (100, 1000, 10000))
+        )
         if "2 local workers" in rows and f"{args.ray_workers} Ray workers" in rows:
             one = rows["1 local worker"]["rate"]
-            print(f"speed-up over 1 worker: 2 local workers {rows['2 local workers']['rate'] / one:.2f}x, "
-                  f"{args.ray_workers} Ray workers {rows[f'{args.ray_workers} Ray workers']['rate'] / one:.2f}x; load average now {os.getloadavg()[0]:.1f}")
+            print(
+                f"speed-up over 1 worker: 2 local workers {rows['2 local workers']['rate'] / one:.2f}x, "
+                f"{args.ray_workers} Ray workers {rows[f'{args.ray_workers} Ray workers']['rate'] / one:.2f}x; load average now {os.getloadavg()[0]:.1f}"
+            )
     finally:
         shutil.rmtree(scratch, ignore_errors=True)
 

@@ -44,6 +44,7 @@ METHODS = ("lift-align-lower", "press-and-slide")
 def read_piece_line(text: str) -> tuple[int, int, int]:
     """(right mm, away mm, counter-clockwise deg) of the piece from its slot, as a person reads
     them off the panel's Piece line (``4 mm left, 2 mm away from you, turned 9 deg clockwise``)."""
+
     def amount(pattern: str) -> int:
         m = re.search(pattern, text)
         return int(m.group(1)) if m else 0
@@ -101,7 +102,7 @@ def demonstrate(task, trial: int, seed: int, method: str, every: int) -> tuple[s
     config = RecorderConfig(mode="patch", expert="keyboard", noise=0.005, teleop=TeleopConfig())
     original = TeleopExpert.start
 
-    def start(expert, task_, obs):      # the person sees the expert's panel from the hand-over on
+    def start(expert, task_, obs):  # the person sees the expert's panel from the hand-over on
         original(expert, task_, obs)
         person.expert = expert
 
@@ -132,7 +133,7 @@ def main() -> None:
     task = make("shape-insertion", camera_height=48, camera_width=48)
     seated = {m: [0, 0] for m in args.methods.split(",")}
     for trial in _ints(args.trials):
-        for seed in (_ints(args.seeds) if args.seeds else [trial]):
+        for seed in _ints(args.seeds) if args.seeds else [trial]:
             for method in seated:
                 panel, taps, result = demonstrate(task, trial, seed, method, args.every)
                 if result.review is None:
@@ -142,8 +143,11 @@ def main() -> None:
                 ok = result.outcome.reason == "seated"
                 seated[method][0] += ok
                 seated[method][1] += 1
-                print(f"trial {trial} seed {seed} {method:<17} {taps:2d} taps: {result.outcome.outcome:<8} {result.outcome.reason:<15}"
-                      f" (in slot {d.get('fraction_in_slot', 0):.0%}, tilt {d.get('tilt_deg', 0):.0f} deg)  read: {panel!r}", flush=True)
+                print(
+                    f"trial {trial} seed {seed} {method:<17} {taps:2d} taps: {result.outcome.outcome:<8} {result.outcome.reason:<15}"
+                    f" (in slot {d.get('fraction_in_slot', 0):.0%}, tilt {d.get('tilt_deg', 0):.0f} deg)  read: {panel!r}",
+                    flush=True,
+                )
     for method, (ok, n) in seated.items():
         print(f"{method}: seated {ok} of {n} (keys {'queued at once' if args.every == 0 else f'one every {args.every} steps'})")
     task.close()

@@ -51,7 +51,7 @@ def fine_steps(task, fraction: float, taps: int, beta: float) -> tuple[np.ndarra
     sent = {"taps": False, "done": False}
 
     def finish(k: KeyboardDevice) -> None:
-        if not sent["taps"]:                # typed at once: each waits for the hand to stop
+        if not sent["taps"]:  # typed at once: each waits for the hand to stop
             for i in range(taps):
                 k.tap("right" if i % 2 == 0 else "left", ctrl=True)
             sent["taps"] = True
@@ -78,10 +78,15 @@ def main() -> None:
     args = parser.parse_args()
     task = make("shape-insertion", camera_height=48, camera_width=48)
     print(f"fine step {TeleopConfig().fine_step_m * 1000:g} mm, beta {args.beta * 1000:g} mm, {args.taps} taps, trial 0 seed 0")
-    for label, fraction in (("before (whole beta on every step)", 10.0), (f"after (fraction {TeleopConfig().noise_fraction:g} of the step)", TeleopConfig().noise_fraction)):
+    for label, fraction in (
+        ("before (whole beta on every step)", 10.0),
+        (f"after (fraction {TeleopConfig().noise_fraction:g} of the step)", TeleopConfig().noise_fraction),
+    ):
         executed, hand = fine_steps(task, fraction, args.taps, args.beta)
-        print(f"{label:<38} executed step mean {executed.mean() * 1000:.2f} mm, max {executed.max() * 1000:.2f} mm;"
-              f" hand moved mean {hand.mean() * 1000:.2f} mm, max {hand.max() * 1000:.2f} mm")
+        print(
+            f"{label:<38} executed step mean {executed.mean() * 1000:.2f} mm, max {executed.max() * 1000:.2f} mm;"
+            f" hand moved mean {hand.mean() * 1000:.2f} mm, max {hand.max() * 1000:.2f} mm"
+        )
     task.close()
 
 

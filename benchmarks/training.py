@@ -58,8 +58,10 @@ def main() -> None:
     total_cpu = tree_cpu_seconds() - cpu
     from patchdata.models.bundle import read_metrics
 
-    print(f"train all on {', '.join(r.name for r in refs + full)} ({sum(len(r.episodes) for r in refs)} patch episodes, "
-          f"{sum(len(r.demo_episodes) for r in refs)} demos; {torch.get_num_threads()} torch threads, {args.threads} processes for grid searches and folds)")
+    print(
+        f"train all on {', '.join(r.name for r in refs + full)} ({sum(len(r.episodes) for r in refs)} patch episodes, "
+        f"{sum(len(r.demo_episodes) for r in refs)} demos; {torch.get_num_threads()} torch threads, {args.threads} processes for grid searches and folds)"
+    )
     print(f"{'model':<14}{'wall s':>10}{'CPU s':>10}")
     for name, t in timings.items():
         if name == "total":

@@ -85,8 +85,15 @@ def main() -> None:
         total = sum(p.stat().st_size for p in files)
         mb = total / 1e6
         print(f"session {args.dir}: {len(manifest['episodes'])} episodes, {len(files)} files, {mb:.1f} MB")
-        runs = {"sha256sum": [], "info pass (2 files at a time)": [], "info pass (1 file at a time)": [], "session_info (verify + counts)": [],
-                "session_info --quick": [], "`patchdata info` command": [], "  of which start-up and imports": []}
+        runs = {
+            "sha256sum": [],
+            "info pass (2 files at a time)": [],
+            "info pass (1 file at a time)": [],
+            "session_info (verify + counts)": [],
+            "session_info --quick": [],
+            "`patchdata info` command": [],
+            "  of which start-up and imports": [],
+        }
         patchdata = str(Path(sys.executable).parent / "patchdata")
         for _ in range(args.repeat):
             runs["sha256sum"].append(timed(lambda: subprocess.run(["sha256sum", *map(str, files)], check=True, capture_output=True))[:2])

@@ -73,12 +73,18 @@ class EpisodeHooks:
 
     def run_kwargs(self) -> dict:
         """Keyword arguments of ``run_episode``."""
-        return {"make_planner": self.make_planner, "guard": self.guard, "handover": self.handover,
-                "finisher": self.finisher, "finisher_max_steps": self.finisher_max_steps}
+        return {
+            "make_planner": self.make_planner,
+            "guard": self.guard,
+            "handover": self.handover,
+            "finisher": self.finisher,
+            "finisher_max_steps": self.finisher_max_steps,
+        }
 
 
 def keep_pick(task: Task) -> Callable[[Plan | None, Observation, Rollout], Plan | None]:
     """A guard that keeps only the grasp of the plan (the task's ``pick_phases``)."""
+
     def guard(plan: Plan | None, obs: Observation, rollout: Rollout) -> Plan | None:
         return None if plan is None else plan.keeping(task.spec.pick_phases)
 
@@ -235,7 +241,8 @@ class Hybrid(Condition):
         if self.demos is not None and not path.exists():
             raise ConditionError(
                 f"condition {self.name} needs models trained on {self.demos} demonstrations at {path}; "
-                f"train them with `patchdata train all --session SESSION --demos {self.demos} --out {path}`")
+                f"train them with `patchdata train all --session SESSION --demos {self.demos} --out {path}`"
+            )
         super().check_models(root, task, extra, camera_size)
 
     def check_render_size(self, path: Path, camera_size: int) -> None:

@@ -75,8 +75,10 @@ def check_bundle(path: Path, task: str) -> None:
     except (BundleError, SkillSpecError) as exc:
         raise CorrectionsError(str(exc)) from None
     if spec.inputs != "observation":
-        raise CorrectionsError(f"{path}'s skill is the {spec.inputs!r} formulation; the demonstrator labels the observation skill's rows: "
-                               "train the bundle with --skill-inputs observation (the default)")
+        raise CorrectionsError(
+            f"{path}'s skill is the {spec.inputs!r} formulation; the demonstrator labels the observation skill's rows: "
+            "train the bundle with --skill-inputs observation (the default)"
+        )
     try:
         parse_condition("hybrid").check_models(path, task)
     except ConditionError as exc:
@@ -196,30 +198,49 @@ class CorrectionsRunner(EpisodeRunner):
         """Record one corrections episode into ``path``; returns its summary."""
         cfg, task = self.config, self.task
         trial, seed = episode_start(cfg, episode, task.n_trials)
-        metadata = {"episode": episode, "trial": trial, "seed": seed, "task": task.task_id, "description": task.describe_trial(trial),
-                    "mode": cfg.mode, "models": cfg.models}
+        metadata = {
+            "episode": episode,
+            "trial": trial,
+            "seed": seed,
+            "task": task.task_id,
+            "description": task.describe_trial(trial),
+            "mode": cfg.mode,
+            "models": cfg.models,
+        }
         self.models.reset()
         with EpisodeWriter(path, fps=task.config.control_freq, metadata=metadata, attachments=attachments) as writer:
             sink = self.viewer.tee(writer, metadata) if self.viewer is not None else writer
             rollout = Rollout(task, self.detector, writer=sink, noise=0.0)
             hooks = HybridHooks(task, self.models, seed=seed, trial=trial, executor=self.executor)
-            result = run_episode(rollout, trial, seed, task.spec.make_planner, self.executor, guard=hooks.guard, handover=hooks.handover,
-                                 finisher=hooks.finisher, finisher_max_steps=MAX_STEPS)
+            result = run_episode(
+                rollout,
+                trial,
+                seed,
+                task.spec.make_planner,
+                self.executor,
+                guard=hooks.guard,
+                handover=hooks.handover,
+                finisher=hooks.finisher,
+                finisher_max_steps=MAX_STEPS,
+            )
             summary = episode_summary(episode, result)
-            summary.update({
-                "demo": False,  # nobody demonstrated: the learned skill drove
-                "corrected_frames": self.models.corrected_frames(),
-                "finisher": result.finisher,
-                "finisher_steps": result.finisher_steps,
-                **hooks.summary(),
-            })
+            summary.update(
+                {
+                    "demo": False,  # nobody demonstrated: the learned skill drove
+                    "corrected_frames": self.models.corrected_frames(),
+                    "finisher": result.finisher,
+                    "finisher_steps": result.finisher_steps,
+                    **hooks.summary(),
+                }
+            )
             sink.write_phase(result.frames, "done", result.outcome.outcome)
             sink.write_summary(result.frames, summary)
         return summary
 
 
-def record_corrections(root: Path, config: RecorderConfig, resume: bool = False, workers: int = 1, on_episode=None, on_rebuild=None,
-                       viewer=None, command: str | None = None):
+def record_corrections(
+    root: Path, config: RecorderConfig, resume: bool = False, workers: int = 1, on_episode=None, on_rebuild=None, viewer=None, command: str | None = None
+):
     """Record (or resume) a corrections session with the recorder's machinery; returns its
     :class:`recorders.record.Progress`. CorrectionsError (one line) for a bundle that cannot
     drive, before anything is written."""
@@ -228,5 +249,14 @@ def record_corrections(root: Path, config: RecorderConfig, resume: bool = False,
     if config.mode != "corrections":
         raise CorrectionsError(f"record_corrections records --mode corrections sessions, not {config.mode}")
     check_bundle(Path(config.models), config.task)
-    return record_session(Path(root), config, resume=resume, workers=workers, on_episode=on_episode, on_rebuild=on_rebuild,
-                          viewer=viewer, command=command, runner=CorrectionsRunner)
+    return record_session(
+        Path(root),
+        config,
+        resume=resume,
+        workers=workers,
+        on_episode=on_episode,
+        on_rebuild=on_rebuild,
+        viewer=viewer,
+        command=command,
+        runner=CorrectionsRunner,
+    )

@@ -59,9 +59,17 @@ class Cell:
 
     def to_dict(self) -> dict:
         """JSON-ready form."""
-        return {"key": self.key, "task": self.task, "obstacle": self.obstacle, "condition": self.condition.name,
-                "kind": self.condition.kind, "demos": self.condition.demos, "variant": self.condition.variant,
-                "learned": self.condition.learned, "deployable": self.condition.deployable}
+        return {
+            "key": self.key,
+            "task": self.task,
+            "obstacle": self.obstacle,
+            "condition": self.condition.name,
+            "kind": self.condition.kind,
+            "demos": self.condition.demos,
+            "variant": self.condition.variant,
+            "learned": self.condition.learned,
+            "deployable": self.condition.deployable,
+        }
 
 
 @dataclass(frozen=True)
@@ -116,8 +124,15 @@ class Evaluator:
         session = Session(self.out / cell.key)
         session.episode_dir.mkdir(parents=True, exist_ok=True)
         seed = EVAL_SEED_BASE + item.seed
-        metadata = {"episode": item.episode, "trial": item.trial, "seed": seed, "task": task.task_id,
-                    "description": task.describe_trial(item.trial), "mode": "eval", "condition": cell.condition.name}
+        metadata = {
+            "episode": item.episode,
+            "trial": item.trial,
+            "seed": seed,
+            "task": task.task_id,
+            "description": task.describe_trial(item.trial),
+            "mode": "eval",
+            "condition": cell.condition.name,
+        }
         hooks = cell.condition.episode_hooks(task, self.models(cell), seed, item.trial, config.max_steps)
         t0 = time.perf_counter()
         with EpisodeWriter(session.episode_path(item.episode), fps=task.config.control_freq, metadata=metadata) as writer:
@@ -125,15 +140,17 @@ class Evaluator:
             rollout = Rollout(task, AnomalyDetector(), writer=writer, cameras=cameras)
             result = run_episode(rollout, item.trial, seed, **hooks.run_kwargs())
             summary = episode_summary(item.episode, result)
-            summary.update({
-                "condition": cell.condition.name,
-                "demo": False,
-                "eval_seed": item.seed,
-                "time_s": round(time.perf_counter() - t0, 3),
-                "finisher": result.finisher,
-                "finisher_steps": result.finisher_steps,
-                **hooks.summary(),
-            })
+            summary.update(
+                {
+                    "condition": cell.condition.name,
+                    "demo": False,
+                    "eval_seed": item.seed,
+                    "time_s": round(time.perf_counter() - t0, 3),
+                    "finisher": result.finisher,
+                    "finisher_steps": result.finisher_steps,
+                    **hooks.summary(),
+                }
+            )
             writer.write_phase(result.frames, "done", result.outcome.outcome)
             writer.write_summary(result.frames, summary)
         return summary

@@ -99,8 +99,13 @@ def plan_states(plan: Plan, step_m: float | None = None) -> PlanStates:
         quat = Slerp([0.0, 1.0], Rotation.from_quat([a.quat, b.quat]))(fractions).as_quat() if n > 1 else np.array([a.quat])
         for k in range(n):
             rows.append((pos[k], quat[k], float(contact), np.asarray(wp.action, dtype=float), i))
-    return PlanStates(np.array([r[0] for r in rows]), np.array([r[1] for r in rows]), np.array([r[2] for r in rows]),
-                      np.array([r[3] for r in rows]), np.array([r[4] for r in rows], dtype=int))
+    return PlanStates(
+        np.array([r[0] for r in rows]),
+        np.array([r[1] for r in rows]),
+        np.array([r[2] for r in rows]),
+        np.array([r[3] for r in rows]),
+        np.array([r[4] for r in rows], dtype=int),
+    )
 
 
 class StagedController(Controller):
@@ -215,7 +220,15 @@ class HybridHooks:
             return plan
         first = int(over[0])
         waypoint = plan.waypoints[int(transition[first])]
-        details = {"state": first, "states": int(mean.size), "waypoint": waypoint.index, "phase": waypoint.phase, "probability": float(mean[first]), "std": float(std[first]), "max_probability": float(mean.max())}
+        details = {
+            "state": first,
+            "states": int(mean.size),
+            "waypoint": waypoint.index,
+            "phase": waypoint.phase,
+            "probability": float(mean[first]),
+            "std": float(std[first]),
+            "max_probability": float(mean.max()),
+        }
         self.record["predicted_failure"] = details
         rollout.log_decision(Decision(DecisionKind.PREDICTED_FAILURE, details))
         replan = self._replan(obs, rollout.log_decision)

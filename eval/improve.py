@@ -156,8 +156,9 @@ def missed_trials(row: dict, limit: int) -> tuple[int, ...]:
     return tuple(ranked[:limit])
 
 
-def record_suggested(bundle: Path, sessions: list[Path], eval_dir: Path, budget: int, out: Path, config: ImproveConfig,
-                     on_episode: Callable | None = None) -> Path | None:
+def record_suggested(
+    bundle: Path, sessions: list[Path], eval_dir: Path, budget: int, out: Path, config: ImproveConfig, on_episode: Callable | None = None
+) -> Path | None:
     """Suggest ``budget`` pairs with ``bundle`` and its evaluation, record them into ``out/session``;
     None when nothing scores above 0."""
     from eval.suggest import SuggestConfig, suggest
@@ -179,21 +180,37 @@ def record_suggested(bundle: Path, sessions: list[Path], eval_dir: Path, budget:
     root = out / "session"
     from patchdata.tasks import spec
 
-    recorder = RecorderConfig(task=config.task, episodes=len(plan.episodes), camera_size=config.camera_size, seed=config.seed,
-                              expert=spec(config.task).default_expert, plan=plan.episodes)
+    recorder = RecorderConfig(
+        task=config.task,
+        episodes=len(plan.episodes),
+        camera_size=config.camera_size,
+        seed=config.seed,
+        expert=spec(config.task).default_expert,
+        plan=plan.episodes,
+    )
     record_session(root, recorder, resume=root.exists(), workers=config.workers, on_episode=on_episode)
     return root
 
 
-def record_corrections_round(bundle: Path, trials: tuple[int, ...], episodes: int, seed: int, out: Path, config: ImproveConfig,
-                             on_episode: Callable | None = None) -> Path:
+def record_corrections_round(
+    bundle: Path, trials: tuple[int, ...], episodes: int, seed: int, out: Path, config: ImproveConfig, on_episode: Callable | None = None
+) -> Path:
     """A corrections session of ``episodes`` episodes on ``trials`` (cycled) driven by ``bundle``."""
     from eval.corrections import record_corrections
     from recorders.config import RecorderConfig
 
     root = out / "session"
-    recorder = RecorderConfig(task=config.task, episodes=episodes, camera_size=config.camera_size, seed=seed, expert="observed", noise=0.0,
-                              mode="corrections", models=str(bundle), trials=trials)
+    recorder = RecorderConfig(
+        task=config.task,
+        episodes=episodes,
+        camera_size=config.camera_size,
+        seed=seed,
+        expert="observed",
+        noise=0.0,
+        mode="corrections",
+        models=str(bundle),
+        trials=trials,
+    )
     record_corrections(root, recorder, resume=root.exists(), workers=config.workers, on_episode=on_episode)
     return root
 
@@ -201,12 +218,27 @@ def record_corrections_round(bundle: Path, trials: tuple[int, ...], episodes: in
 def _row(strategy: str, k: int, n_demos: int, sessions: list[Path], bundle: Path, row: dict, started: float, cpu0: float) -> RoundRow:
     s = row["summary"]
     corr_eps, corr_frames = corrections_stats(bundle)
-    return RoundRow(strategy, k, n_demos, corr_eps, corr_frames, [str(p) for p in sessions], str(bundle), s["success"], s["partial"], s["failure"],
-                    s["episodes"], s["success_ci95"], round(time.perf_counter() - started, 1), round(_cpu_s() - cpu0, 1))
+    return RoundRow(
+        strategy,
+        k,
+        n_demos,
+        corr_eps,
+        corr_frames,
+        [str(p) for p in sessions],
+        str(bundle),
+        s["success"],
+        s["partial"],
+        s["failure"],
+        s["episodes"],
+        s["success_ci95"],
+        round(time.perf_counter() - started, 1),
+        round(_cpu_s() - cpu0, 1),
+    )
 
 
-def start_round(base: Path, out: Path, config: ImproveConfig, log: Callable[[str], None] = print,
-                on_episode: Callable[[dict], None] | None = None, jobs=None) -> tuple[RoundRow, dict]:
+def start_round(
+    base: Path, out: Path, config: ImproveConfig, log: Callable[[str], None] = print, on_episode: Callable[[dict], None] | None = None, jobs=None
+) -> tuple[RoundRow, dict]:
     """Round 0, every line's start: the first ``demos[0]`` demonstrations of ``base``."""
     started, cpu0 = time.perf_counter(), _cpu_s()
     rdir = out / "round-0"
@@ -220,8 +252,16 @@ def start_round(base: Path, out: Path, config: ImproveConfig, log: Callable[[str
     return result, row
 
 
-def run_line(strategy: str, base: Path, out: Path, config: ImproveConfig, start: tuple[RoundRow, dict],
-             log: Callable[[str], None] = print, on_episode: Callable[[dict], None] | None = None, jobs=None) -> list[RoundRow]:
+def run_line(
+    strategy: str,
+    base: Path,
+    out: Path,
+    config: ImproveConfig,
+    start: tuple[RoundRow, dict],
+    log: Callable[[str], None] = print,
+    on_episode: Callable[[dict], None] | None = None,
+    jobs=None,
+) -> list[RoundRow]:
     """Rounds 1, 2, ... of one strategy's line from the shared ``start`` (module docstring)."""
     first, start_eval = start
     rows = [RoundRow(**{**first.to_dict(), "strategy": strategy})]
@@ -243,7 +283,9 @@ def run_line(strategy: str, base: Path, out: Path, config: ImproveConfig, start:
             n_demos = have + config.demos[0]
         else:
             if target > held:
-                raise ImproveError(f"{base} holds {held} demonstrations, fewer than --demos asks ({target}); record more episodes into it (`patchdata record --resume`)")
+                raise ImproveError(
+                    f"{base} holds {held} demonstrations, fewer than --demos asks ({target}); record more episodes into it (`patchdata record --resume`)"
+                )
             n_demos = target
         if strategy == "corrections":
             trials = missed_trials(row, config.corrections) or tuple(config.eval_trials)
@@ -262,8 +304,9 @@ def run_line(strategy: str, base: Path, out: Path, config: ImproveConfig, start:
     return rows
 
 
-def improve(base: Path, out: Path, config: ImproveConfig, log: Callable[[str], None] = print,
-            on_episode: Callable[[dict], None] | None = None, jobs=None) -> list[RoundRow]:
+def improve(
+    base: Path, out: Path, config: ImproveConfig, log: Callable[[str], None] = print, on_episode: Callable[[dict], None] | None = None, jobs=None
+) -> list[RoundRow]:
     """Every line of ``config.strategies`` from the shared start; writes OUT/improve.{json,md,png}.
     ``jobs`` (a :class:`trainers.jobs.Jobs`) trains every round (default: the defaults, ``config.seed``)."""
     base, out = Path(base), Path(out)
@@ -290,13 +333,17 @@ def write_improve(out: Path, rows: list[RoundRow]) -> list[Path]:
 
     paths = [out / "improve.json", out / "improve.md"]
     paths[0].write_text(json.dumps([r.to_dict() for r in rows], indent=2))
-    lines = ["| strategy | round | demonstrations | corrections episodes (frames) | success | 95 % | partial | failure | paper (of 21) | wall s | CPU s |",
-             "|---|---|---|---|---|---|---|---|---|---|---|"]
+    lines = [
+        "| strategy | round | demonstrations | corrections episodes (frames) | success | 95 % | partial | failure | paper (of 21) | wall s | CPU s |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
     for r in rows:
         lo, hi = wilson(r.success, r.episodes)
         paper = PAPER_CURVE.get(r.demos)
-        lines.append(f"| {r.strategy} | {r.round} | {r.demos} | {r.corrections_episodes} ({r.corrected_frames}) | {r.success}/{r.episodes} | "
-                     f"{100 * lo:.0f}-{100 * hi:.0f} % | {r.partial} | {r.failure} | {'-' if paper is None else paper} | {r.wall_s:.0f} | {r.cpu_s:.0f} |")
+        lines.append(
+            f"| {r.strategy} | {r.round} | {r.demos} | {r.corrections_episodes} ({r.corrected_frames}) | {r.success}/{r.episodes} | "
+            f"{100 * lo:.0f}-{100 * hi:.0f} % | {r.partial} | {r.failure} | {'-' if paper is None else paper} | {r.wall_s:.0f} | {r.cpu_s:.0f} |"
+        )
     paths[1].write_text("\n".join(lines) + "\n")
     plot = improve_plot(rows, out / "improve.png")
     return paths + ([plot] if plot else [])
@@ -320,8 +367,14 @@ def improve_plot(rows: list[RoundRow], path: Path) -> Path | None:
         x = [r.demos * (1 + 0.04 * (i - 1)) for r in line]  # a small offset keeps the intervals apart
         y = [r.success / r.episodes for r in line]
         ci = [wilson(r.success, r.episodes) for r in line]
-        ax.errorbar(x, y, yerr=[[v - lo for v, (lo, _) in zip(y, ci)], [hi - v for v, (_, hi) in zip(y, ci)]], marker="o", capsize=3,
-                    label=labels.get(strategy, strategy))
+        ax.errorbar(
+            x,
+            y,
+            yerr=[[v - lo for v, (lo, _) in zip(y, ci)], [hi - v for v, (_, hi) in zip(y, ci)]],
+            marker="o",
+            capsize=3,
+            label=labels.get(strategy, strategy),
+        )
     ax.plot(list(PAPER_CURVE), [v / 21 for v in PAPER_CURVE.values()], "D--", color="black", label="paper (real robot, of 21)")
     ticks = sorted({r.demos for r in rows} | set(PAPER_CURVE))
     ax.set_xscale("log")

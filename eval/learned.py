@@ -59,8 +59,18 @@ def _target(obs: Observation, key: str) -> tuple[np.ndarray, float]:
 class ForestController(Controller):
     """A random-forest policy on [VAE z of one camera, end-effector pose] (skill or imitation)."""
 
-    def __init__(self, vae, forest, camera: str, image_size: int, frame: str, phase: str, max_steps: int = 600, release_steps: int = 15,
-                 action_encoding: str | None = None) -> None:
+    def __init__(
+        self,
+        vae,
+        forest,
+        camera: str,
+        image_size: int,
+        frame: str,
+        phase: str,
+        max_steps: int = 600,
+        release_steps: int = 15,
+        action_encoding: str | None = None,
+    ) -> None:
         self.vae = vae
         self.action_encoding = action_encoding
         self.forest = forest
@@ -199,8 +209,23 @@ class ExpertSkill(Controller):
 class HybridModels:
     """The hybrid's failure map, initiation set and skill (see :class:`eval.hybrid.HybridModels`)."""
 
-    def __init__(self, failure_map, features: str, threshold: float, initiation, init_frame: str, vae, forest, camera: str | None, image_size: int | None, skill_frame: str, skill_steps: int = 600,
-                 action_encoding: str | None = None, spec=None, expert: str | None = None) -> None:
+    def __init__(
+        self,
+        failure_map,
+        features: str,
+        threshold: float,
+        initiation,
+        init_frame: str,
+        vae,
+        forest,
+        camera: str | None,
+        image_size: int | None,
+        skill_frame: str,
+        skill_steps: int = 600,
+        action_encoding: str | None = None,
+        spec=None,
+        expert: str | None = None,
+    ) -> None:
         self.action_encoding = action_encoding
         self.spec = spec
         """The skill's :class:`~patchdata.models.skill_spec.SkillSpec`."""
@@ -235,10 +260,20 @@ class HybridModels:
         if spec.reads_image:
             vae = load_model(path / skill_part / "vae") if (path / skill_part / "vae").exists() else load_model(path / "vae")
         return cls(
-            load_model(path / "failure_map"), fm_doc.get("features", "relative"), fm_doc.get("threshold", 0.75),
-            load_model(path / "initiation"), init_doc.get("frame", "relative"),
-            vae, load_model(path / skill_part), spec.camera, spec.image_size, spec.frame, spec.max_steps,
-            action_encoding=spec.action_encoding, spec=spec, expert=expert,
+            load_model(path / "failure_map"),
+            fm_doc.get("features", "relative"),
+            fm_doc.get("threshold", 0.75),
+            load_model(path / "initiation"),
+            init_doc.get("frame", "relative"),
+            vae,
+            load_model(path / skill_part),
+            spec.camera,
+            spec.image_size,
+            spec.frame,
+            spec.max_steps,
+            action_encoding=spec.action_encoding,
+            spec=spec,
+            expert=expert,
         )
 
     def plan_failure(self, plan: Plan, obs: Observation, target_key: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -249,8 +284,15 @@ class HybridModels:
         states = plan_states(plan, PATH_STEP_M)
         target_pos, yaw = _target(obs, target_key)
         n = len(states.pos)
-        X = failure_map_features(self.features, pos=states.pos, quat=states.quat, contact=states.contact, action=states.action,
-                                 target_pos=np.tile(target_pos, (n, 1)), target_yaw=np.full(n, yaw))
+        X = failure_map_features(
+            self.features,
+            pos=states.pos,
+            quat=states.quat,
+            contact=states.contact,
+            action=states.action,
+            target_pos=np.tile(target_pos, (n, 1)),
+            target_yaw=np.full(n, yaw),
+        )
         mean, std = self.failure_map.predict(X, return_std=True)
         return np.asarray(mean, dtype=float), np.asarray(std, dtype=float), states.transition
 
@@ -272,8 +314,9 @@ class HybridModels:
             return ExpertSkill(self.expert, self.skill_steps, self.expert_search)
         if self.spec is not None and self.spec.inputs == "observation":
             return ObservationSkillController(self.forest, Phase.SKILL, self.skill_steps, self.action_encoding)
-        return ForestController(self.vae, self.forest, self.camera, self.image_size, self.skill_frame, Phase.SKILL, self.skill_steps,
-                                action_encoding=self.action_encoding)
+        return ForestController(
+            self.vae, self.forest, self.camera, self.image_size, self.skill_frame, Phase.SKILL, self.skill_steps, action_encoding=self.action_encoding
+        )
 
 
 class DMPController(Controller):
@@ -405,8 +448,15 @@ class ImitationModels:
             if self._loaded is None:
                 self._loaded = (load_model(self.path / "vae"), load_model(self.path))
             vae, forest = self._loaded
-            return ForestController(vae, forest, config["camera"], int(config["image_size"]), config.get("frame", "relative"), Phase.POLICY,
-                                    action_encoding=config.get("action_encoding"))
+            return ForestController(
+                vae,
+                forest,
+                config["camera"],
+                int(config["image_size"]),
+                config.get("frame", "relative"),
+                Phase.POLICY,
+                action_encoding=config.get("action_encoding"),
+            )
         if self._loaded is None:
             policy = load_model(self.path)
             policy.eval()

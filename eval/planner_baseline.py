@@ -88,8 +88,19 @@ def trial_result(result: EpisodeResult) -> TrialResult:
     if not planned:
         no_plan = result.no_plan or {"reason": "", "message": ""}
         return TrialResult(
-            result.trial, result.description, "failure", "no_plan", 0, 0, result.planning_time_s, 0.0, False,
-            no_plan["reason"], no_plan["message"], outcome_details=result.outcome.details, force=result.force_stats(),
+            result.trial,
+            result.description,
+            "failure",
+            "no_plan",
+            0,
+            0,
+            result.planning_time_s,
+            0.0,
+            False,
+            no_plan["reason"],
+            no_plan["message"],
+            outcome_details=result.outcome.details,
+            force=result.force_stats(),
         )
     plan = result.plan
     return TrialResult(
@@ -122,7 +133,9 @@ def run_trial(task, trial: int, seed: int, detector: AnomalyDetector, executor: 
     return trial_result(result)
 
 
-def run_baseline(config: BaselineConfig, task=None, on_trial: Callable[[TrialResult], None] | None = None, trials: Sequence[int] | None = None) -> list[TrialResult]:
+def run_baseline(
+    config: BaselineConfig, task=None, on_trial: Callable[[TrialResult], None] | None = None, trials: Sequence[int] | None = None
+) -> list[TrialResult]:
     """Run the baseline over the configured trials (``trials`` overrides the config's).
 
     ``task`` may be passed to reuse a built task (it must match ``config.task`` and

@@ -133,7 +133,9 @@ def write_config(out: Path, cells: list[Cell], config: EvalConfig) -> None:
     path.write_text(json.dumps(doc, indent=2))
 
 
-def run_cells(out: Path, cells: list[Cell], config: EvalConfig, workers: int = 1, on_episode: Callable[[dict], None] | None = None, ray: RayOptions | None = None) -> int:
+def run_cells(
+    out: Path, cells: list[Cell], config: EvalConfig, workers: int = 1, on_episode: Callable[[dict], None] | None = None, ray: RayOptions | None = None
+) -> int:
     """Run every missing episode of ``cells``; returns how many ran. Sessions are finalised
     (table, LeRobot dataset, manifest) at the end. ``ray`` (a RayOptions) runs the episodes on
     ``workers`` Ray actors (<= 0: one per CPU of the cluster)."""

@@ -75,5 +75,9 @@ def evaluate_on_ray(out: Path, config: EvalConfig, items: list[Item], workers: i
             kwargs["bundle"] = ray.put(pack_bundle(Path(config.models)))
         n = workers if workers > 0 else cluster.cpus
         pool = RayPool(("eval.ray_eval:EvalRunner", kwargs), min(n, len(items)), options, what="evaluation")
-        pool.run(items, destination=lambda item: Session(Path(out) / item.cell.key).episode_path(item.episode),
-                 on_done=lambda _item, message: report(message), describe=lambda item: f"{item.episode} of {item.cell.key}")
+        pool.run(
+            items,
+            destination=lambda item: Session(Path(out) / item.cell.key).episode_path(item.episode),
+            on_done=lambda _item, message: report(message),
+            describe=lambda item: f"{item.episode} of {item.cell.key}",
+        )

@@ -61,8 +61,10 @@ def cell_label(row: dict) -> str:
 
 def results_table(rows: list[dict]) -> str:
     """The markdown table: ours (counts with 95 % Wilson intervals) beside the paper's."""
-    head = ("| cell | success | partial | failure | hit obstacle | unexpected | predicted / hand-overs | s/episode "
-            "| paper success | paper partial | paper failure | paper hits |")
+    head = (
+        "| cell | success | partial | failure | hit obstacle | unexpected | predicted / hand-overs | s/episode "
+        "| paper success | paper partial | paper failure | paper hits |"
+    )
     lines = [head, "|" + "|".join(["---"] * (head.count("|") - 1)) + "|"]
     for row in rows:
         s, p = row["summary"], paper_row(row)
@@ -79,31 +81,84 @@ def write_results(out: Path, rows: list[dict], config_doc: dict, notes: str = ""
     """Write results.md, results.csv, results.json and the plots; returns the paths."""
     out = Path(out)
     (out / "plots").mkdir(parents=True, exist_ok=True)
-    doc = {"config": config_doc, "cells": [{k: v for k, v in row.items() if k != "episodes"} | {"paper": paper_row(row)} for row in rows],
-           "episodes": {row["key"]: row["episodes"] for row in rows}}
+    doc = {
+        "config": config_doc,
+        "cells": [{k: v for k, v in row.items() if k != "episodes"} | {"paper": paper_row(row)} for row in rows],
+        "episodes": {row["key"]: row["episodes"] for row in rows},
+    }
     (out / "results.json").write_text(json.dumps(doc, indent=1, default=str))
-    fields = ["key", "task", "obstacle", "condition", "kind", "demos", "variant", "learned", "deployable", "episodes", "success", "partial", "failure",
-              "success_rate", "success_ci95_lo", "success_ci95_hi", "hit_obstacle", "no_plan", "unexpected_transitions",
-              "handovers", "predicted_failures", "mean_time_s", "paper_success", "paper_partial", "paper_failure", "paper_hit_obstacle"]
+    fields = [
+        "key",
+        "task",
+        "obstacle",
+        "condition",
+        "kind",
+        "demos",
+        "variant",
+        "learned",
+        "deployable",
+        "episodes",
+        "success",
+        "partial",
+        "failure",
+        "success_rate",
+        "success_ci95_lo",
+        "success_ci95_hi",
+        "hit_obstacle",
+        "no_plan",
+        "unexpected_transitions",
+        "handovers",
+        "predicted_failures",
+        "mean_time_s",
+        "paper_success",
+        "paper_partial",
+        "paper_failure",
+        "paper_hit_obstacle",
+    ]
     with open(out / "results.csv", "w", newline="") as f:
         writer = csv.DictWriter(f, fieldnames=fields)
         writer.writeheader()
         for row in rows:
             s, p = row["summary"], paper_row(row) or {}
-            writer.writerow({
-                "key": row["key"], "task": row["task"], "obstacle": row["obstacle"], "condition": row["condition"],
-                "kind": row["kind"], "demos": row["demos"], "variant": row.get("variant"), "learned": row.get("learned", True),
-                "deployable": row.get("deployable", True), "episodes": s["episodes"], "success": s["success"],
-                "partial": s["partial"], "failure": s["failure"], "success_rate": s["success_rate"],
-                "success_ci95_lo": s["success_ci95"][0], "success_ci95_hi": s["success_ci95"][1],
-                "hit_obstacle": s["hit_obstacle"], "no_plan": s["no_plan"], "unexpected_transitions": s["unexpected_transitions"],
-                "handovers": s["handovers"], "predicted_failures": s["predicted_failures"], "mean_time_s": s["mean_time_s"],
-                "paper_success": p.get("success"), "paper_partial": p.get("partial"), "paper_failure": p.get("failure"),
-                "paper_hit_obstacle": p.get("hit_obstacle"),
-            })
-    md = ["# Evaluation results", "", f"Seeds {config_doc.get('seeds')}, trials {config_doc.get('trials') or 'all'}; "
-          "counts with 95 % Wilson intervals of the rate; the paper's real-robot counts beside them.", "",
-          results_table(rows), ""]
+            writer.writerow(
+                {
+                    "key": row["key"],
+                    "task": row["task"],
+                    "obstacle": row["obstacle"],
+                    "condition": row["condition"],
+                    "kind": row["kind"],
+                    "demos": row["demos"],
+                    "variant": row.get("variant"),
+                    "learned": row.get("learned", True),
+                    "deployable": row.get("deployable", True),
+                    "episodes": s["episodes"],
+                    "success": s["success"],
+                    "partial": s["partial"],
+                    "failure": s["failure"],
+                    "success_rate": s["success_rate"],
+                    "success_ci95_lo": s["success_ci95"][0],
+                    "success_ci95_hi": s["success_ci95"][1],
+                    "hit_obstacle": s["hit_obstacle"],
+                    "no_plan": s["no_plan"],
+                    "unexpected_transitions": s["unexpected_transitions"],
+                    "handovers": s["handovers"],
+                    "predicted_failures": s["predicted_failures"],
+                    "mean_time_s": s["mean_time_s"],
+                    "paper_success": p.get("success"),
+                    "paper_partial": p.get("partial"),
+                    "paper_failure": p.get("failure"),
+                    "paper_hit_obstacle": p.get("hit_obstacle"),
+                }
+            )
+    md = [
+        "# Evaluation results",
+        "",
+        f"Seeds {config_doc.get('seeds')}, trials {config_doc.get('trials') or 'all'}; "
+        "counts with 95 % Wilson intervals of the rate; the paper's real-robot counts beside them.",
+        "",
+        results_table(rows),
+        "",
+    ]
     if notes:
         md += [notes, ""]
     md += ["![outcomes](plots/outcomes.png)", ""]

@@ -118,13 +118,18 @@ class Candidate:
 
     def why(self) -> str:
         """One line with the numbers behind the score."""
-        where = "no plan: the expert would do the whole task" if not self.planned else (
-            f"{'predicted failure' if self.predicted else 'most likely failure'} in {self.handover_phase}")
+        where = (
+            "no plan: the expert would do the whole task"
+            if not self.planned
+            else (f"{'predicted failure' if self.predicted else 'most likely failure'} in {self.handover_phase}")
+        )
         dist = "n/a" if np.isnan(self.distance_m) else f"{1000 * self.distance_m:.0f} mm"
         ev = f"hybrid failed {self.eval_failure:.2f} of {self.eval_episodes} evaluated" if self.eval_episodes else "not evaluated"
-        return (f"trial {self.trial:>2} seed {self.seed}: score {self.score:.2f} = uncertainty {self.uncertainty:.2f} (sigma {self.sigma:.3f}) "
-                f"+ p_fail {self.p_fail:.2f} x (coverage {self.coverage:.2f} + eval {self.eval_failure:.2f}); {where}, "
-                f"hand-over {dist} from the nearest demonstrated start; {ev}; {self.description}")
+        return (
+            f"trial {self.trial:>2} seed {self.seed}: score {self.score:.2f} = uncertainty {self.uncertainty:.2f} (sigma {self.sigma:.3f}) "
+            f"+ p_fail {self.p_fail:.2f} x (coverage {self.coverage:.2f} + eval {self.eval_failure:.2f}); {where}, "
+            f"hand-over {dist} from the nearest demonstrated start; {ev}; {self.description}"
+        )
 
     def to_dict(self) -> dict:
         """JSON-ready form (the plan file's per-episode details)."""
@@ -197,8 +202,9 @@ def _initiation_frame(models, pos: np.ndarray, target_pos: np.ndarray, target_ya
     return np.asarray(pos, dtype=float)
 
 
-def score_candidate(task, models, trial: int, seed: int, config: SuggestConfig, eval_failure: float = 0.0, eval_episodes: int = 0,
-                    sigma_prior: float | None = None) -> Candidate:
+def score_candidate(
+    task, models, trial: int, seed: int, config: SuggestConfig, eval_failure: float = 0.0, eval_episodes: int = 0, sigma_prior: float | None = None
+) -> Candidate:
     """Reset ``task`` to ``(trial, seed)``, plan, and score the pair (module docstring);
     ``sigma_prior`` is :func:`prior_sigma` of the map (computed when not given)."""
     from patchdata.planning.plan import NoPlanError
@@ -227,8 +233,22 @@ def score_candidate(task, models, trial: int, seed: int, config: SuggestConfig, 
     coverage = 0.0 if np.isnan(distance) else float(np.clip(distance / radius - 1.0, 0.0, 1.0))
     sigma_prior = prior_sigma(models.failure_map) if sigma_prior is None else sigma_prior
     uncertainty = float(min(1.0, sigma / sigma_prior))
-    return Candidate(trial, seed, task.describe_trial(trial), planned, p_fail, sigma, uncertainty, phase, predicted, distance, coverage,
-                     float(eval_failure), int(eval_episodes), score(uncertainty, p_fail, coverage, eval_failure, config))
+    return Candidate(
+        trial,
+        seed,
+        task.describe_trial(trial),
+        planned,
+        p_fail,
+        sigma,
+        uncertainty,
+        phase,
+        predicted,
+        distance,
+        coverage,
+        float(eval_failure),
+        int(eval_episodes),
+        score(uncertainty, p_fail, coverage, eval_failure, config),
+    )
 
 
 def pick(candidates: list[Candidate], budget: int) -> list[Candidate]:

@@ -94,25 +94,37 @@ def check_belongs(bundle: Path, doc: dict, refs: list) -> None:
             continue
         full = [s for s in (doc.get("config") or {}).get("full_demo_sessions", []) if isinstance(s, dict) and s.get("fingerprint") == ref.fingerprint]
         if full:
-            raise SuggestError(f"{ref.root} is the full-demo session {bundle}'s DMP and imitation policy learned from; pass the patch session(s) it was trained on ({info})")
+            raise SuggestError(
+                f"{ref.root} is the full-demo session {bundle}'s DMP and imitation policy learned from; pass the patch session(s) it was trained on ({info})"
+            )
         tasks = sorted({str(s.get("task")) for s in trained})
         if ref.task not in tasks:
-            raise SuggestError(f"{bundle} was trained on {', '.join(tasks)} sessions, but {ref.root} records {ref.task}; pass a session the bundle was trained on ({info}) or train a bundle on {ref.root}")
+            raise SuggestError(
+                f"{bundle} was trained on {', '.join(tasks)} sessions, but {ref.root} records {ref.task}; pass a session the bundle was trained on ({info}) or train a bundle on {ref.root}"
+            )
         obstacles = {bool(s.get("obstacle")) for s in trained}
         if ref.obstacle not in obstacles:
             how = "with" if ref.obstacle else "without"
-            raise SuggestError(f"{ref.root} was recorded {how} the obstacle, {bundle} was trained on sessions {'without' if ref.obstacle else 'with'} it; pass a session the bundle was trained on ({info}) or train a bundle on {ref.root}")
+            raise SuggestError(
+                f"{ref.root} was recorded {how} the obstacle, {bundle} was trained on sessions {'without' if ref.obstacle else 'with'} it; pass a session the bundle was trained on ({info}) or train a bundle on {ref.root}"
+            )
         same = [s for s in trained if s.get("name") == ref.name or Path(str(s.get("root"))).resolve() == ref.root.resolve()]
         if same:
             then = same[0]
-            raise SuggestError(f"{ref.root} changed since {bundle} was trained on it (fingerprint {ref.fingerprint}, {len(ref.episodes)} episodes; "
-                               f"was {then.get('fingerprint')}, {len(then.get('episodes', []))}); train again with `patchdata train all --session {ref.root} --out NEW` and suggest from NEW")
+            raise SuggestError(
+                f"{ref.root} changed since {bundle} was trained on it (fingerprint {ref.fingerprint}, {len(ref.episodes)} episodes; "
+                f"was {then.get('fingerprint')}, {len(then.get('episodes', []))}); train again with `patchdata train all --session {ref.root} --out NEW` and suggest from NEW"
+            )
         names = ", ".join(f"{s.get('root')} ({s.get('fingerprint')})" for s in trained)
-        raise SuggestError(f"{bundle} was not trained on {ref.root} (fingerprint {ref.fingerprint}) but on {names}; pass the session(s) it was trained on, or train a bundle on {ref.root}")
+        raise SuggestError(
+            f"{bundle} was not trained on {ref.root} (fingerprint {ref.fingerprint}) but on {names}; pass the session(s) it was trained on, or train a bundle on {ref.root}"
+        )
     given = {r.fingerprint for r in refs}
     left = [s for s in trained if s.get("fingerprint") not in given]
     if left:
-        raise SuggestError(f"{bundle} was also trained on {left[0].get('root')} (fingerprint {left[0].get('fingerprint')}); pass every session it was trained on (another --session), so no seed already recorded is suggested")
+        raise SuggestError(
+            f"{bundle} was also trained on {left[0].get('root')} (fingerprint {left[0].get('fingerprint')}); pass every session it was trained on (another --session), so no seed already recorded is suggested"
+        )
 
 
 def _used_seeds(refs: list) -> frozenset[int]:
@@ -142,12 +154,18 @@ def read_eval_failures(eval_dir: Path, bundle: Path, task: str, obstacle: bool) 
         raise SuggestError(f"{path} is not an evaluation's results (no cells and episodes); {fix}")
     models = (doc.get("config") or {}).get("models")
     if not models or Path(models).resolve() != Path(bundle).resolve():
-        raise SuggestError(f"{eval_dir} evaluated the models in {models or 'no bundle'}, not {bundle}; evaluate this bundle "
-                           f"(`patchdata eval --models {bundle} --conditions hybrid --out DIR`) or drop --eval")
+        raise SuggestError(
+            f"{eval_dir} evaluated the models in {models or 'no bundle'}, not {bundle}; evaluate this bundle "
+            f"(`patchdata eval --models {bundle} --conditions hybrid --out DIR`) or drop --eval"
+        )
     name = task.rsplit("-v", 1)[0]
-    cells = [c for c in doc["cells"] if c.get("condition") == "hybrid" and str(c.get("task", "")).rsplit("-v", 1)[0] == name and bool(c.get("obstacle")) == obstacle]
+    cells = [
+        c for c in doc["cells"] if c.get("condition") == "hybrid" and str(c.get("task", "")).rsplit("-v", 1)[0] == name and bool(c.get("obstacle")) == obstacle
+    ]
     if not cells:
-        raise SuggestError(f"{path} has no hybrid cell of {task} {'with' if obstacle else 'without'} the obstacle; evaluate with --conditions hybrid, or drop --eval")
+        raise SuggestError(
+            f"{path} has no hybrid cell of {task} {'with' if obstacle else 'without'} the obstacle; evaluate with --conditions hybrid, or drop --eval"
+        )
     weights = {"failure": 1.0, "partial": PARTIAL_WEIGHT, "success": 0.0}
     totals: dict[int, list[float]] = {}
     for episode in doc["episodes"].get(cells[0]["key"], []):
@@ -183,5 +201,15 @@ def load_scoring_models(bundle: Path):
         initiation = load_model(Path(bundle) / "initiation")
     except Exception as exc:  # damaged weights: any loader error
         raise SuggestError(f"{bundle} is damaged ({type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''}); train the bundle again") from None
-    return HybridModels(failure_map, fm_doc.get("features", "relative"), fm_doc.get("threshold", 0.75), initiation, init_doc.get("frame", "relative"),
-                        None, None, None, None, init_doc.get("frame", "relative"))
+    return HybridModels(
+        failure_map,
+        fm_doc.get("features", "relative"),
+        fm_doc.get("threshold", 0.75),
+        initiation,
+        init_doc.get("frame", "relative"),
+        None,
+        None,
+        None,
+        None,
+        init_doc.get("frame", "relative"),
+    )

@@ -169,10 +169,20 @@ class Transition:
     def from_dict(cls, data: dict) -> "Transition":
         """Inverse of :meth:`to_dict` (as stored in MCAP ``/transition`` messages)."""
         return cls(
-            int(data["index"]), str(data["phase"]), RobotState.from_dict(data["start"]), np.array(data["action"], dtype=float),
-            RobotState.from_dict(data["expected"]), RobotState.from_dict(data["observed"]),
-            float(data["error_pos_m"]), float(data["error_rot"]), float(data["sigma_pos_m"]), float(data["sigma_rot"]),
-            float(data["bound_z"]), str(data["label"]), str(data["reason"]), dict(data.get("extra", {})),
+            int(data["index"]),
+            str(data["phase"]),
+            RobotState.from_dict(data["start"]),
+            np.array(data["action"], dtype=float),
+            RobotState.from_dict(data["expected"]),
+            RobotState.from_dict(data["observed"]),
+            float(data["error_pos_m"]),
+            float(data["error_rot"]),
+            float(data["sigma_pos_m"]),
+            float(data["sigma_rot"]),
+            float(data["bound_z"]),
+            str(data["label"]),
+            str(data["reason"]),
+            dict(data.get("extra", {})),
         )
 
 
@@ -208,8 +218,19 @@ class AnomalyDetector:
             reasons.append("missing_contact")
         action = np.zeros(8) if action is None else np.asarray(action, dtype=float)
         return Transition(
-            index, phase, start, action, expected, observed, err_pos, err_rot, sigma_pos, sigma_rot, z,
-            UNEXPECTED if reasons else EXPECTED, "+".join(reasons) or "ok",
+            index,
+            phase,
+            start,
+            action,
+            expected,
+            observed,
+            err_pos,
+            err_rot,
+            sigma_pos,
+            sigma_rot,
+            z,
+            UNEXPECTED if reasons else EXPECTED,
+            "+".join(reasons) or "ok",
         )
 
 

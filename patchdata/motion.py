@@ -57,4 +57,3 @@ def set_gripper(task: Task, gripper: float, steps: int = 12, on_step: StepHook |
         obs = task.step(action)
         if on_step is not None:
             on_step(action, obs)
-

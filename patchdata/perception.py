@@ -101,7 +101,6 @@ class PerceptionConfig(DictConfig):
             raise KeyError(f"no perception error model for object kind {kind!r}")
         return getattr(self, kind)
 
-
     @classmethod
     def exact(cls) -> "PerceptionConfig":
         """A perception without any error (the true state, for comparisons)."""

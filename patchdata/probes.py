@@ -94,6 +94,7 @@ def open_loop_insertion(
     above = np.array([slot.position[0], slot.position[1], carry_z])
     move_to(task, above, place_quat, 1.0, on_step=hook)
     place = np.array([slot.position[0], slot.position[1], slot.position[2] - RELEASE_HEIGHT + grip_above_bottom])
+
     def descend_hook(action, obs):
         hook(action, obs)
         if stop is not None and stop(obs):

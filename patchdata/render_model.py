@@ -75,7 +75,7 @@ def coarse_render_model(model, xml: str, cell: float):
         fa, fn = model.mesh_faceadr[mid], model.mesh_facenum[mid]
         if fn < MIN_FACES:
             continue
-        v, f = _clustered(model.mesh_vert[va:va + vn].tobytes(), model.mesh_face[fa:fa + fn].tobytes(), float(cell))
+        v, f = _clustered(model.mesh_vert[va : va + vn].tobytes(), model.mesh_face[fa : fa + fn].tobytes(), float(cell))
         if len(v) >= 4 and len(f) >= 4:
             replaced[model.mesh(mid).name] = (v, f)
     geoms_of: dict[str, list[int]] = {}

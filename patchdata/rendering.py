@@ -32,7 +32,9 @@ SUPERSAMPLE = 2
 class CameraRig:
     """Renders named cameras of a MuJoCo model on demand."""
 
-    def __init__(self, model, data, cameras: dict[str, tuple[int, int]], sources: dict[str, str] | None = None, render_copy=None, antialiasing: str = "multisample") -> None:
+    def __init__(
+        self, model, data, cameras: dict[str, tuple[int, int]], sources: dict[str, str] | None = None, render_copy=None, antialiasing: str = "multisample"
+    ) -> None:
         """``cameras`` maps camera name to (height, width); ``sources`` maps a camera name to
         the MuJoCo camera it renders where the two differ; ``render_copy`` renders from a
         coarse copy of the model; ``antialiasing`` is one of :data:`ANTIALIASING` (module

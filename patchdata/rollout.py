@@ -148,7 +148,20 @@ class _Snapshot:
         self.sim = task.simulator_state()
 
 
-_MJDATA_ARRAYS = ("qpos", "qvel", "act", "ctrl", "qacc", "qacc_warmstart", "qfrc_applied", "xfrc_applied", "mocap_pos", "mocap_quat", "userdata", "plugin_state")
+_MJDATA_ARRAYS = (
+    "qpos",
+    "qvel",
+    "act",
+    "ctrl",
+    "qacc",
+    "qacc_warmstart",
+    "qfrc_applied",
+    "xfrc_applied",
+    "mocap_pos",
+    "mocap_quat",
+    "userdata",
+    "plugin_state",
+)
 """The MjData fields that, with ``time``, determine what the next ``mj_step`` does."""
 
 
@@ -167,7 +180,9 @@ class TaskCheckpoint:
         checkpoint.restore(task)              # back where it was
     """
 
-    def __init__(self, data: dict[str, np.ndarray], time_s: float, attributes: dict[str, Any], grippers: list[np.ndarray | None], env_counters: dict[str, Any]) -> None:
+    def __init__(
+        self, data: dict[str, np.ndarray], time_s: float, attributes: dict[str, Any], grippers: list[np.ndarray | None], env_counters: dict[str, Any]
+    ) -> None:
         self.data = data
         self.time_s = time_s
         self.attributes = attributes
@@ -183,7 +198,9 @@ class TaskCheckpoint:
         """The task's state now."""
         data = task.sim.data._data
         arrays = {name: np.array(getattr(data, name), copy=True) for name in _MJDATA_ARRAYS}
-        attributes = {k: (v.copy() if isinstance(v, np.ndarray) else v) for k, v in vars(task).items() if isinstance(v, (bool, int, float, np.ndarray, np.generic))}
+        attributes = {
+            k: (v.copy() if isinstance(v, np.ndarray) else v) for k, v in vars(task).items() if isinstance(v, (bool, int, float, np.ndarray, np.generic))
+        }
         grippers = [None if getattr(g, "current_action", None) is None else np.array(g.current_action, copy=True) for g in cls._grippers(task)]
         env_counters = {k: getattr(task.env, k) for k in ("timestep", "cur_time") if hasattr(task.env, k)}
         return cls(arrays, float(data.time), attributes, grippers, env_counters)
@@ -253,8 +270,8 @@ class _Take:
         r._snapshot = self.snapshot
         r.frames = self.frames
         r.phase = self.phase
-        del r.transitions[self.n_transitions:]
-        del r.forces[self.n_forces:]
+        del r.transitions[self.n_transitions :]
+        del r.forces[self.n_forces :]
         r._state = self.state
         r.last_action = self.last_action
 
@@ -285,7 +302,14 @@ class Rollout:
     of controllers marked ``noisy``.
     """
 
-    def __init__(self, task: "Task", detector: AnomalyDetector | None = None, writer: EpisodeSink | None = None, cameras: tuple[str, ...] | None = None, noise: float = 0.0) -> None:
+    def __init__(
+        self,
+        task: "Task",
+        detector: AnomalyDetector | None = None,
+        writer: EpisodeSink | None = None,
+        cameras: tuple[str, ...] | None = None,
+        noise: float = 0.0,
+    ) -> None:
         self.task = task
         self.detector = detector or AnomalyDetector()
         self.writer = writer
@@ -357,25 +381,27 @@ class Rollout:
         from patchdata.dataset.mcap_episode import Frame
 
         obs = snap.obs
-        self.writer.write_frame(Frame(
-            index=self.frames,
-            images=snap.images(self.cameras),
-            state=obs.state_vector(),
-            eef_pos=obs.eef_pos,
-            eef_quat=obs.eef_quat,
-            gripper_width=obs.gripper_width,
-            contact=obs.contact,
-            force=obs.force,
-            joint_pos=obs.joint_pos,
-            intended=np.asarray(command.action, dtype=np.float32),
-            executed=np.asarray(executed, dtype=np.float32),
-            phase=command.phase,
-            waypoint_index=command.waypoint,
-            anomaly=snap.anomaly,
-            sim_state=snap.sim,
-            poses=snap.poses,
-            commanded_pos=obs.commanded_pos,
-        ))
+        self.writer.write_frame(
+            Frame(
+                index=self.frames,
+                images=snap.images(self.cameras),
+                state=obs.state_vector(),
+                eef_pos=obs.eef_pos,
+                eef_quat=obs.eef_quat,
+                gripper_width=obs.gripper_width,
+                contact=obs.contact,
+                force=obs.force,
+                joint_pos=obs.joint_pos,
+                intended=np.asarray(command.action, dtype=np.float32),
+                executed=np.asarray(executed, dtype=np.float32),
+                phase=command.phase,
+                waypoint_index=command.waypoint,
+                anomaly=snap.anomaly,
+                sim_state=snap.sim,
+                poses=snap.poses,
+                commanded_pos=obs.commanded_pos,
+            )
+        )
 
     # -- the loop -------------------------------------------------------------------------
     def run(self, controller: Controller, max_steps: int | None = None, handover: HandoverHook | None = None) -> SegmentResult:

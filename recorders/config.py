@@ -58,13 +58,19 @@ class RecorderConfig(DictConfig):
             raise ValueError(f"expert must be one of {', '.join(EXPERTS)}, got {self.expert!r}")
         if self.mode == "corrections":
             if not self.models:
-                raise ValueError("--mode corrections needs --models BUNDLE: the `patchdata train all` bundle whose learned skill drives while the demonstrator labels")
+                raise ValueError(
+                    "--mode corrections needs --models BUNDLE: the `patchdata train all` bundle whose learned skill drives while the demonstrator labels"
+                )
             if self.expert in PERSON_EXPERTS:
-                raise ValueError(f"--mode corrections with --expert {self.expert} is not supported yet: corrections are labelled by the scripted "
-                                 "observation-only demonstrator (--expert observed); a person taking over (HG-DAgger) is left for later")
+                raise ValueError(
+                    f"--mode corrections with --expert {self.expert} is not supported yet: corrections are labelled by the scripted "
+                    "observation-only demonstrator (--expert observed); a person taking over (HG-DAgger) is left for later"
+                )
             if self.expert != "observed":
-                raise ValueError(f"--mode corrections is labelled by the observation-only demonstrator, whose action is a function of the "
-                                 f"skill's observation alone; --expert {self.expert} cannot label the skill's states: use --expert observed (the default)")
+                raise ValueError(
+                    f"--mode corrections is labelled by the observation-only demonstrator, whose action is a function of the "
+                    f"skill's observation alone; --expert {self.expert} cannot label the skill's states: use --expert observed (the default)"
+                )
         elif self.models:
             raise ValueError(f"--models is read in --mode corrections only (the learned skill that drives); drop it for --mode {self.mode}")
         if self.plan and self.trials:
@@ -77,8 +83,6 @@ class RecorderConfig(DictConfig):
             raise ValueError(f"camera size must be in 16..1024 pixels, got {self.camera_size}")
         if self.plan and self.episodes != len(self.plan):
             raise ValueError(f"a plan of {len(self.plan)} episodes records {len(self.plan)} episodes, not {self.episodes}")
-
-
 
 
 def episode_trial(episode: int, n_trials: int, trials: tuple[int, ...] = ()) -> int:

@@ -120,8 +120,14 @@ def record_episode(rollout: Rollout, trial: int, seed: int, config: RecorderConf
     """
     hooks = Algorithm1(rollout.task, config, rollout, device)
     return run_episode(
-        rollout, trial, seed, rollout.task.spec.make_planner, executor,
-        guard=hooks.guard, handover=hooks.handover, finisher=hooks.finisher,
+        rollout,
+        trial,
+        seed,
+        rollout.task.spec.make_planner,
+        executor,
+        guard=hooks.guard,
+        handover=hooks.handover,
+        finisher=hooks.finisher,
         finisher_max_steps=config.max_expert_steps if config.expert in SCRIPTED_EXPERTS else None,
     )
 
@@ -157,7 +163,15 @@ class EpisodeRunner:
     streamed live to a Rerun viewer: the MCAP writer is wrapped so each write goes to both.
     """
 
-    def __init__(self, task: Task, config: RecorderConfig, detector: AnomalyDetector | None = None, executor: ExecutorConfig | None = None, viewer: LiveViewer | None = None, device=None) -> None:
+    def __init__(
+        self,
+        task: Task,
+        config: RecorderConfig,
+        detector: AnomalyDetector | None = None,
+        executor: ExecutorConfig | None = None,
+        viewer: LiveViewer | None = None,
+        device=None,
+    ) -> None:
         self.task = task
         self.device = device
         """A teleoperation device object to use instead of the configured one (see :func:`make_expert`)."""

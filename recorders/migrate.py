@@ -101,7 +101,9 @@ def migrate_session(root: Path, on_episode=None, command: str | None = None) -> 
         staged = Session(staging)
         from patchdata.tasks.base import TaskConfig
 
-        stats = rebuild_derived(staged, dict(manifest["config"]), TaskConfig().control_freq, task_config=manifest.get("task_config"), on_episode=on_episode, digests=good)
+        stats = rebuild_derived(
+            staged, dict(manifest["config"]), TaskConfig().control_freq, task_config=manifest.get("task_config"), on_episode=on_episode, digests=good
+        )
         new_manifest = staged.read_manifest()
         plan.backup.mkdir()
         for name in (schema.LEROBOT_DIR, schema.TRANSITIONS_FILE):

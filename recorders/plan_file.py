@@ -76,7 +76,7 @@ def read_plan(path: Path) -> RecordingPlan:
     except json.JSONDecodeError as exc:
         raise PlanFileError(f"the plan file {path} is not valid JSON ({exc}); {fix}, or write it again") from None
     if not isinstance(doc, dict) or doc.get("kind") != PLAN_KIND:
-        raise PlanFileError(f"{path} is not a recording plan (no \"kind\": \"{PLAN_KIND}\"); {fix}")
+        raise PlanFileError(f'{path} is not a recording plan (no "kind": "{PLAN_KIND}"); {fix}')
     if doc.get("version") != PLAN_VERSION:
         raise PlanFileError(f"{path} is a version {doc.get('version')!r} plan, this patchdata reads version {PLAN_VERSION}; use the patchdata that wrote it")
     episodes = doc.get("episodes")

@@ -137,11 +137,12 @@ def ray_connection(options: RayOptions) -> Iterator[Cluster]:
         except (ConnectionError, ValueError, RuntimeError) as exc:
             where = f"the Ray cluster at {address}" if address else "a local Ray instance"
             first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-            raise RayUnavailable(f"cannot connect to {where}: {first}; start a head node with `ray start --head --port=6379` and pass --ray HEAD:6379, or drop --ray") from None
+            raise RayUnavailable(
+                f"cannot connect to {where}: {first}; start a head node with `ray start --head --port=6379` and pass --ray HEAD:6379, or drop --ray"
+            ) from None
     try:
         context = ray.get_runtime_context()
-        yield Cluster(address=context.gcs_address, cpus=int(ray.cluster_resources().get("CPU", 1)), started=started,
-                      startup_s=time.perf_counter() - started_at)
+        yield Cluster(address=context.gcs_address, cpus=int(ray.cluster_resources().get("CPU", 1)), started=started, startup_s=time.perf_counter() - started_at)
     finally:
         if started:
             ray.shutdown()
@@ -218,8 +219,13 @@ class EpisodeWorker:
         payload, path = self._runner.run(job)
         data = Path(path).read_bytes()
         Path(path).unlink()
-        return {"payload": payload, "data": data, "sha256": hashlib.sha256(data).hexdigest(),
-                "seconds": time.perf_counter() - started, "cpu_s": time.process_time() - cpu}
+        return {
+            "payload": payload,
+            "data": data,
+            "sha256": hashlib.sha256(data).hexdigest(),
+            "seconds": time.perf_counter() - started,
+            "cpu_s": time.process_time() - cpu,
+        }
 
     def close(self) -> None:
         """Release the runner and remove the scratch directory."""
@@ -326,7 +332,9 @@ class RayPool:
                 except RayTaskError as exc:
                     cause = exc.cause if getattr(exc, "cause", None) is not None else exc
                     host = (slot.info or {}).get("host", "a worker")
-                    raise RayJobFailed(f"a {self.what} worker failed on {host} in episode {describe(jobs[slot.job])}: {type(cause).__name__}: {cause}") from None
+                    raise RayJobFailed(
+                        f"a {self.what} worker failed on {host} in episode {describe(jobs[slot.job])}: {type(cause).__name__}: {cause}"
+                    ) from None
                 except (RayActorError, ObjectLostError) as exc:
                     lost(i, str(exc).strip().splitlines()[0])
                     continue
@@ -337,8 +345,17 @@ class RayPool:
                 job = jobs[slot.job]
                 write_atomically(destination(job), result["data"])
                 on_done(job, result["payload"])
-                self._emit({"event": "done", "job": job, "worker": slot.info, "seconds": result["seconds"], "cpu_s": result["cpu_s"],
-                            "bytes": len(result["data"]), "driver_s": time.perf_counter() - driver_started})
+                self._emit(
+                    {
+                        "event": "done",
+                        "job": job,
+                        "worker": slot.info,
+                        "seconds": result["seconds"],
+                        "cpu_s": result["cpu_s"],
+                        "bytes": len(result["data"]),
+                        "driver_s": time.perf_counter() - driver_started,
+                    }
+                )
                 dispatch(i)
             closing = [slot.actor.close.remote() for slot in slots]
             ray.wait(closing, num_returns=len(closing), timeout=30)

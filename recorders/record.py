@@ -78,8 +78,14 @@ class Progress:
         return self.frames / max(time.perf_counter() - self.started, 1e-9)
 
 
-def _run_episodes(root: str, config: RecorderConfig, episodes: list[int], report: Callable[[dict], None], viewer: LiveViewer | None = None,
-                  make_runner: Callable | None = None) -> None:
+def _run_episodes(
+    root: str,
+    config: RecorderConfig,
+    episodes: list[int],
+    report: Callable[[dict], None],
+    viewer: LiveViewer | None = None,
+    make_runner: Callable | None = None,
+) -> None:
     from recorders.episode import EpisodeRunner, make_task
 
     session = Session(Path(root))
@@ -103,7 +109,9 @@ def _worker(root: str, config: RecorderConfig, episodes: list[int], queue, viewe
     except KeyboardInterrupt:
         queue.put({"worker_done": True, "interrupted": True})
     except Exception as exc:  # reported to the parent, which stops the session
-        queue.put({"worker_done": True, "error": f"{type(exc).__name__}: {exc}", "errno": getattr(exc, "errno", None), "filename": getattr(exc, "filename", None)})
+        queue.put(
+            {"worker_done": True, "error": f"{type(exc).__name__}: {exc}", "errno": getattr(exc, "errno", None), "filename": getattr(exc, "filename", None)}
+        )
 
 
 def prepare_session(root: Path, config: RecorderConfig, resume: bool, check_lock: bool = True) -> tuple[Session, RecorderConfig, list[int]]:
@@ -129,9 +137,7 @@ def prepare_session(root: Path, config: RecorderConfig, resume: bool, check_lock
             raise SessionError(f"{root} has schema {manifest.get('schema_version')}; run `patchdata migrate {root}` before recording more episodes into it")
         stored = RecorderConfig.from_dict(dict(manifest["config"]))
         if stored.task != config.task or stored.obstacle != config.obstacle or stored.mode != config.mode:
-            raise SessionError(
-                f"--resume must keep the session's task, obstacle and mode ({stored.task}, obstacle={stored.obstacle}, mode={stored.mode})"
-            )
+            raise SessionError(f"--resume must keep the session's task, obstacle and mode ({stored.task}, obstacle={stored.obstacle}, mode={stored.mode})")
         if stored.mode == "corrections" and Path(stored.models).resolve() != Path(config.models).resolve():
             raise SessionError(f"{root} records the corrections of {stored.models}; resume it with --models {stored.models}, or record these into a new --out")
         if config.plan and config.plan != stored.plan:
@@ -169,7 +175,7 @@ def _prior_episode_bytes(config: RecorderConfig) -> int:
     ~310 frames of 3 cameras at about half the raw RGB size)."""
     from patchdata.tasks.base import CAMERAS
 
-    return int(310 * len(CAMERAS) * config.camera_size ** 2 * 3 * 0.5)
+    return int(310 * len(CAMERAS) * config.camera_size**2 * 3 * 0.5)
 
 
 def _space_needed(session: Session, config: RecorderConfig) -> tuple[int, int, int, bool]:
@@ -252,7 +258,9 @@ def record_session(
             raise _disk_full(session, config, exc.errno, exc.filename) from None
 
 
-def _record_locked(session: Session, config: RecorderConfig, todo: list[int], resume: bool, workers: int, on_episode, on_rebuild, viewer, ray=None, runner=None) -> Progress:
+def _record_locked(
+    session: Session, config: RecorderConfig, todo: list[int], resume: bool, workers: int, on_episode, on_rebuild, viewer, ray=None, runner=None
+) -> Progress:
     root = session.root
     session.episode_dir.mkdir(parents=True, exist_ok=True)
     progress = Progress()
@@ -294,8 +302,15 @@ def _record_locked(session: Session, config: RecorderConfig, todo: list[int], re
     return progress
 
 
-def _run_parallel(root: str, config: RecorderConfig, todo: list[int], workers: int, report: Callable[[dict], None], viewer: LiveViewer | None = None,
-                  runner: Callable | None = None) -> None:
+def _run_parallel(
+    root: str,
+    config: RecorderConfig,
+    todo: list[int],
+    workers: int,
+    report: Callable[[dict], None],
+    viewer: LiveViewer | None = None,
+    runner: Callable | None = None,
+) -> None:
     ctx = mp.get_context("spawn")
     queue = ctx.Queue()
     shards = [todo[i::workers] for i in range(workers) if todo[i::workers]]

@@ -88,7 +88,15 @@ def recover_session(root: Path, on_episode=None, command: str | None = None) -> 
         moved = [_set_aside(session, path) for path, _why in damaged]
         from patchdata.tasks.base import TaskConfig
 
-        stats = rebuild_derived(session, config, TaskConfig().control_freq, task_config=(manifest or {}).get("task_config"), on_episode=on_episode, digests=good, schema_version=version)
+        stats = rebuild_derived(
+            session,
+            config,
+            TaskConfig().control_freq,
+            task_config=(manifest or {}).get("task_config"),
+            on_episode=on_episode,
+            digests=good,
+            schema_version=version,
+        )
     return {
         **stats,
         "damaged": moved,

@@ -87,7 +87,6 @@ def test_cli_says_it_is_the_roof():
     assert "every layer" in doc and "lazily" in doc
 
 
-
 def module_imports(sources: dict[str, str]) -> dict[str, set[str]]:
     """Project modules each module imports (at the top or inside functions), by dotted name;
     ``from package import module`` counts as importing the module."""

@@ -38,7 +38,9 @@ def dmp_episode(refs: list[SessionRef], job: DMPJob) -> tuple[int, int, str]:
         for s, ref in enumerate(refs):
             if job.episode in ref.demo_episodes:
                 return s, job.episode, "chosen with --episode"
-        raise DataError(f"episode {job.episode} is not a demonstration of {', '.join(str(r.root) for r in refs)}; pass one of {sorted({e for r in refs for e in r.demo_episodes})[:10]}")
+        raise DataError(
+            f"episode {job.episode} is not a demonstration of {', '.join(str(r.root) for r in refs)}; pass one of {sorted({e for r in refs for e in r.demo_episodes})[:10]}"
+        )
     from patchdata.tasks.board import trials
 
     table = trials()
@@ -51,8 +53,15 @@ def dmp_episode(refs: list[SessionRef], job: DMPJob) -> tuple[int, int, str]:
     for s, e in candidates:
         if table[refs[s].trials[e]].shape == PAPER_DMP_TRIAL[0]:
             t = table[refs[s].trials[e]]
-            return s, e, f"stand-in: no successful demonstration of the paper's trial; rectangle from the {t.start_cell} cell" + (", with the obstacle" if refs[s].obstacle else "")
-    raise DataError("no successful full-demo demonstration with the rectangle piece (the paper's DMP demonstration); record trial 0 with --mode full-demo or pass --episode E")
+            return (
+                s,
+                e,
+                f"stand-in: no successful demonstration of the paper's trial; rectangle from the {t.start_cell} cell"
+                + (", with the obstacle" if refs[s].obstacle else ""),
+            )
+    raise DataError(
+        "no successful full-demo demonstration with the rectangle piece (the paper's DMP demonstration); record trial 0 with --mode full-demo or pass --episode E"
+    )
 
 
 def transport_and_insert(demo: Demonstrations) -> np.ndarray:
@@ -131,8 +140,16 @@ def fit_imitation_forest(refs: list[SessionRef], job: ImitationJob, vae_job: VAE
 
     demos = demos.take(subsample(len(demos), job.max_frames))  # consecutive frames are near duplicates
     vae = fit_vae(refs, demos, vae_job, progress)
-    skill_job = SkillJob(inputs="paper", camera=job.camera, frame=job.frame, phases=tuple(_phase_names(demos)), cv_folds=job.cv_folds,
-                         param_grid=job.param_grid, n_jobs=job.n_jobs, seed=job.seed)
+    skill_job = SkillJob(
+        inputs="paper",
+        camera=job.camera,
+        frame=job.frame,
+        phases=tuple(_phase_names(demos)),
+        cv_folds=job.cv_folds,
+        param_grid=job.param_grid,
+        n_jobs=job.n_jobs,
+        seed=job.seed,
+    )
     result = fit_skill(refs, demos, skill_job, vae, progress)
     result.model_type = "imitation-forest"
     result.config = {**result.config, "policy": "forest", "whole_episode": True}

@@ -265,21 +265,23 @@ def failure_table(refs: list[SessionRef], episodes: list[tuple[int, int]] | None
                 name = target_frame(ref.task, int(t["trial"].iloc[rows[0]]))
                 target_pos[rows], target_quat[rows] = _poses(ep, name, start[rows])
                 bar.update()
-        tables.append(FailureTable(
-            session=np.full(len(t), s, dtype=np.int64),
-            episode=t["episode"].to_numpy(np.int64),
-            trial=t["trial"].to_numpy(np.int64),
-            frame_index=start,
-            waypoint_index=t["waypoint_index"].to_numpy(np.int64),
-            phase=t["phase"].to_numpy(str),
-            start_pos=np.stack(t["start_pos"].to_numpy()).astype(np.float64),
-            start_quat=np.stack(t["start_quat"].to_numpy()).astype(np.float64),
-            start_contact=t["start_contact"].to_numpy(np.float64),
-            action=np.stack(t["action"].to_numpy()).astype(np.float64),
-            target_pos=target_pos,
-            target_quat=target_quat,
-            label=(t["label"].to_numpy(str) == "unexpected").astype(np.int64),
-        ))
+        tables.append(
+            FailureTable(
+                session=np.full(len(t), s, dtype=np.int64),
+                episode=t["episode"].to_numpy(np.int64),
+                trial=t["trial"].to_numpy(np.int64),
+                frame_index=start,
+                waypoint_index=t["waypoint_index"].to_numpy(np.int64),
+                phase=t["phase"].to_numpy(str),
+                start_pos=np.stack(t["start_pos"].to_numpy()).astype(np.float64),
+                start_quat=np.stack(t["start_quat"].to_numpy()).astype(np.float64),
+                start_contact=t["start_contact"].to_numpy(np.float64),
+                action=np.stack(t["action"].to_numpy()).astype(np.float64),
+                target_pos=target_pos,
+                target_quat=target_quat,
+                label=(t["label"].to_numpy(str) == "unexpected").astype(np.int64),
+            )
+        )
     if not tables:
         raise DataError(f"the sessions hold no plan transitions ({', '.join(str(r.root) for r in refs)}); record a patch session with `patchdata record`")
     return FailureTable.concat(tables)
@@ -327,8 +329,9 @@ def _episode_frames(s: int, ref: SessionRef, e: int, whole_episode: bool) -> Dem
     )
 
 
-def demonstrations(refs: list[SessionRef], n_demos: int | None = None, whole_episode: bool = False, what: str = "this model",
-                   progress: bool = False) -> Demonstrations:
+def demonstrations(
+    refs: list[SessionRef], n_demos: int | None = None, whole_episode: bool = False, what: str = "this model", progress: bool = False
+) -> Demonstrations:
     """Frames of the first ``n_demos`` demonstrations (all when None), in episode order, and
     the ``skill_corrected`` frames of every episode of the corrections sessions among ``refs``
     (``n_demos`` counts demonstrations only: corrections are added whole).
@@ -339,7 +342,9 @@ def demonstrations(refs: list[SessionRef], n_demos: int | None = None, whole_epi
     corrections = [] if whole_episode else correction_episodes(refs)
     picked = first_demos(refs, None)
     if not picked and not corrections:
-        raise DataError(f"{what} needs demonstrations but {', '.join(str(r.root) for r in refs)} hold none; record episodes that reach a model failure (patch mode) or use --mode full-demo")
+        raise DataError(
+            f"{what} needs demonstrations but {', '.join(str(r.root) for r in refs)} hold none; record episodes that reach a model failure (patch mode) or use --mode full-demo"
+        )
     demos = first_demos(refs, n_demos) if picked or n_demos is not None else []
     picked = sorted(set(demos) | set(corrections))
     parts = []

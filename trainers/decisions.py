@@ -47,8 +47,12 @@ def _skill_score(X, y, groups, job: SkillJob) -> dict:
 
     started = time.perf_counter()
     model = ForestSkill(param_grid=job.param_grid, cv_folds=job.cv_folds, random_state=job.seed).fit(X, y, groups=groups)
-    return {"cv_score": float(model.cv_score_), "best_params": model.best_params_, "wall_s": time.perf_counter() - started,
-            "std_at_best": float(max(model.cv_results_, key=lambda r: r["mean_test_score"])["std_test_score"]) if model.cv_results_ else float("nan")}
+    return {
+        "cv_score": float(model.cv_score_),
+        "best_params": model.best_params_,
+        "wall_s": time.perf_counter() - started,
+        "std_at_best": float(max(model.cv_results_, key=lambda r: r["mean_test_score"])["std_test_score"]) if model.cv_results_ else float("nan"),
+    }
 
 
 def cameras(refs: list[SessionRef], vae_job: VAEJob, skill_job: SkillJob, progress: bool) -> dict:
@@ -67,8 +71,11 @@ def cameras(refs: list[SessionRef], vae_job: VAEJob, skill_job: SkillJob, progre
     for camera in names:
         vae = fit_vae(refs, demos, replace(vae_job, camera=camera), progress)
         z = np.asarray(vae.model.transform(sub.images(refs, camera, vae.config["image_size"], progress=False)))
-        out[camera] = {**_skill_score(skill_inputs_of(sub, z, skill_job.frame), sub.action, sub.groups, skill_job),
-                       "vae_final_loss": vae.metrics["final_loss"], "vae_fit_s": vae.metrics["fit_wall_s"]}
+        out[camera] = {
+            **_skill_score(skill_inputs_of(sub, z, skill_job.frame), sub.action, sub.groups, skill_job),
+            "vae_final_loss": vae.metrics["final_loss"],
+            "vae_fit_s": vae.metrics["fit_wall_s"],
+        }
         out[camera]["_z"] = z
     return out
 
@@ -124,26 +131,41 @@ def report(a: dict, b: dict, c: dict, camera: str | None) -> str:
     """The decisions measured, as Markdown tables (sections not measured are left out)."""
     lines: list[str] = []
     if a:
-        lines += ["### (a) failure-map feature set (held-out AUC, folds grouped by episode)", "",
-                  "| feature set | held-out AUC | mean per-fold AUC | transitions | unexpected | episodes |", "|---|---|---|---|---|---|"]
+        lines += [
+            "### (a) failure-map feature set (held-out AUC, folds grouped by episode)",
+            "",
+            "| feature set | held-out AUC | mean per-fold AUC | transitions | unexpected | episodes |",
+            "|---|---|---|---|---|---|",
+        ]
         for name, r in a.items():
-            lines.append(f"| {name} | {r['auc']:.3f} | {r.get('fold_auc_mean', float('nan')):.3f} | {r.get('transitions')} | {r.get('unexpected')} | {r.get('episodes')} |")
+            lines.append(
+                f"| {name} | {r['auc']:.3f} | {r.get('fold_auc_mean', float('nan')):.3f} | {r.get('transitions')} | {r.get('unexpected')} | {r.get('episodes')} |"
+            )
         lines.append("")
     if b:
-        lines += ["### (b) the skill's camera (grouped CV R² of the skill, relative pose)", "",
-                  "| input | CV R² | std over folds | best parameters |", "|---|---|---|---|"]
+        lines += [
+            "### (b) the skill's camera (grouped CV R² of the skill, relative pose)",
+            "",
+            "| input | CV R² | std over folds | best parameters |",
+            "|---|---|---|---|",
+        ]
         for name, r in b.items():
             label = name if name == "pose only" else f"z({name}) + pose"
             lines.append(f"| {label} | {r['cv_score']:.3f} | {r['std_at_best']:.3f} | {r['best_params']} |")
         lines.append("")
     if c:
-        lines += [f"### (c) frame of reference (skill with z({camera}) + pose; initiation set of the skill's start states)", "",
-                  "| frame | skill CV R², folds by episode | skill CV R², each slot held out | initiation: held-out demo inside / log-density | initiation: held-out slot inside / log-density | spread of starts (m) |",
-                  "|---|---|---|---|---|---|"]
+        lines += [
+            f"### (c) frame of reference (skill with z({camera}) + pose; initiation set of the skill's start states)",
+            "",
+            "| frame | skill CV R², folds by episode | skill CV R², each slot held out | initiation: held-out demo inside / log-density | initiation: held-out slot inside / log-density | spread of starts (m) |",
+            "|---|---|---|---|---|---|",
+        ]
         for frame, r in c.items():
             i, j = r["initiation"], r["initiation_by_slot"]
-            lines.append(f"| {frame} | {r['skill']['cv_score']:.3f} | {r['skill_by_slot']['cv_score']:.3f} | {i['heldout_inside']:.2f} / {i['heldout_loglik']:.1f} | "
-                         f"{j['heldout_inside']:.2f} / {j['heldout_loglik']:.1f} | {r['start_spread_m']:.3f} |")
+            lines.append(
+                f"| {frame} | {r['skill']['cv_score']:.3f} | {r['skill_by_slot']['cv_score']:.3f} | {i['heldout_inside']:.2f} / {i['heldout_loglik']:.1f} | "
+                f"{j['heldout_inside']:.2f} / {j['heldout_loglik']:.1f} | {r['start_spread_m']:.3f} |"
+            )
     return "\n".join(lines)
 
 
@@ -157,15 +179,40 @@ def figures(a: dict, b: dict, c: dict, directory: Path) -> None:
         charts.append(("features", bars({k: v["auc"] for k, v in a.items()}, "(a) failure-map feature sets", "held-out ROC AUC (folds grouped by episode)")))
     if b:
         label = {k: (k if k == "pose only" else f"z({k}) + pose") for k in b}
-        charts.append(("camera", bars({label[k]: v["cv_score"] for k, v in b.items()}, "(b) the skill's camera",
-                                      "skill CV R² (folds grouped by episode), ± std over folds", {label[k]: v["std_at_best"] for k, v in b.items()})))
+        charts.append(
+            (
+                "camera",
+                bars(
+                    {label[k]: v["cv_score"] for k, v in b.items()},
+                    "(b) the skill's camera",
+                    "skill CV R² (folds grouped by episode), ± std over folds",
+                    {label[k]: v["std_at_best"] for k, v in b.items()},
+                ),
+            )
+        )
     if c:
-        charts.append(("frame-skill", bars({f"{k}, folds by episode": v["skill"]["cv_score"] for k, v in c.items()}
-                                           | {f"{k}, each slot held out": v["skill_by_slot"]["cv_score"] for k, v in c.items()},
-                                           "(c) the skill's pose input: world vs relative to the perceived target", "skill CV R²")))
-        charts.append(("frame-initiation", bars({f"{k}, demo held out": v["initiation"]["heldout_inside"] for k, v in c.items()}
-                                                | {f"{k}, slot held out": v["initiation_by_slot"]["heldout_inside"] for k, v in c.items()},
-                                                "(c) the initiation set: world vs relative", "fraction of held-out start states inside the set")))
+        charts.append(
+            (
+                "frame-skill",
+                bars(
+                    {f"{k}, folds by episode": v["skill"]["cv_score"] for k, v in c.items()}
+                    | {f"{k}, each slot held out": v["skill_by_slot"]["cv_score"] for k, v in c.items()},
+                    "(c) the skill's pose input: world vs relative to the perceived target",
+                    "skill CV R²",
+                ),
+            )
+        )
+        charts.append(
+            (
+                "frame-initiation",
+                bars(
+                    {f"{k}, demo held out": v["initiation"]["heldout_inside"] for k, v in c.items()}
+                    | {f"{k}, slot held out": v["initiation_by_slot"]["heldout_inside"] for k, v in c.items()},
+                    "(c) the initiation set: world vs relative",
+                    "fraction of held-out start states inside the set",
+                ),
+            )
+        )
     import matplotlib.pyplot as plt
 
     for name, fig in charts:
@@ -249,8 +296,9 @@ def main() -> None:
         figures(a, b, c, args.figures)
         anomaly_frames(refs, args.figures / "training-frames-first-failure.png")
     if args.json:
-        args.json.write_text(json.dumps({"features": a, "cameras": b, "frames": c, "best_camera": best,
-                                         "sessions": [r.to_dict() for r in refs]}, indent=2, default=str))
+        args.json.write_text(
+            json.dumps({"features": a, "cameras": b, "frames": c, "best_camera": best, "sessions": [r.to_dict() for r in refs]}, indent=2, default=str)
+        )
 
 
 if __name__ == "__main__":

@@ -30,8 +30,9 @@ def table_features(table: FailureTable, name: str) -> np.ndarray:
     """Feature set ``name`` of :mod:`patchdata.models.features` for every transition start."""
     from patchdata.models.features import feature_set
 
-    return feature_set(name).build(pos=table.start_pos, quat=table.start_quat, contact=table.start_contact,
-                                   action=table.action, target_pos=table.target_pos, target_yaw=table.target_yaw)
+    return feature_set(name).build(
+        pos=table.start_pos, quat=table.start_quat, contact=table.start_contact, action=table.action, target_pos=table.target_pos, target_yaw=table.target_yaw
+    )
 
 
 def make_failure_map(job: FailureMapJob, progress: bool = False):
@@ -57,8 +58,12 @@ def by_phase(table: FailureTable, oof: np.ndarray, threshold: float) -> dict:
     for phase in dict.fromkeys(table.phase.tolist()):
         m = table.phase == phase
         y, p = table.label[m], oof[m]
-        out[str(phase)] = {"transitions": int(m.sum()), "unexpected": int(y.sum()),
-                           "false_alarms": int(((p >= threshold) & (y == 0)).sum()), "caught": int(((p >= threshold) & (y == 1)).sum())}
+        out[str(phase)] = {
+            "transitions": int(m.sum()),
+            "unexpected": int(y.sum()),
+            "false_alarms": int(((p >= threshold) & (y == 0)).sum()),
+            "caught": int(((p >= threshold) & (y == 1)).sum()),
+        }
     return out
 
 

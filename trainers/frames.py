@@ -111,7 +111,9 @@ def decode_session(ref: SessionRef, camera: str, size: int | None = None, progre
 
     files = _video_files(ref, camera)
     if not files:
-        raise DataError(f"{ref.root} has no LeRobot video of camera {camera!r}; pick one of its cameras with --camera (sessions before schema 2.0 have overhead and angled)")
+        raise DataError(
+            f"{ref.root} has no LeRobot video of camera {camera!r}; pick one of its cameras with --camera (sessions before schema 2.0 have overhead and angled)"
+        )
     mapping, meta = _lerobot_episode_map(ref)
     key = f"observation.images.{camera}"
     decoded: dict[str, tuple[np.ndarray, np.ndarray]] = {}
@@ -150,7 +152,9 @@ def session_frames(ref: SessionRef, camera: str, size: int | None = None, progre
     size = int(size or ref.camera_size or 0) or None
     files = _video_files(ref, camera)
     if not files:
-        raise DataError(f"{ref.root} has no LeRobot video of camera {camera!r}; pick one of its cameras with --camera (sessions before schema 2.0 have overhead and angled)")
+        raise DataError(
+            f"{ref.root} has no LeRobot video of camera {camera!r}; pick one of its cameras with --camera (sessions before schema 2.0 have overhead and angled)"
+        )
     fingerprint = video_fingerprint(files)
     path = cache_path(ref, camera, size or 0)
     if path.exists():
@@ -162,8 +166,13 @@ def session_frames(ref: SessionRef, camera: str, size: int | None = None, progre
             pass  # a damaged cache is decoded again
     cache = decode_session(ref, camera, size, progress)
     try:
-        atomic_write(path, lambda f: np.savez_compressed(f, frames=cache.frames, episode=cache.episode, frame_index=cache.frame_index,
-                                                         fingerprint=np.array(cache.fingerprint)), fsync=False)
+        atomic_write(
+            path,
+            lambda f: np.savez_compressed(
+                f, frames=cache.frames, episode=cache.episode, frame_index=cache.frame_index, fingerprint=np.array(cache.fingerprint)
+            ),
+            fsync=False,
+        )
     except OSError:
         pass  # read-only session: decode each time
     return cache

@@ -61,8 +61,7 @@ class Jobs:
 
     def with_jobs(self, n: int) -> "Jobs":
         """The failure map's folds and the grid searches in ``n`` processes."""
-        return replace(self, failure_map=replace(self.failure_map, n_jobs=n), skill=replace(self.skill, n_jobs=n),
-                       imitation=replace(self.imitation, n_jobs=n))
+        return replace(self, failure_map=replace(self.failure_map, n_jobs=n), skill=replace(self.skill, n_jobs=n), imitation=replace(self.imitation, n_jobs=n))
 
     def with_camera(self, camera: str) -> "Jobs":
         """The VAE, the skill and the forest imitation policy on ``camera``."""
@@ -151,21 +150,41 @@ def _fit_imitation(refs, jobs: Jobs, n_demos, progress, vae=None):
     from trainers.lerobot_policy import fit_lerobot_policy
 
     if n_demos is not None:
-        raise DataError("--demos selects demonstrations for patchdata's own models; a lerobot policy trains on the whole LeRobot dataset (record a session of N episodes instead)")
+        raise DataError(
+            "--demos selects demonstrations for patchdata's own models; a lerobot policy trains on the whole LeRobot dataset (record a session of N episodes instead)"
+        )
     return fit_lerobot_policy(refs, jobs.imitation, progress)
 
 
-JOBS: dict[str, JobSpec] = {spec.name: spec for spec in (
-    JobSpec("failure-map", "failure_map", FailureMapJob, _fit_failure_map,
-            "GP on g(s_t) over every plan transition (patch sessions; not a corrections session's)"),
-    JobSpec("vae", "vae", VAEJob, _fit_vae, "the paper's VAE on the demonstrations' camera frames"),
-    JobSpec("skill", "skill", SkillJob, _fit_skill,
-            "random forest on the expert_skill (and corrections' skill_corrected) frames: --skill-inputs observation | paper"),
-    JobSpec("initiation", "initiation", InitiationJob, _fit_initiation,
-            "Gaussian initiation set of the skill's start states (the first expert_skill state of each demonstration)"),
-    JobSpec("dmp", "dmp", DMPJob, _fit_dmp, "goal-scaled DMP from one full-demo demonstration (needs --mode full-demo data)"),
-    JobSpec("imitation", "imitation", ImitationJob, _fit_imitation, "whole-task policy from full-demo sessions: --policy forest | act | diffusion"),
-)}
+JOBS: dict[str, JobSpec] = {
+    spec.name: spec
+    for spec in (
+        JobSpec(
+            "failure-map",
+            "failure_map",
+            FailureMapJob,
+            _fit_failure_map,
+            "GP on g(s_t) over every plan transition (patch sessions; not a corrections session's)",
+        ),
+        JobSpec("vae", "vae", VAEJob, _fit_vae, "the paper's VAE on the demonstrations' camera frames"),
+        JobSpec(
+            "skill",
+            "skill",
+            SkillJob,
+            _fit_skill,
+            "random forest on the expert_skill (and corrections' skill_corrected) frames: --skill-inputs observation | paper",
+        ),
+        JobSpec(
+            "initiation",
+            "initiation",
+            InitiationJob,
+            _fit_initiation,
+            "Gaussian initiation set of the skill's start states (the first expert_skill state of each demonstration)",
+        ),
+        JobSpec("dmp", "dmp", DMPJob, _fit_dmp, "goal-scaled DMP from one full-demo demonstration (needs --mode full-demo data)"),
+        JobSpec("imitation", "imitation", ImitationJob, _fit_imitation, "whole-task policy from full-demo sessions: --policy forest | act | diffusion"),
+    )
+}
 """Job name -> its spec, in the order ``patchdata train --help`` lists them."""
 
 
@@ -177,8 +196,13 @@ def job_names() -> tuple[str, ...]:
 def describe_jobs() -> str:
     """The registry (and ``all``) as a table for ``--help``."""
     rows = [(name, spec.summary) for name, spec in JOBS.items()]
-    rows.append((ALL, "failure map, VAE, skill, skill_paper (for hybrid-paper) and initiation set (the hybrid), "
-                      "plus the DMP and the imitation policy from --full-demo-session: one bundle of sub-bundles"))
+    rows.append(
+        (
+            ALL,
+            "failure map, VAE, skill, skill_paper (for hybrid-paper) and initiation set (the hybrid), "
+            "plus the DMP and the imitation policy from --full-demo-session: one bundle of sub-bundles",
+        )
+    )
     width = max(len(name) for name, _ in rows)
     return "\n".join(f"  {name.ljust(width)}  {text}" for name, text in rows)
 

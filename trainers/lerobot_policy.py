@@ -40,8 +40,17 @@ from trainers.sessions import DataError, SessionRef
 POLICIES = ("act", "diffusion")
 LOSS_LINE = re.compile(r"\bstep:(\S+)\s.*?\bloss:([-+0-9.eE]+)")
 
-SMALL_ACT = {"dim_model": 64, "n_heads": 2, "dim_feedforward": 128, "n_encoder_layers": 1, "n_decoder_layers": 1,
-             "n_vae_encoder_layers": 1, "chunk_size": 10, "n_action_steps": 10, "latent_dim": 8}
+SMALL_ACT = {
+    "dim_model": 64,
+    "n_heads": 2,
+    "dim_feedforward": 128,
+    "n_encoder_layers": 1,
+    "n_decoder_layers": 1,
+    "n_vae_encoder_layers": 1,
+    "chunk_size": 10,
+    "n_action_steps": 10,
+    "latent_dim": 8,
+}
 """A tiny ACT for tests and smoke runs (the ResNet-18 backbone stays)."""
 
 
@@ -128,16 +137,24 @@ def parse_losses(log: str, log_freq: int) -> tuple[list[int], list[float]]:
     return steps, losses
 
 
-def run_lerobot_train(cmd: list[str], threads: int, progress: bool, total: int, log_freq: int, name: str = "policy",
-                      log_path: Path | None = None) -> tuple[str, float, float]:
+def run_lerobot_train(
+    cmd: list[str], threads: int, progress: bool, total: int, log_freq: int, name: str = "policy", log_path: Path | None = None
+) -> tuple[str, float, float]:
     """Run ``cmd`` with offline, thread-limited settings; returns (log, wall s, child CPU s).
 
     The log is also written, line by line, to ``log_path`` (follow it with ``tail -f``).
     """
     from tqdm import tqdm
 
-    env = {**os.environ, "HF_HUB_OFFLINE": "1", "HF_DATASETS_OFFLINE": "1", "WANDB_MODE": "disabled",
-           "OMP_NUM_THREADS": str(threads), "MKL_NUM_THREADS": str(threads), "TOKENIZERS_PARALLELISM": "false"}
+    env = {
+        **os.environ,
+        "HF_HUB_OFFLINE": "1",
+        "HF_DATASETS_OFFLINE": "1",
+        "WANDB_MODE": "disabled",
+        "OMP_NUM_THREADS": str(threads),
+        "MKL_NUM_THREADS": str(threads),
+        "TOKENIZERS_PARALLELISM": "false",
+    }
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     started = time.perf_counter()
     bar = tqdm(total=total, desc=f"lerobot-train {name}", unit="step", disable=not progress)
@@ -207,7 +224,14 @@ def fit_lerobot_policy(refs: list[SessionRef], job: ImitationJob, progress: bool
         "output_features": sorted(policy_config.get("output_features", {})),
         "dataset": f"patchdata/{ref.name} at {ref.root / 'lerobot'}",
     }
-    metrics = {"steps": job.steps, "final_loss": losses[-1] if losses else float("nan"), "loss_steps": steps, "loss": losses,
-               "wall_s": wall, "cpu_s": cpu, "s_per_step": wall / max(job.steps, 1)}
+    metrics = {
+        "steps": job.steps,
+        "final_loss": losses[-1] if losses else float("nan"),
+        "loss_steps": steps,
+        "loss": losses,
+        "wall_s": wall,
+        "cpu_s": cpu,
+        "s_per_step": wall / max(job.steps, 1),
+    }
     plots = {"loss.png": loss_curve(losses, f"lerobot {job.policy} training loss ({ref.name}, batch {job.batch_size})", "step", steps)} if losses else {}
     return Trained("imitation-lerobot", model_dir=saved, config=config, metrics=metrics, plots=plots, scratch=tmp)

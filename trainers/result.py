@@ -43,8 +43,17 @@ class Trained:
         staging = Path(tempfile.mkdtemp(prefix=f".{out.name}.parts.", dir=out.parent))
         try:
             part_dirs = {name: part.save(staging / name, part.sessions or sessions) for name, part in self.parts.items()}
-            written = write_bundle(out, self.model_type, model=self.model, model_dir=self.model_dir, config=self.config,
-                                   metrics=self.metrics, sessions=self.sessions or sessions, plots=self.plots, parts=part_dirs)
+            written = write_bundle(
+                out,
+                self.model_type,
+                model=self.model,
+                model_dir=self.model_dir,
+                config=self.config,
+                metrics=self.metrics,
+                sessions=self.sessions or sessions,
+                plots=self.plots,
+                parts=part_dirs,
+            )
         finally:
             shutil.rmtree(staging, ignore_errors=True)
         if self.scratch is not None:

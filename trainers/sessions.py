@@ -160,8 +160,10 @@ def patch_only(refs: list[SessionRef], what: str) -> list[SessionRef]:
     require_mode(refs, SKILL_MODES, what)
     patch = [r for r in refs if r.mode == "patch"]
     if not patch:
-        raise DataError(f"{what} needs a patch session (Algorithm 1's demonstrations and plan transitions); {refs[0].root} holds corrections only: "
-                        f"pass the patch session too (--session PATCH --session {refs[0].root})")
+        raise DataError(
+            f"{what} needs a patch session (Algorithm 1's demonstrations and plan transitions); {refs[0].root} holds corrections only: "
+            f"pass the patch session too (--session PATCH --session {refs[0].root})"
+        )
     return patch
 
 

@@ -94,8 +94,9 @@ def observation_rows(demos: Demonstrations) -> np.ndarray:
         touch[rows] = TouchDown.replay(demos.eef_pos[rows, 2], demos.contact[rows])
     yaw = target_yaw(demos.skill_target_quat)
     error = np.array([float(held_yaw_error(h, t, p)) for h, t, p in zip(target_yaw(demos.held_quat), yaw, demos.held_period)])
-    return skill_observation(demos.eef_pos, demos.eef_quat, demos.gripper, demos.contact, demos.force, touch,
-                             demos.skill_target_pos, yaw, error, demos.held_pos)
+    return skill_observation(
+        demos.eef_pos, demos.eef_quat, demos.gripper, demos.contact, demos.force, touch, demos.skill_target_pos, yaw, error, demos.held_pos
+    )
 
 
 def phase_errors(X: np.ndarray, y: np.ndarray, predicted: np.ndarray) -> dict:
@@ -113,9 +114,12 @@ def phase_errors(X: np.ndarray, y: np.ndarray, predicted: np.ndarray) -> dict:
         if not m.any():
             continue
         d = predicted[m] - y[m]
-        out[phase] = {"frames": int(m.sum()), "translation_rmse_mm": float(np.sqrt(np.mean(np.sum(d[:, :3] ** 2, axis=1))) * 1000),
-                      "yaw_rmse_deg": float(np.degrees(np.sqrt(np.mean(d[:, 3] ** 2)))),
-                      "gripper_agreement": float(np.mean(executed(predicted[m, 4], X[m]) == executed(y[m, 4], X[m])))}
+        out[phase] = {
+            "frames": int(m.sum()),
+            "translation_rmse_mm": float(np.sqrt(np.mean(np.sum(d[:, :3] ** 2, axis=1))) * 1000),
+            "yaw_rmse_deg": float(np.degrees(np.sqrt(np.mean(d[:, 3] ** 2)))),
+            "gripper_agreement": float(np.mean(executed(predicted[m, 4], X[m]) == executed(y[m, 4], X[m]))),
+        }
     return out
 
 
@@ -153,7 +157,7 @@ def representation_metrics(X: np.ndarray, demos: Demonstrations, groups: np.ndar
     forest = RandomForestRegressor(n_estimators=50, min_samples_leaf=3, random_state=seed, n_jobs=1)
     predicted = cross_val_predict(forest, X[ok], true_rel, groups=groups[ok], cv=folds)
     return {
-        "frame_error_rms_mm": float(np.sqrt(np.mean(np.sum(frame_error ** 2, axis=1))) * 1000),
+        "frame_error_rms_mm": float(np.sqrt(np.mean(np.sum(frame_error**2, axis=1))) * 1000),
         "true_target_r2": float(r2_score(true_rel, predicted)),
         "true_target_rmse_mm": float(np.sqrt(np.mean(np.sum((predicted - true_rel) ** 2, axis=1))) * 1000),
         "label": "true target position relative to the hand (x, y in the skill's target frame)",
@@ -213,8 +217,10 @@ def fit_observation_skill(demos: Demonstrations, job: SkillJob, progress: bool =
 
     sub = _skill_frames(demos, job.phases)
     if not np.all(np.isfinite(sub.commanded)):
-        raise DataError("the skill's observation formulation needs the arm's setpoint in every frame, which sessions recorded before patchdata 0.2 lack; "
-                        "re-record the session, or train the paper's formulation with --skill-inputs paper")
+        raise DataError(
+            "the skill's observation formulation needs the arm's setpoint in every frame, which sessions recorded before patchdata 0.2 lack; "
+            "re-record the session, or train the paper's formulation with --skill-inputs paper"
+        )
     X = observation_rows(sub)
     y = to_toward_frame(lead_targets(sub.action, sub.commanded, sub.eef_pos, sub.eef_quat, target_yaw(sub.skill_target_quat)), X)
     started, cpu = time.perf_counter(), time.process_time()
@@ -226,10 +232,22 @@ def fit_observation_skill(demos: Demonstrations, job: SkillJob, progress: bool =
         "heldout_by_phase": phase_errors(X, y, predicted) if predicted is not None else {},
         "representation": representation_metrics(X, sub, sub.groups, job.seed),
     }
-    spec = SkillSpec(inputs="observation", columns=tuple(SKILL_OBSERVATION_COLUMNS), camera=None, image_size=None, frame="relative",
-                     action_encoding=TOWARD_ENCODING, max_steps=job.max_steps)
-    config = {**job.to_dict(), "columns": list(SKILL_OBSERVATION_COLUMNS), "outputs": list(ACTION_COLUMNS), "action_encoding": TOWARD_ENCODING,
-              "spec": spec.to_dict()}
+    spec = SkillSpec(
+        inputs="observation",
+        columns=tuple(SKILL_OBSERVATION_COLUMNS),
+        camera=None,
+        image_size=None,
+        frame="relative",
+        action_encoding=TOWARD_ENCODING,
+        max_steps=job.max_steps,
+    )
+    config = {
+        **job.to_dict(),
+        "columns": list(SKILL_OBSERVATION_COLUMNS),
+        "outputs": list(ACTION_COLUMNS),
+        "action_encoding": TOWARD_ENCODING,
+        "spec": spec.to_dict(),
+    }
     fig = cv_plot(model, "skill grid search (observation formulation), folds grouped by episode")
     return Trained("skill", model=model, config=config, metrics=metrics, plots={"skill_cv.png": fig} if fig else {})
 
@@ -255,10 +273,24 @@ def fit_skill(refs: list[SessionRef], demos: Demonstrations, job: SkillJob, vae:
     from patchdata.models.skill_spec import SkillSpec
 
     metrics["representation"] = representation_metrics(X, sub, sub.groups, job.seed)
-    spec = SkillSpec(inputs="paper", columns=tuple(skill_input_columns(z.shape[1], job.frame)), camera=job.camera,
-                     image_size=vae.config.get("image_size"), frame=job.frame, action_encoding=SKILL_ACTION_ENCODING, max_steps=job.max_steps)
-    config = {**job.to_dict(), "columns": list(skill_input_columns(z.shape[1], job.frame)), "outputs": list(ACTION_COLUMNS),
-              "action_encoding": SKILL_ACTION_ENCODING, "image_size": vae.config.get("image_size"), "vae": "vae", "spec": spec.to_dict()}
+    spec = SkillSpec(
+        inputs="paper",
+        columns=tuple(skill_input_columns(z.shape[1], job.frame)),
+        camera=job.camera,
+        image_size=vae.config.get("image_size"),
+        frame=job.frame,
+        action_encoding=SKILL_ACTION_ENCODING,
+        max_steps=job.max_steps,
+    )
+    config = {
+        **job.to_dict(),
+        "columns": list(skill_input_columns(z.shape[1], job.frame)),
+        "outputs": list(ACTION_COLUMNS),
+        "action_encoding": SKILL_ACTION_ENCODING,
+        "image_size": vae.config.get("image_size"),
+        "vae": "vae",
+        "spec": spec.to_dict(),
+    }
     fig = cv_plot(model, f"skill grid search ({job.camera}, {job.frame} pose), folds grouped by episode")
     return Trained("skill", model=model, config=config, metrics=metrics, plots={"skill_cv.png": fig} if fig else {}, parts={"vae": vae})
 
@@ -271,8 +303,10 @@ def initiation_states(demos: Demonstrations, frame: str) -> np.ndarray:
     """
     rows = demos.skill_starts()
     if rows.size == 0:
-        raise DataError("the demonstrations hold no expert_skill frame; the initiation set needs the skill's start states "
-                        "(it is fit on demonstrations only, never on corrections: pass a patch session)")
+        raise DataError(
+            "the demonstrations hold no expert_skill frame; the initiation set needs the skill's start states "
+            "(it is fit on demonstrations only, never on corrections: pass a patch session)"
+        )
     d = demos.take(rows)
     pos, quat = d.eef_pos, d.eef_quat
     if frame == "relative":
@@ -309,8 +343,14 @@ def make_initiation(job: InitiationJob, n_demos: int = 3):
     """An unfitted :class:`patchdata.models.InitiationSet` configured by ``job``."""
     from patchdata.models import InitiationSet
 
-    return InitiationSet(shrinkage=shrinkage_for(job, n_demos), chi2_quantile=job.chi2_quantile, min_std=tuple(job.min_std),
-                         quaternion_columns=(3, 4, 5, 6), random_state=job.seed, support_radius=job.support_radius_m)
+    return InitiationSet(
+        shrinkage=shrinkage_for(job, n_demos),
+        chi2_quantile=job.chi2_quantile,
+        min_std=tuple(job.min_std),
+        quaternion_columns=(3, 4, 5, 6),
+        random_state=job.seed,
+        support_radius=job.support_radius_m,
+    )
 
 
 def gaussian_loglik(model, X: np.ndarray) -> np.ndarray:
@@ -333,10 +373,14 @@ def heldout_initiation(states: np.ndarray, job: InitiationJob) -> dict:
     for i in range(n):
         keep = np.arange(n) != i
         model = make_initiation(job, int(keep.sum())).fit(states[keep])
-        loglik.append(float(gaussian_loglik(model, states[i:i + 1])[0]))
-        inside.append(bool(model.contains(states[i:i + 1])[0]))
-    return {"heldout_loglik": float(np.mean(loglik)), "heldout_loglik_median": float(np.median(loglik)),
-            "heldout_inside": float(np.mean(inside)), "demonstrations": n}
+        loglik.append(float(gaussian_loglik(model, states[i : i + 1])[0]))
+        inside.append(bool(model.contains(states[i : i + 1])[0]))
+    return {
+        "heldout_loglik": float(np.mean(loglik)),
+        "heldout_loglik_median": float(np.median(loglik)),
+        "heldout_inside": float(np.mean(inside)),
+        "demonstrations": n,
+    }
 
 
 def fit_initiation(refs: list[SessionRef], demos: Demonstrations, job: InitiationJob, progress: bool = True) -> Trained:
@@ -350,6 +394,10 @@ def fit_initiation(refs: list[SessionRef], demos: Demonstrations, job: Initiatio
         "start_mean": states.mean(axis=0).tolist(),
         "start_std": states.std(axis=0).tolist(),
     }
-    config = {**job.to_dict(), "columns": list(INITIATION_COLUMNS[job.frame]), "shrinkage_used": shrinkage_for(job, len(states)),
-              "target": "perceived target slot at the skill's start" if job.frame == "relative" else None}
+    config = {
+        **job.to_dict(),
+        "columns": list(INITIATION_COLUMNS[job.frame]),
+        "shrinkage_used": shrinkage_for(job, len(states)),
+        "target": "perceived target slot at the skill's start" if job.frame == "relative" else None,
+    }
     return Trained("initiation", model=model, config=config, metrics=metrics)

@@ -34,8 +34,16 @@ def _timed(timings: dict, name: str, fn):
     return out
 
 
-def train_all(refs: list[SessionRef], full_refs: list[SessionRef], jobs: Jobs, out: Path, n_demos: int | None = None,
-              progress: bool = True, imitation: bool = True, paper_skill: bool = True) -> tuple[Path, dict]:
+def train_all(
+    refs: list[SessionRef],
+    full_refs: list[SessionRef],
+    jobs: Jobs,
+    out: Path,
+    n_demos: int | None = None,
+    progress: bool = True,
+    imitation: bool = True,
+    paper_skill: bool = True,
+) -> tuple[Path, dict]:
     """Everything the hybrid needs from ``refs`` (+ DMP and imitation from ``full_refs``).
 
     With the observation skill, ``paper_skill`` False skips the paper's formulation and its VAE
@@ -78,8 +86,17 @@ def train_all(refs: list[SessionRef], full_refs: list[SessionRef], jobs: Jobs, o
     config = {
         "parts": {name: part.model_type for name, part in parts.items()},
         "demos": n_demos,
-        "jobs": {k: v.to_dict() for k, v in {"failure_map": jobs.failure_map, "vae": vae_job, "skill": jobs.skill, "initiation": jobs.initiation,
-                                              "dmp": jobs.dmp, "imitation": jobs.imitation}.items()},
+        "jobs": {
+            k: v.to_dict()
+            for k, v in {
+                "failure_map": jobs.failure_map,
+                "vae": vae_job,
+                "skill": jobs.skill,
+                "initiation": jobs.initiation,
+                "dmp": jobs.dmp,
+                "imitation": jobs.imitation,
+            }.items()
+        },
         "full_demo_sessions": [r.to_dict() for r in full_refs],
     }
     metrics = {

@@ -33,8 +33,17 @@ def make_vae(job: VAEJob, size: int, progress: bool = False):
     """An unfitted :class:`patchdata.models.ImageVAE` configured by ``job`` for ``size`` px."""
     from patchdata.models import ImageVAE
 
-    return ImageVAE(latent_dim=job.latent_dim, image_size=size, epochs=job.epochs, batch_size=job.batch_size, lr=job.lr,
-                    augment_factor=job.augment, max_steps=job.max_steps or None, progress=progress, random_state=job.seed)
+    return ImageVAE(
+        latent_dim=job.latent_dim,
+        image_size=size,
+        epochs=job.epochs,
+        batch_size=job.batch_size,
+        lr=job.lr,
+        augment_factor=job.augment,
+        max_steps=job.max_steps or None,
+        progress=progress,
+        random_state=job.seed,
+    )
 
 
 def subsample(n: int, cap: int) -> np.ndarray:

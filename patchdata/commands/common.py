@@ -56,8 +56,21 @@ def check_obstacle(task_spec, obstacle: bool) -> None:
 
 def add_parallel_arguments(parser: argparse.ArgumentParser) -> None:
     """``--workers K`` and ``--ray [ADDRESS]`` (record and eval share them)."""
-    parser.add_argument("--workers", type=int, default=None, metavar="K", help="episodes in K parallel processes (default: 1), or K Ray actors with --ray (default: one per CPU of the cluster)")
-    parser.add_argument("--ray", nargs="?", const="", default=None, metavar="ADDRESS", help="run the episodes on Ray: a local instance, or the cluster at ADDRESS (HEAD:6379, auto; also RAY_ADDRESS)")
+    parser.add_argument(
+        "--workers",
+        type=int,
+        default=None,
+        metavar="K",
+        help="episodes in K parallel processes (default: 1), or K Ray actors with --ray (default: one per CPU of the cluster)",
+    )
+    parser.add_argument(
+        "--ray",
+        nargs="?",
+        const="",
+        default=None,
+        metavar="ADDRESS",
+        help="run the episodes on Ray: a local instance, or the cluster at ADDRESS (HEAD:6379, auto; also RAY_ADDRESS)",
+    )
 
 
 def connect_ray(stack, ray_arg: str | None):

@@ -40,7 +40,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
     """Options of ``patchdata demo``."""
     parser.add_argument("--out", type=Path, default=None, metavar="DIR", help="output folder (default: runs/demo-<time>)")
     parser.add_argument("--episodes", type=int, default=21, help="patch-session episodes, cycling through the 21 trials (default: 21)")
-    parser.add_argument("--full-demo-episodes", type=int, default=2, metavar="N", help="full-demo episodes with the obstacle, for the DMP and imitation (default: 2)")
+    parser.add_argument(
+        "--full-demo-episodes", type=int, default=2, metavar="N", help="full-demo episodes with the obstacle, for the DMP and imitation (default: 2)"
+    )
     parser.add_argument("--eval-trials", default=DEFAULT_EVAL_TRIALS, metavar="TRIALS", help=f"trials to evaluate (default: {DEFAULT_EVAL_TRIALS})")
     parser.add_argument("--seeds", default="0", help="evaluation seeds (default: 0)")
     parser.add_argument("--conditions", default="planner,hybrid,dmp,imitation", help="conditions to evaluate (default: planner,hybrid,dmp,imitation)")
@@ -78,9 +80,21 @@ def run(args: argparse.Namespace) -> int:
 
     patch, full = out / "sessions" / "patch", out / "sessions" / "full-demo"
     t = _step(f"1/3 record: {args.episodes} patch episodes, {args.full_demo_episodes} full-demo episodes with the obstacle")
-    for root, config in ((patch, RecorderConfig(task=task.id, episodes=args.episodes, camera_size=args.camera_size, seed=args.seed, expert=task.default_expert)),
-                         (full, RecorderConfig(task=task.id, episodes=args.full_demo_episodes, obstacle=True, mode="full-demo", camera_size=args.camera_size, seed=args.seed,
-                                               expert=task.default_expert))):
+    for root, config in (
+        (patch, RecorderConfig(task=task.id, episodes=args.episodes, camera_size=args.camera_size, seed=args.seed, expert=task.default_expert)),
+        (
+            full,
+            RecorderConfig(
+                task=task.id,
+                episodes=args.full_demo_episodes,
+                obstacle=True,
+                mode="full-demo",
+                camera_size=args.camera_size,
+                seed=args.seed,
+                expert=task.default_expert,
+            ),
+        ),
+    ):
         if config.episodes == 0:
             continue
         bar = tqdm(total=config.episodes, unit="episode", desc=f"record {root.name}")
@@ -106,7 +120,7 @@ def run(args: argparse.Namespace) -> int:
     refs = open_sessions([patch])
     full_refs = open_sessions([full]) if args.full_demo_episodes else []
     models, timings = train_all(refs, full_refs, Jobs().with_seed(args.seed), out / "models", paper_skill="hybrid-paper" in conditions)
-    print(f"trained {models} in {time.perf_counter() - t:.0f} s ({', '.join(f'{k} {v['wall_s']:.0f} s' for k, v in timings.items() if k != 'total')})")
+    print(f"trained {models} in {time.perf_counter() - t:.0f} s ({', '.join(f'{k} {v["wall_s"]:.0f} s' for k, v in timings.items() if k != 'total')})")
 
     t = _step(f"3/3 evaluate {', '.join(conditions)} on trials {','.join(map(str, trials))}, seeds {','.join(map(str, seeds))}")
     from eval.protocol import EvalConfig, cells_for, collect, run_cells, work_items
@@ -116,7 +130,9 @@ def run(args: argparse.Namespace) -> int:
     config = EvalConfig(trials=trials, seeds=seeds, models=str(models), camera_size=args.camera_size)
     bar = tqdm(total=len(work_items(out / "eval", cells, config)), unit="episode", desc="eval")
     try:
-        run_cells(out / "eval", cells, config, workers=args.workers, on_episode=lambda s: (bar.update(1), bar.set_postfix(last=f"{s['condition']}:{s['outcome']}")))
+        run_cells(
+            out / "eval", cells, config, workers=args.workers, on_episode=lambda s: (bar.update(1), bar.set_postfix(last=f"{s['condition']}:{s['outcome']}"))
+        )
     finally:
         bar.close()
     rows = collect(out / "eval", cells, config)
@@ -127,8 +143,12 @@ def run(args: argparse.Namespace) -> int:
 
     n = len(trials) * len(seeds)
     lo, hi = wilson(n // 2, n)
-    print(f"\n{n} episodes a cell: a 95 % interval is about {100 * (hi - lo) / 2:.0f} points either side of a rate near 50 % "
-          f"({n // 2}/{n} is {100 * lo:.0f}-{100 * hi:.0f} %); cells whose intervals overlap are not told apart by this run.")
-    print(f"\ndemo finished in {(time.perf_counter() - started) / 60:.1f} min: {out}/eval/results.md; inspect an episode with "
-          f"`patchdata view {out / 'eval' / rows[0]['key']} --save runs/episode.rrd`")
+    print(
+        f"\n{n} episodes a cell: a 95 % interval is about {100 * (hi - lo) / 2:.0f} points either side of a rate near 50 % "
+        f"({n // 2}/{n} is {100 * lo:.0f}-{100 * hi:.0f} %); cells whose intervals overlap are not told apart by this run."
+    )
+    print(
+        f"\ndemo finished in {(time.perf_counter() - started) / 60:.1f} min: {out}/eval/results.md; inspect an episode with "
+        f"`patchdata view {out / 'eval' / rows[0]['key']} --save runs/episode.rrd`"
+    )
     return 0

@@ -50,12 +50,16 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
     parser.epilog = f"conditions (--conditions):\n{describe_conditions()}"
     add_task_argument(parser)
-    parser.add_argument("--models", type=Path, default=None, metavar="DIR", help="bundle written by `patchdata train all` (needed by every condition but planner)")
+    parser.add_argument(
+        "--models", type=Path, default=None, metavar="DIR", help="bundle written by `patchdata train all` (needed by every condition but planner)"
+    )
     parser.add_argument("--obstacle", action="store_true", help="place the obstacle (shape-insertion)")
     parser.add_argument("--conditions", default="planner,hybrid", help=f"comma-separated: {', '.join(condition_names())} (default: planner,hybrid)")
     parser.add_argument("--trials", default="all", help="'all' (default), an index, a list 0,3,7 or a range 0-6")
     parser.add_argument("--seeds", default="0", help="evaluation seeds: a number, a list 0,1,2 or a range 0-4 (default: 0)")
-    parser.add_argument("--protocol", choices=("paper",), default=None, help="run the paper's whole protocol (see above); --task/--obstacle/--trials are then fixed")
+    parser.add_argument(
+        "--protocol", choices=("paper",), default=None, help="run the paper's whole protocol (see above); --task/--obstacle/--trials are then fixed"
+    )
     parser.add_argument("--out", type=Path, required=True, metavar="DIR", help="output directory (resumed when it holds the same evaluation)")
     add_parallel_arguments(parser)
     parser.add_argument("--images", action="store_true", help="log every camera with every frame (slower; default: only what controllers read)")
@@ -108,8 +112,9 @@ def build_cells(args: argparse.Namespace):
         check_obstacle(spec, args.obstacle)
         trials = tuple(parse_trials(args.trials, spec.n_trials, spec.id))
         cells = cells_for(spec.id, args.obstacle, names)
-    config = EvalConfig(trials=trials, seeds=seeds, models=str(args.models) if args.models else None,
-                        images=args.images, camera_size=args.camera_size, max_steps=args.max_steps)
+    config = EvalConfig(
+        trials=trials, seeds=seeds, models=str(args.models) if args.models else None, images=args.images, camera_size=args.camera_size, max_steps=args.max_steps
+    )
     return cells, config
 
 
@@ -161,7 +166,11 @@ def _evaluate(args: argparse.Namespace, cells, config, ray_options) -> int:
         counts["success"] += summary["outcome"] == "success"
         minutes = (time.perf_counter() - start) / 60
         bar.update(1)
-        bar.set_postfix(last=f"{summary['condition']}:{summary['outcome']}", success=f"{counts['success']}/{counts['episodes']}", per_min=f"{counts['episodes'] / max(minutes, 1e-9):.1f}")
+        bar.set_postfix(
+            last=f"{summary['condition']}:{summary['outcome']}",
+            success=f"{counts['success']}/{counts['episodes']}",
+            per_min=f"{counts['episodes'] / max(minutes, 1e-9):.1f}",
+        )
 
     def on_ray_event(event: dict) -> None:
         if event["event"] == "lost":
@@ -186,5 +195,7 @@ def _evaluate(args: argparse.Namespace, cells, config, ray_options) -> int:
     paths = write_results(args.out, rows, config.to_dict())
     print(results_table(rows))
     print(f"{counts['episodes']} episodes in {time.perf_counter() - start:.0f} s; wrote {', '.join(str(p) for p in paths[:3])} and {len(paths) - 3} plot(s)")
-    print(f"inspect an episode: patchdata view {args.out / rows[0]['key']} --episode {rows[0]['episodes'][0]['episode'] if rows[0]['episodes'] else 0} --save runs/episode.rrd")
+    print(
+        f"inspect an episode: patchdata view {args.out / rows[0]['key']} --episode {rows[0]['episodes'][0]['episode'] if rows[0]['episodes'] else 0} --save runs/episode.rrd"
+    )
     return 0

@@ -38,8 +38,12 @@ from patchdata.commands.common import parse_trials
 
 def configure(parser: argparse.ArgumentParser) -> None:
     """Options of ``patchdata improve``."""
-    parser.add_argument("--session", type=Path, required=True, metavar="DIR", help="the base patch session (its demonstrations in order are the paper's collection)")
-    parser.add_argument("--strategy", default="suggest", metavar="S[,S...]", help="random, suggest, corrections, comma-separated: one line each (default: suggest)")
+    parser.add_argument(
+        "--session", type=Path, required=True, metavar="DIR", help="the base patch session (its demonstrations in order are the paper's collection)"
+    )
+    parser.add_argument(
+        "--strategy", default="suggest", metavar="S[,S...]", help="random, suggest, corrections, comma-separated: one line each (default: suggest)"
+    )
     parser.add_argument("--demos", default="1,5,10", metavar="N,N,...", help="demonstration totals of the rounds, increasing (default: 1,5,10)")
     parser.add_argument("--corrections", type=int, default=7, metavar="K", help="corrections episodes per corrections round (default: 7)")
     parser.add_argument("--eval-trials", default="all", metavar="TRIALS", help="evaluated trials: all, 3, 0,3,7 or 0-6 (default: all)")
@@ -78,9 +82,17 @@ def run(args: argparse.Namespace) -> int:
 
     n_trials = spec(ref.task).n_trials
     try:
-        config = ImproveConfig(strategies=tuple(s.strip() for s in args.strategy.split(",") if s.strip()), demos=demos, corrections=args.corrections,
-                               eval_trials=tuple(parse_trials(args.eval_trials, n_trials, ref.task)), eval_seeds=tuple(parse_seeds(args.seeds)),
-                               camera_size=args.camera_size, seed=args.seed, workers=args.workers, task=ref.task)
+        config = ImproveConfig(
+            strategies=tuple(s.strip() for s in args.strategy.split(",") if s.strip()),
+            demos=demos,
+            corrections=args.corrections,
+            eval_trials=tuple(parse_trials(args.eval_trials, n_trials, ref.task)),
+            eval_seeds=tuple(parse_seeds(args.seeds)),
+            camera_size=args.camera_size,
+            seed=args.seed,
+            workers=args.workers,
+            task=ref.task,
+        )
     except ImproveError as exc:
         raise CliError(str(exc)) from None
     if ref.camera_size != config.camera_size:

@@ -43,8 +43,10 @@ def print_info(info: dict) -> None:
     print(f"transitions {info['transitions']}, unexpected {info['unexpected']}  (table rows: {info['table_rows']})")
     print(f"demos     {info['demos']}")
     if info.get("mode") == "corrections":
-        print(f"corrected {info.get('corrected_frames', 0)} frames in {info.get('corrected_episodes', 0)} episodes  "
-              f"(corrections: the learned skill drove, the observation-only demonstrator labelled; phase skill_corrected)")
+        print(
+            f"corrected {info.get('corrected_frames', 0)} frames in {info.get('corrected_episodes', 0)} episodes  "
+            f"(corrections: the learned skill drove, the observation-only demonstrator labelled; phase skill_corrected)"
+        )
     print(f"size      {info['size_bytes'] / 1e6:.1f} MB")
     for note in info.get("notes", []):
         print(f"note      {note}")

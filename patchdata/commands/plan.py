@@ -28,6 +28,7 @@ from pathlib import Path
 from patchdata.cli import CliError
 from patchdata.commands.common import add_task_argument, check_obstacle, parse_trials, resolve_task
 
+
 def _positive(text: str) -> float:
     try:
         value = float(text)
@@ -91,7 +92,9 @@ def run(args: argparse.Namespace) -> int:
         bar.close()
         task.close()
     wall = time.perf_counter() - start
-    print(f"{'trial':>5}  {'outcome':<8} {'reason':<30} {'unexp':>5} {'first unexpected':<34} {'wrist N med/p95/max':>19} {'plan s':>7} {'exec s':>6}  description")
+    print(
+        f"{'trial':>5}  {'outcome':<8} {'reason':<30} {'unexp':>5} {'first unexpected':<34} {'wrist N med/p95/max':>19} {'plan s':>7} {'exec s':>6}  description"
+    )
 
     def newtons(force: dict) -> str:
         if not force or force.get("median_n") is None:
@@ -101,7 +104,9 @@ def run(args: argparse.Namespace) -> int:
     for r in results:
         reason = r.reason if r.planned else f"no_plan ({r.planner_reason})"
         first = "" if r.first_unexpected is None else f"#{r.first_unexpected['index']} {r.first_unexpected['phase']}: {r.first_unexpected['reason']}"
-        print(f"{r.trial:>5}  {r.outcome:<8} {reason:<30} {r.unexpected_transitions:>5} {first[:34]:<34} {newtons(r.force):>19} {r.planning_time_s:>7.2f} {r.execution_time_s:>6.1f}  {r.description}")
+        print(
+            f"{r.trial:>5}  {r.outcome:<8} {reason:<30} {r.unexpected_transitions:>5} {first[:34]:<34} {newtons(r.force):>19} {r.planning_time_s:>7.2f} {r.execution_time_s:>6.1f}  {r.description}"
+        )
     t = totals(results)
     print(
         f"totals over {t['trials']} trials ({spec.id}{', obstacle' if args.obstacle else ''}, seed {args.seed}): "

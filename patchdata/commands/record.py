@@ -89,40 +89,89 @@ def configure(parser: argparse.ArgumentParser) -> None:
     """Options of ``patchdata record``."""
     add_task_argument(parser)
     parser.add_argument("--episodes", type=int, default=None, help="number of episodes; they cycle through the trials in order (default: 21)")
-    parser.add_argument("--plan", type=Path, default=None, metavar="PLAN.json",
-                        help="record exactly the (trial, reset seed) pairs of this plan, in order, instead of the usual sequence "
-                             "(a file `patchdata suggest --out` wrote; it sets the number of episodes)")
+    parser.add_argument(
+        "--plan",
+        type=Path,
+        default=None,
+        metavar="PLAN.json",
+        help="record exactly the (trial, reset seed) pairs of this plan, in order, instead of the usual sequence "
+        "(a file `patchdata suggest --out` wrote; it sets the number of episodes)",
+    )
     parser.add_argument("--out", type=Path, required=True, metavar="DIR", help="session directory, e.g. datasets/NAME")
     parser.add_argument("--obstacle", action="store_true", help="place the obstacle (shape-insertion)")
-    parser.add_argument("--expert", default=None, choices=("observed", "scripted", "keyboard", "spacemouse"),
-                        help="who finishes after a model failure: observed (a scripted demonstrator that acts only on what the learned skill "
-                             "observes: the default where the task has one, shape-insertion), scripted (the scripted expert on the true state: "
-                             "the default for the door), keyboard or spacemouse (a person)")
-    parser.add_argument("--noise", type=float, default=None, metavar="BETA", help="DART noise: uniform in [-BETA, BETA] metres on each executed expert translation (default: 0.005, the authors' 5 mm; none in corrections mode, where the learner drives)")
+    parser.add_argument(
+        "--expert",
+        default=None,
+        choices=("observed", "scripted", "keyboard", "spacemouse"),
+        help="who finishes after a model failure: observed (a scripted demonstrator that acts only on what the learned skill "
+        "observes: the default where the task has one, shape-insertion), scripted (the scripted expert on the true state: "
+        "the default for the door), keyboard or spacemouse (a person)",
+    )
+    parser.add_argument(
+        "--noise",
+        type=float,
+        default=None,
+        metavar="BETA",
+        help="DART noise: uniform in [-BETA, BETA] metres on each executed expert translation (default: 0.005, the authors' 5 mm; none in corrections mode, where the learner drives)",
+    )
     parser.add_argument("--seed", type=int, default=0, help="session seed (default: 0)")
-    parser.add_argument("--mode", default="patch", choices=("patch", "full-demo", "corrections"),
-                        help="patch: expert only after a model failure (default); full-demo: expert from the grasp on; corrections: the hybrid "
-                             "with --models' learned skill driving while the observation-only demonstrator labels every state it visits (DAgger)")
-    parser.add_argument("--models", type=Path, default=None, metavar="BUNDLE",
-                        help="corrections: the `patchdata train all` bundle whose failure map, initiation set and observation skill run the hybrid")
+    parser.add_argument(
+        "--mode",
+        default="patch",
+        choices=("patch", "full-demo", "corrections"),
+        help="patch: expert only after a model failure (default); full-demo: expert from the grasp on; corrections: the hybrid "
+        "with --models' learned skill driving while the observation-only demonstrator labels every state it visits (DAgger)",
+    )
+    parser.add_argument(
+        "--models",
+        type=Path,
+        default=None,
+        metavar="BUNDLE",
+        help="corrections: the `patchdata train all` bundle whose failure map, initiation set and observation skill run the hybrid",
+    )
     parser.add_argument("--trials", default=None, metavar="TRIALS", help="trials the episodes cycle through: all, 3, 0,3,7 or 0-6 (default: all)")
     parser.add_argument("--camera-size", type=int, default=128, metavar="PX", help="camera height and width (default: 128)")
     parser.add_argument("--images", action="store_true", help="store LeRobot camera frames as images instead of video")
     parser.add_argument("--resume", action="store_true", help="continue the session in --out, recording only the missing episodes")
     add_parallel_arguments(parser)
     teleop = parser.add_argument_group("human expert (--expert keyboard or spacemouse)")
-    teleop.add_argument("--teleop-step", type=float, default=0.01, metavar="M", help="hand translation of one key tap or of a full SpaceMouse deflection per step, metres (default: 0.01)")
+    teleop.add_argument(
+        "--teleop-step",
+        type=float,
+        default=0.01,
+        metavar="M",
+        help="hand translation of one key tap or of a full SpaceMouse deflection per step, metres (default: 0.01)",
+    )
     teleop.add_argument("--teleop-fine-step", type=float, default=0.001, metavar="M", help="the same with Ctrl held (default: 0.001)")
     teleop.add_argument("--teleop-time", type=float, default=120.0, metavar="S", help="seconds for one demonstration; + in the viewer adds 30 s (default: 120)")
-    teleop.add_argument("--teleop-camera", default="goal", choices=CAMERAS, help="first camera of the viewer; Shift+C switches (default: goal, the piece and the goal from the side, with a side view inset)")
-    teleop.add_argument("--teleop-noise-fraction", type=float, default=0.5, metavar="F",
-                        help="DART noise of an operator step as a fraction of the step, at most --noise: uniform in [-F s, F s] per axis for a step of length s "
-                             "(default: 0.5: 5 mm on a 10 mm step, 0.5 mm on a 1 mm fine step; the paper's rule: high enough to make the skill reliable, "
-                             "not so high that the person cannot complete the task; 10 gives every step the whole --noise)")
-    teleop.add_argument("--teleop-press-depth", type=float, default=0.003, metavar="M",
-                        help="in contact, how far below the hand the commanded position may go, metres: pressing down never winds up (default: 0.003)")
+    teleop.add_argument(
+        "--teleop-camera",
+        default="goal",
+        choices=CAMERAS,
+        help="first camera of the viewer; Shift+C switches (default: goal, the piece and the goal from the side, with a side view inset)",
+    )
+    teleop.add_argument(
+        "--teleop-noise-fraction",
+        type=float,
+        default=0.5,
+        metavar="F",
+        help="DART noise of an operator step as a fraction of the step, at most --noise: uniform in [-F s, F s] per axis for a step of length s "
+        "(default: 0.5: 5 mm on a 10 mm step, 0.5 mm on a 1 mm fine step; the paper's rule: high enough to make the skill reliable, "
+        "not so high that the person cannot complete the task; 10 gives every step the whole --noise)",
+    )
+    teleop.add_argument(
+        "--teleop-press-depth",
+        type=float,
+        default=0.003,
+        metavar="M",
+        help="in contact, how far below the hand the commanded position may go, metres: pressing down never winds up (default: 0.003)",
+    )
     parser.add_argument(
-        "--viz", nargs="?", const=VIZ_SPAWN, default=None, metavar="URL",
+        "--viz",
+        nargs="?",
+        const=VIZ_SPAWN,
+        default=None,
+        metavar="URL",
         help="stream the session live to a Rerun viewer: spawn one (needs a display), or stream to the viewer at URL (rerun+http://HOST:PORT/proxy)",
     )
 
@@ -176,12 +225,28 @@ def run(args: argparse.Namespace) -> int:
     default_episodes = len(trials) if trials else 21
     episodes = len(plan) if plan else (default_episodes if args.episodes is None else args.episodes)
     try:
-        teleop = TeleopConfig(step_m=args.teleop_step, fine_step_m=args.teleop_fine_step, budget_s=args.teleop_time, camera=args.teleop_camera,
-                              noise_fraction=args.teleop_noise_fraction, press_depth_m=args.teleop_press_depth)
+        teleop = TeleopConfig(
+            step_m=args.teleop_step,
+            fine_step_m=args.teleop_fine_step,
+            budget_s=args.teleop_time,
+            camera=args.teleop_camera,
+            noise_fraction=args.teleop_noise_fraction,
+            press_depth_m=args.teleop_press_depth,
+        )
         config = RecorderConfig(
-            task=spec.id, episodes=episodes, obstacle=args.obstacle, expert=args.expert, noise=args.noise,
-            seed=args.seed, mode=args.mode, camera_size=args.camera_size, use_videos=not args.images, teleop=teleop, plan=plan,
-            models=str(args.models) if args.models is not None else "", trials=trials,
+            task=spec.id,
+            episodes=episodes,
+            obstacle=args.obstacle,
+            expert=args.expert,
+            noise=args.noise,
+            seed=args.seed,
+            mode=args.mode,
+            camera_size=args.camera_size,
+            use_videos=not args.images,
+            teleop=teleop,
+            plan=plan,
+            models=str(args.models) if args.models is not None else "",
+            trials=trials,
         )
     except ValueError as exc:
         raise CliError(str(exc)) from None
@@ -207,11 +272,15 @@ def run(args: argparse.Namespace) -> int:
 def _check_corrections(args: argparse.Namespace, spec) -> None:
     """--mode corrections: one line for what it cannot do, before anything is written."""
     if args.expert in ("keyboard", "spacemouse"):
-        raise CliError(f"--mode corrections with --expert {args.expert} is not supported yet: corrections are labelled by the scripted "
-                       "observation-only demonstrator (--expert observed, the default); a person taking over (HG-DAgger) is left for later")
+        raise CliError(
+            f"--mode corrections with --expert {args.expert} is not supported yet: corrections are labelled by the scripted "
+            "observation-only demonstrator (--expert observed, the default); a person taking over (HG-DAgger) is left for later"
+        )
     if args.expert not in (None, "observed"):
-        raise CliError(f"--mode corrections is labelled by the observation-only demonstrator, a function of the skill's observation alone; "
-                       f"--expert {args.expert} cannot label the skill's states: drop --expert (or pass --expert observed)")
+        raise CliError(
+            f"--mode corrections is labelled by the observation-only demonstrator, a function of the skill's observation alone; "
+            f"--expert {args.expert} cannot label the skill's states: drop --expert (or pass --expert observed)"
+        )
     if args.models is None:
         raise CliError("--mode corrections needs --models BUNDLE: the `patchdata train all` bundle whose learned skill drives while the demonstrator labels")
     if spec.observed_expert is None:
@@ -306,7 +375,10 @@ def _record(args: argparse.Namespace, spec, config, effective, todo: list[int], 
         raise CliError(str(exc)) from None
     except RayJobFailed as exc:
         bar.close()
-        print(f"{exc}; the finished episodes are kept: continue with `patchdata record --out {args.out} --episodes {effective.episodes} --resume --ray`", file=sys.stderr)
+        print(
+            f"{exc}; the finished episodes are kept: continue with `patchdata record --out {args.out} --episodes {effective.episodes} --resume --ray`",
+            file=sys.stderr,
+        )
         return 1
     finally:
         bar.close()

@@ -39,13 +39,21 @@ from patchdata.cli import CliError
 def configure(parser: argparse.ArgumentParser) -> None:
     """Options of ``patchdata suggest``."""
     parser.add_argument("--models", type=Path, required=True, metavar="BUNDLE", help="a `patchdata train all` bundle")
-    parser.add_argument("--session", type=Path, action="append", default=[], metavar="DIR",
-                        help="a session the bundle was trained on (repeat for each: every one of them is needed)")
+    parser.add_argument(
+        "--session",
+        type=Path,
+        action="append",
+        default=[],
+        metavar="DIR",
+        help="a session the bundle was trained on (repeat for each: every one of them is needed)",
+    )
     parser.add_argument("--budget", type=int, default=5, metavar="N", help="how many (trial, seed) pairs to suggest (default: 5)")
     parser.add_argument("--seed", type=int, default=0, help="chooses the candidate reset seeds; the same seed gives the same plan (default: 0)")
     parser.add_argument("--trials", default="all", help="candidate trials: all, 3, 0,3,7 or 0-6 (default: all)")
     parser.add_argument("--seeds-per-trial", type=int, default=2, metavar="K", help="candidate reset seeds per trial; each costs one plan, ~0.5 s (default: 2)")
-    parser.add_argument("--eval", type=Path, default=None, metavar="DIR", help="an evaluation of this bundle (`patchdata eval --out DIR`): its hybrid failures count")
+    parser.add_argument(
+        "--eval", type=Path, default=None, metavar="DIR", help="an evaluation of this bundle (`patchdata eval --out DIR`): its hybrid failures count"
+    )
     parser.add_argument("--out", type=Path, default=None, metavar="PLAN.json", help="write the plan here, for `patchdata record --plan PLAN.json`")
     parser.add_argument("--force", action="store_true", help="overwrite an existing --out file")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -91,8 +99,10 @@ def run(args: argparse.Namespace) -> int:
     finally:
         bar.close()
     positive = sum(c.score > 0 for c in result.candidates)
-    print(f"{len(result.candidates)} candidates ({len(trials)} trials x {config.seeds_per_trial} new seeds), {positive} with a positive score; "
-          f"score = uncertainty + p_fail x (coverage + eval)")
+    print(
+        f"{len(result.candidates)} candidates ({len(trials)} trials x {config.seeds_per_trial} new seeds), {positive} with a positive score; "
+        f"score = uncertainty + p_fail x (coverage + eval)"
+    )
     for i, c in enumerate(result.picks, 1):
         print(f"{i:>2}. {c.why()}")
     if len(result.picks) < config.budget:

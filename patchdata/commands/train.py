@@ -44,14 +44,28 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.epilog = f"jobs:\n{describe_jobs()}"
     parser.add_argument("job", choices=job_names(), help="what to train (listed below)")
     parser.add_argument("--session", type=Path, action="append", default=[], metavar="DIR", help="a recorded session (repeat to combine sessions)")
-    parser.add_argument("--full-demo-session", type=Path, action="append", default=[], metavar="DIR", help="all: full-demo session(s) for the DMP and the imitation policy")
+    parser.add_argument(
+        "--full-demo-session", type=Path, action="append", default=[], metavar="DIR", help="all: full-demo session(s) for the DMP and the imitation policy"
+    )
     parser.add_argument("--out", type=Path, required=True, metavar="DIR", help="the new bundle directory, e.g. models/NAME (must not exist)")
-    parser.add_argument("--demos", type=int, default=None, metavar="N", help="use only the first N demonstrations in episode order (the failure map: the episodes up to the N-th demo)")
+    parser.add_argument(
+        "--demos",
+        type=int,
+        default=None,
+        metavar="N",
+        help="use only the first N demonstrations in episode order (the failure map: the episodes up to the N-th demo)",
+    )
     parser.add_argument("--seed", type=int, default=0, help="seed of every fit (default: 0)")
     parser.add_argument("--camera", default=None, help="camera of the VAE / skill / forest policy (default: wrist, see docs/training.md)")
-    parser.add_argument("--frame", choices=("world", "relative"), default=None, help="frame of the skill's pose input and the initiation set (default: relative)")
-    parser.add_argument("--skill-inputs", choices=("observation", "paper"), default=None,
-                        help="the skill's formulation: observation (default; docs/training.md says why) or paper (VAE z + pose)")
+    parser.add_argument(
+        "--frame", choices=("world", "relative"), default=None, help="frame of the skill's pose input and the initiation set (default: relative)"
+    )
+    parser.add_argument(
+        "--skill-inputs",
+        choices=("observation", "paper"),
+        default=None,
+        help="the skill's formulation: observation (default; docs/training.md says why) or paper (VAE z + pose)",
+    )
     parser.add_argument("--features", default=None, help="failure-map feature set: absolute, relative, absolute+action, relative+action (default: relative)")
     parser.add_argument("--method", choices=("auto", "exact", "sparse"), default="auto", help="failure map: exact GP, sparse GP or by size (default: auto)")
     parser.add_argument("--epochs", type=int, default=None, help="VAE epochs")
@@ -61,11 +75,22 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--steps", type=int, default=None, help="lerobot policy: training steps (default: 200)")
     parser.add_argument("--batch-size", type=int, default=None, help="lerobot policy: batch size (default: 8)")
     parser.add_argument("--policy-cameras", default=None, metavar="A,B", help="lerobot policy: cameras it sees (default: every camera)")
-    parser.add_argument("--policy-set", type=_key_value, action="append", default=[], metavar="KEY=VALUE", help="lerobot policy: a --policy.KEY=VALUE setting (repeatable)")
-    parser.add_argument("--episode", type=int, default=None, help="dmp: the full-demo episode to learn from (default: the paper's, rectangle from the oval cell)")
+    parser.add_argument(
+        "--policy-set", type=_key_value, action="append", default=[], metavar="KEY=VALUE", help="lerobot policy: a --policy.KEY=VALUE setting (repeatable)"
+    )
+    parser.add_argument(
+        "--episode", type=int, default=None, help="dmp: the full-demo episode to learn from (default: the paper's, rectangle from the oval cell)"
+    )
     parser.add_argument("--no-imitation", action="store_true", help="all: skip the imitation policy")
-    parser.add_argument("--no-paper-skill", action="store_true", help="all: skip the paper's skill formulation and its VAE (e.g. sweep bundles that only hybrid-N reads)")
-    parser.add_argument("--threads", type=int, default=None, help="torch threads and processes of the grid searches and CV folds (default: the cores this process may use, at most 2)")
+    parser.add_argument(
+        "--no-paper-skill", action="store_true", help="all: skip the paper's skill formulation and its VAE (e.g. sweep bundles that only hybrid-N reads)"
+    )
+    parser.add_argument(
+        "--threads",
+        type=int,
+        default=None,
+        help="torch threads and processes of the grid searches and CV folds (default: the cores this process may use, at most 2)",
+    )
     parser.add_argument("--quiet", action="store_true", help="no progress bars")
 
 
@@ -78,8 +103,12 @@ def _jobs(args: argparse.Namespace):
     if args.camera:
         jobs = jobs.with_camera(args.camera)
     if args.frame:
-        jobs = replace(jobs, skill=replace(jobs.skill, frame=args.frame), initiation=replace(jobs.initiation, frame=args.frame),
-                       imitation=replace(jobs.imitation, frame=args.frame))
+        jobs = replace(
+            jobs,
+            skill=replace(jobs.skill, frame=args.frame),
+            initiation=replace(jobs.initiation, frame=args.frame),
+            imitation=replace(jobs.imitation, frame=args.frame),
+        )
     if args.skill_inputs:
         jobs = replace(jobs, skill=replace(jobs.skill, inputs=args.skill_inputs))
     fm = jobs.failure_map
@@ -146,10 +175,13 @@ def run(args: argparse.Namespace) -> int:
         if args.job == "all":
             from trainers.train import train_all
 
-            path, timings = train_all(refs, full_refs, jobs, args.out, args.demos, progress, imitation=not args.no_imitation,
-                                      paper_skill=not args.no_paper_skill)
+            path, timings = train_all(
+                refs, full_refs, jobs, args.out, args.demos, progress, imitation=not args.no_imitation, paper_skill=not args.no_paper_skill
+            )
             total = timings["total"]
-            print(f"wrote {path}  ({', '.join(f'{k} {v['wall_s']:.1f} s' for k, v in timings.items() if k != 'total')}; total {total['wall_s']:.1f} s wall, {total['cpu_s']:.1f} s CPU)")
+            print(
+                f"wrote {path}  ({', '.join(f'{k} {v["wall_s"]:.1f} s' for k, v in timings.items() if k != 'total')}; total {total['wall_s']:.1f} s wall, {total['cpu_s']:.1f} s CPU)"
+            )
         else:
             from trainers.jobs import run_job
 

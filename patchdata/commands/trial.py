@@ -65,23 +65,29 @@ def run(args: argparse.Namespace) -> int:
             if args.out is not None:
                 Image.fromarray(task.render("angled")).save(args.out / f"trial{index:02d}_end.png")
             t = task.trials[index]
-            rows.append({
-                "trial": index,
-                "shape": t.shape,
-                "start_cell": t.start_cell,
-                "outcome": result.outcome.outcome,
-                "reason": result.outcome.reason,
-                "steps": result.steps,
-                **result.outcome.details,
-            })
+            rows.append(
+                {
+                    "trial": index,
+                    "shape": t.shape,
+                    "start_cell": t.start_cell,
+                    "outcome": result.outcome.outcome,
+                    "reason": result.outcome.reason,
+                    "steps": result.steps,
+                    **result.outcome.details,
+                }
+            )
     finally:
         task.close()
     print(f"{'trial':>5}  {'shape':<9} {'start':<9} {'outcome':<8} {'reason':<16} {'in slot':>7} {'tilt':>6} {'offset':>7}")
     for r in rows:
-        print(f"{r['trial']:>5}  {r['shape']:<9} {r['start_cell']:<9} {r['outcome']:<8} {r['reason']:<16} {r['fraction_in_slot']:>7.2f} {r['tilt_deg']:>5.1f}° {r['offset_from_slot_m'] * 1000:>5.1f}mm")
+        print(
+            f"{r['trial']:>5}  {r['shape']:<9} {r['start_cell']:<9} {r['outcome']:<8} {r['reason']:<16} {r['fraction_in_slot']:>7.2f} {r['tilt_deg']:>5.1f}° {r['offset_from_slot_m'] * 1000:>5.1f}mm"
+        )
     totals = {k: sum(r["outcome"] == k for r in rows) for k in ("success", "partial", "failure")}
-    print(f"totals over {len(rows)} trials ({args.poses} poses{', obstacle' if args.obstacle else ''}): "
-          f"success {totals['success']}, partial {totals['partial']}, failure {totals['failure']}")
+    print(
+        f"totals over {len(rows)} trials ({args.poses} poses{', obstacle' if args.obstacle else ''}): "
+        f"success {totals['success']}, partial {totals['partial']}, failure {totals['failure']}"
+    )
     if args.out is not None:
         payload = {"task": spec.id, "poses": args.poses, "obstacle": args.obstacle, "seed": args.seed, "trials": rows, "totals": totals}
         (args.out / "results.json").write_text(json.dumps(payload, indent=2))

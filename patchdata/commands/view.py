@@ -106,10 +106,12 @@ def run(args: argparse.Namespace) -> int:
             if args.connect:
                 url = check_viewer_url(args.connect)
             else:
-                url = spawn_viewer(instead=(
-                    f"write a file with `patchdata view {args.dir} --save FILE.rrd` and open it with `rerun FILE.rrd` where there is a display, "
-                    "or stream to a viewer running elsewhere with --connect URL"
-                ))
+                url = spawn_viewer(
+                    instead=(
+                        f"write a file with `patchdata view {args.dir} --save FILE.rrd` and open it with `rerun FILE.rrd` where there is a display, "
+                        "or stream to a viewer running elsewhere with --connect URL"
+                    )
+                )
         except ViewerUnavailable as exc:
             raise CliError(str(exc)) from None
 
@@ -138,8 +140,10 @@ def run(args: argparse.Namespace) -> int:
             rec.disconnect()
         summary = episode.summary
         where = target if target is not None else url
-        print(f"{path.stem}: trial {summary.get('trial')}, {summary.get('outcome')}, {episode.n_frames} frames, "
-              f"{summary.get('unexpected', 0)} unexpected of {summary.get('transitions', 0)} transitions -> {where} ({time.perf_counter() - start:.1f} s)")
+        print(
+            f"{path.stem}: trial {summary.get('trial')}, {summary.get('outcome')}, {episode.n_frames} frames, "
+            f"{summary.get('unexpected', 0)} unexpected of {summary.get('transitions', 0)} transitions -> {where} ({time.perf_counter() - start:.1f} s)"
+        )
     if args.save is not None:
         print(f"open with: rerun {' '.join(str(t) for t in targets)}")
     return 0

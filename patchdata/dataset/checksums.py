@@ -74,10 +74,10 @@ def read_hashed(path: Path) -> tuple[bytearray, FileDigest]:
         view = memoryview(data)
         pos = 0
         while pos < expected:
-            n = f.readinto(view[pos:pos + BLOCK_SIZE])
+            n = f.readinto(view[pos : pos + BLOCK_SIZE])
             if not n:
                 break
-            h.update(view[pos:pos + n])
+            h.update(view[pos : pos + n])
             pos += n
         view.release()
     if pos < expected:
@@ -117,5 +117,5 @@ def manifest_seal(data: bytes) -> str:
         return "damaged" if _MARKER.search(data) else "unsealed"
     m = matches[-1]
     recorded = m.group(1).decode("ascii", "replace")
-    zeroed = data[:m.start(1)] + _ZEROS.encode() + data[m.end(1):]
+    zeroed = data[: m.start(1)] + _ZEROS.encode() + data[m.end(1) :]
     return "ok" if hashlib.sha256(zeroed).hexdigest() == recorded else "damaged"

@@ -110,9 +110,15 @@ class LockInfo:
         """The lock this process writes."""
         pid = os.getpid()
         return cls(
-            pid=pid, host=socket.gethostname(), command=command,
-            started=time.strftime("%Y-%m-%dT%H:%M:%S%z"), boot_id=_boot_id(), machine_id=_machine_id(),
-            pid_namespace=_pid_namespace(), process_start=_process_start(pid), token=secrets.token_hex(8),
+            pid=pid,
+            host=socket.gethostname(),
+            command=command,
+            started=time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+            boot_id=_boot_id(),
+            machine_id=_machine_id(),
+            pid_namespace=_pid_namespace(),
+            process_start=_process_start(pid),
+            token=secrets.token_hex(8),
         )
 
     def to_dict(self) -> dict:

@@ -151,25 +151,33 @@ class EpisodeWriter:
             tf.timestamp.FromNanoseconds(t)
             tfs.transforms.append(tf)
         self._writer.add_message(self._channels[schema.TOPIC_TF], log_time=t, data=tfs.SerializeToString(), publish_time=t)
-        self._json(schema.TOPIC_STATE, frame.index, {
-            "frame_index": frame.index,
-            "state": frame.state.tolist(),
-            "eef_pos": frame.eef_pos.tolist(),
-            "eef_quat": frame.eef_quat.tolist(),
-            "gripper_width": frame.gripper_width,
-            "contact": bool(frame.contact),
-            "force": frame.force.tolist(),
-            "joint_pos": frame.joint_pos.tolist(),
-            **({"commanded_pos": np.asarray(frame.commanded_pos, dtype=float).tolist()} if frame.commanded_pos is not None else {}),
-        })
-        self._json(schema.TOPIC_ACTION, frame.index, {
-            "frame_index": frame.index,
-            "intended": frame.intended.tolist(),
-            "executed": frame.executed.tolist(),
-            "phase": frame.phase,
-            "waypoint_index": int(frame.waypoint_index),
-            "anomaly": bool(frame.anomaly),
-        })
+        self._json(
+            schema.TOPIC_STATE,
+            frame.index,
+            {
+                "frame_index": frame.index,
+                "state": frame.state.tolist(),
+                "eef_pos": frame.eef_pos.tolist(),
+                "eef_quat": frame.eef_quat.tolist(),
+                "gripper_width": frame.gripper_width,
+                "contact": bool(frame.contact),
+                "force": frame.force.tolist(),
+                "joint_pos": frame.joint_pos.tolist(),
+                **({"commanded_pos": np.asarray(frame.commanded_pos, dtype=float).tolist()} if frame.commanded_pos is not None else {}),
+            },
+        )
+        self._json(
+            schema.TOPIC_ACTION,
+            frame.index,
+            {
+                "frame_index": frame.index,
+                "intended": frame.intended.tolist(),
+                "executed": frame.executed.tolist(),
+                "phase": frame.phase,
+                "waypoint_index": int(frame.waypoint_index),
+                "anomaly": bool(frame.anomaly),
+            },
+        )
         self._json(schema.TOPIC_SIM_STATE, frame.index, {"frame_index": frame.index, "qpos_qvel": frame.sim_state.tolist()})
 
     def write_phase(self, frame_index: int, phase: str, note: str = "") -> None:
@@ -182,7 +190,9 @@ class EpisodeWriter:
 
     def write_transition(self, frame_index: int, waypoint_index: int, phase: str, transition: dict) -> None:
         """Log one labelled plan transition."""
-        self._json(schema.TOPIC_TRANSITION, frame_index, {"frame_index": frame_index, "waypoint_index": waypoint_index, "phase": phase, "transition": transition})
+        self._json(
+            schema.TOPIC_TRANSITION, frame_index, {"frame_index": frame_index, "waypoint_index": waypoint_index, "phase": phase, "transition": transition}
+        )
 
     def write_decision(self, frame_index: int, kind: str, details: dict) -> None:
         """Log a controller's decision (see :data:`patchdata.dataset.schema.TOPIC_DECISION`)."""
@@ -288,7 +298,9 @@ def read_episode(path: Path, with_images: bool = True) -> EpisodeData:
     from mcap.reader import make_reader
 
     path = Path(path)
-    rows: dict[str, list] = {k: [] for k in ("state", "intended", "executed", "phase", "waypoint", "contact", "anomaly", "sim", "joint_pos", "force", "commanded")}
+    rows: dict[str, list] = {
+        k: [] for k in ("state", "intended", "executed", "phase", "waypoint", "contact", "anomaly", "sim", "joint_pos", "force", "commanded")
+    }
     images: dict[str, list[bytes]] = {}
     transitions, plans, phases, transforms, decisions = [], [], [], [], []
     summary: dict | None = None
@@ -316,10 +328,15 @@ def read_episode(path: Path, with_images: bool = True) -> EpisodeData:
                 elif topic == schema.TOPIC_TF:
                     tfs = FrameTransforms()
                     tfs.ParseFromString(message.data)
-                    transforms.append({
-                        tf.child_frame_id: ([tf.translation.x, tf.translation.y, tf.translation.z], [tf.rotation.x, tf.rotation.y, tf.rotation.z, tf.rotation.w])
-                        for tf in tfs.transforms
-                    })
+                    transforms.append(
+                        {
+                            tf.child_frame_id: (
+                                [tf.translation.x, tf.translation.y, tf.translation.z],
+                                [tf.rotation.x, tf.rotation.y, tf.rotation.z, tf.rotation.w],
+                            )
+                            for tf in tfs.transforms
+                        }
+                    )
                 else:
                     payload = json.loads(message.data)
                     if topic == schema.TOPIC_STATE:

@@ -57,7 +57,7 @@ def _parse_footer(tail: bytes) -> tuple[int, int, int]:
         raise IntegrityError("too short to be an MCAP file")
     if tail[-8:] != MCAP_MAGIC:
         raise IntegrityError("no MCAP magic at the end (truncated)")
-    opcode, length, summary_start, offset_start, crc = struct.unpack("<BQQQI", tail[-8 - _FOOTER_SIZE:-8])
+    opcode, length, summary_start, offset_start, crc = struct.unpack("<BQQQI", tail[-8 - _FOOTER_SIZE : -8])
     if opcode != 0x02 or length != 20:
         raise IntegrityError("no MCAP footer before the closing magic")
     return summary_start, offset_start, crc
@@ -66,7 +66,7 @@ def _parse_footer(tail: bytes) -> tuple[int, int, int]:
 def _footer(data: bytes | bytearray) -> tuple[int, int, int]:
     if len(data) < 2 * len(MCAP_MAGIC) + _FOOTER_SIZE:
         raise IntegrityError("too short to be an MCAP file")
-    return _parse_footer(bytes(data[-8 - _FOOTER_SIZE:]))
+    return _parse_footer(bytes(data[-8 - _FOOTER_SIZE :]))
 
 
 def _check_summary_crc(data: bytes | bytearray, summary_start: int, crc: int) -> None:
@@ -74,7 +74,7 @@ def _check_summary_crc(data: bytes | bytearray, summary_start: int, crc: int) ->
     start = summary_start or footer_at
     if not len(MCAP_MAGIC) <= start <= footer_at:
         raise IntegrityError("the footer points outside the file")
-    if crc and zlib.crc32(memoryview(data)[start:footer_at + _FOOTER_SIZE - 4]) != crc:
+    if crc and zlib.crc32(memoryview(data)[start : footer_at + _FOOTER_SIZE - 4]) != crc:
         raise IntegrityError("summary CRC mismatch")
 
 
@@ -91,7 +91,7 @@ def _string(buf, pos: int) -> tuple[str, int]:
     end = pos + 4 + n
     if end > len(buf):
         raise IntegrityError("a string runs past its record")
-    return str(buf[pos + 4:end], "utf-8"), end
+    return str(buf[pos + 4 : end], "utf-8"), end
 
 
 def _string_map(buf, pos: int) -> dict[str, str]:
@@ -150,7 +150,7 @@ def check_mcap(data: bytes | bytearray) -> McapContents:
             raise IntegrityError(f"a message on unknown channel {cid}")
         out.topics[topic] += 1
         if cid in wanted:
-            payload = json.loads(bytes(buf[body + 22:end]))
+            payload = json.loads(bytes(buf[body + 22 : end]))
             if topic == schema.TOPIC_TRANSITION:
                 out.transitions += 1
                 out.unexpected += payload["transition"]["label"] == "unexpected"
@@ -179,7 +179,7 @@ def check_mcap(data: bytes | bytearray) -> McapContents:
                     raise IntegrityError(f"the chunk at byte {pos} runs past its record")
                 if usize > _MAX_CHUNK:
                     raise IntegrityError(f"the chunk at byte {pos} claims {usize} bytes uncompressed")
-                inner = _decompress(compression, mv[p + 8:p + 8 + rlen], usize)
+                inner = _decompress(compression, mv[p + 8 : p + 8 + rlen], usize)
                 if len(inner) != usize:
                     raise IntegrityError(f"the chunk at byte {pos} decompresses to {len(inner)} bytes, not {usize}")
                 if ucrc and zlib.crc32(inner) != ucrc:
@@ -234,7 +234,7 @@ def check_mcap_ends(path: Path) -> McapContents:
         f.seek(summary_start)
         section = f.read()
     footer_at = len(section) - 8 - _FOOTER_SIZE
-    if crc and zlib.crc32(section[:footer_at + _FOOTER_SIZE - 4]) != crc:
+    if crc and zlib.crc32(section[: footer_at + _FOOTER_SIZE - 4]) != crc:
         raise IntegrityError("summary CRC mismatch")
     out = McapContents()
     topics: dict[int, str] = {}

@@ -71,8 +71,17 @@ _BOOL = {"type": "boolean"}
 JSON_SCHEMAS: dict[str, dict] = {
     "patchdata.RobotState": _schema(
         "patchdata.RobotState",
-        {"frame_index": _INT, "state": _VEC, "eef_pos": _VEC, "eef_quat": _VEC, "gripper_width": {"type": "number"},
-         "contact": _BOOL, "force": _VEC, "joint_pos": _VEC, "commanded_pos": _VEC},
+        {
+            "frame_index": _INT,
+            "state": _VEC,
+            "eef_pos": _VEC,
+            "eef_quat": _VEC,
+            "gripper_width": {"type": "number"},
+            "contact": _BOOL,
+            "force": _VEC,
+            "joint_pos": _VEC,
+            "commanded_pos": _VEC,
+        },
         required=["frame_index", "state", "eef_pos", "eef_quat", "gripper_width", "contact", "force", "joint_pos"],
     ),
     "patchdata.Action": _schema(
@@ -81,17 +90,27 @@ JSON_SCHEMAS: dict[str, dict] = {
     ),
     "patchdata.PhaseEvent": _schema("patchdata.PhaseEvent", {"frame_index": _INT, "phase": _STR, "note": _STR}),
     "patchdata.Plan": _schema("patchdata.Plan", {"frame_index": _INT, "plan": {"type": "object"}}),
-    "patchdata.Transition": _schema(
-        "patchdata.Transition", {"frame_index": _INT, "waypoint_index": _INT, "phase": _STR, "transition": {"type": "object"}}
-    ),
+    "patchdata.Transition": _schema("patchdata.Transition", {"frame_index": _INT, "waypoint_index": _INT, "phase": _STR, "transition": {"type": "object"}}),
     "patchdata.SimState": _schema("patchdata.SimState", {"frame_index": _INT, "qpos_qvel": _VEC}),
     "patchdata.Decision": _schema(
-        "patchdata.Decision", {"frame_index": _INT, "kind": _STR, "details": {"type": "object"}},
+        "patchdata.Decision",
+        {"frame_index": _INT, "kind": _STR, "details": {"type": "object"}},
     ),
     "patchdata.EpisodeSummary": _schema(
         "patchdata.EpisodeSummary",
-        {"episode": _INT, "trial": _INT, "seed": _INT, "frames": _INT, "outcome": _STR, "reason": _STR,
-         "details": {"type": "object"}, "transitions": _INT, "unexpected": _INT, "demo": _BOOL, "status": _STR},
+        {
+            "episode": _INT,
+            "trial": _INT,
+            "seed": _INT,
+            "frames": _INT,
+            "outcome": _STR,
+            "reason": _STR,
+            "details": {"type": "object"},
+            "transitions": _INT,
+            "unexpected": _INT,
+            "demo": _BOOL,
+            "status": _STR,
+        },
         required=["episode", "frames", "outcome", "status"],
     ),
 }

@@ -125,7 +125,9 @@ class Session:
         """The recorder configuration stored with the session (as saved by the recorder)."""
         return dict(self.read_manifest()["config"])
 
-    def write_manifest(self, config: dict, episodes: list[dict], task_config: dict | None = None, derived: dict[str, dict] | None = None, schema_version: str | None = None) -> None:
+    def write_manifest(
+        self, config: dict, episodes: list[dict], task_config: dict | None = None, derived: dict[str, dict] | None = None, schema_version: str | None = None
+    ) -> None:
         """Write the manifest atomically and sealed with its own checksum.
 
         ``config`` is the recorder configuration as a dict; ``derived`` the digests of the
@@ -217,7 +219,9 @@ def recorded_cameras(episodes: list[EpisodeData]) -> tuple[str, ...]:
     return tuple(c for c in CAMERAS if c in names) + tuple(sorted(names - set(CAMERAS)))
 
 
-def build_lerobot(session: Session, episodes: list[EpisodeData], use_videos: bool, fps: int, on_episode: Callable[[int], None] | None = None, schema_major: int = 2) -> None:
+def build_lerobot(
+    session: Session, episodes: list[EpisodeData], use_videos: bool, fps: int, on_episode: Callable[[int], None] | None = None, schema_major: int = 2
+) -> None:
     """(Re)write the LeRobot v3 dataset from episode data through ``LeRobotDataset``.
 
     Episodes without frames have no LeRobot episode; every frame carries patchdata's
@@ -244,7 +248,15 @@ def build_lerobot(session: Session, episodes: list[EpisodeData], use_videos: boo
         executed_key = schema.EXECUTED_ACTION_FEATURE_V1
     repo_id = f"patchdata/{session.root.name}"
     with _QuietStderr():
-        dataset = LeRobotDataset.create(repo_id, fps=fps, features=features, root=session.lerobot_root, robot_type="franka_panda", use_videos=use_videos and bool(cameras), streaming_encoding=use_videos and bool(cameras))
+        dataset = LeRobotDataset.create(
+            repo_id,
+            fps=fps,
+            features=features,
+            root=session.lerobot_root,
+            robot_type="franka_panda",
+            use_videos=use_videos and bool(cameras),
+            streaming_encoding=use_videos and bool(cameras),
+        )
         try:
             for ep in sized:
                 task = task_string(ep.metadata)
@@ -308,35 +320,59 @@ def build_transitions(session: Session, episodes: list[EpisodeData]) -> int:
     for ep in episodes:
         for record in ep.transitions:
             t = record["transition"]
-            rows.append({
-                "episode": int(ep.summary["episode"]),
-                "trial": int(ep.summary.get("trial", -1)),
-                "frame_index": int(record["frame_index"]),
-                "waypoint_index": int(record["waypoint_index"]),
-                "phase": record["phase"],
-                "label": t["label"],
-                "reason": t["reason"],
-                "start_pos": t["start"]["pos"],
-                "start_quat": t["start"]["quat"],
-                "start_contact": t["start"]["contact"],
-                "action": t["action"],
-                "expected_pos": t["expected"]["pos"],
-                "expected_quat": t["expected"]["quat"],
-                "expected_contact": t["expected"]["contact"],
-                "observed_pos": t["observed"]["pos"],
-                "observed_quat": t["observed"]["quat"],
-                "observed_contact": t["observed"]["contact"],
-                "error_pos_m": t["error_pos_m"],
-                "error_rot": t["error_rot"],
-                "sigma_pos_m": t["sigma_pos_m"],
-                "sigma_rot": t["sigma_rot"],
-                "bound_z": t["bound_z"],
-            })
-    table = pd.DataFrame(rows, columns=[
-        "episode", "trial", "frame_index", "waypoint_index", "phase", "label", "reason", "start_pos", "start_quat",
-        "start_contact", "action", "expected_pos", "expected_quat", "expected_contact", "observed_pos", "observed_quat",
-        "observed_contact", "error_pos_m", "error_rot", "sigma_pos_m", "sigma_rot", "bound_z",
-    ])
+            rows.append(
+                {
+                    "episode": int(ep.summary["episode"]),
+                    "trial": int(ep.summary.get("trial", -1)),
+                    "frame_index": int(record["frame_index"]),
+                    "waypoint_index": int(record["waypoint_index"]),
+                    "phase": record["phase"],
+                    "label": t["label"],
+                    "reason": t["reason"],
+                    "start_pos": t["start"]["pos"],
+                    "start_quat": t["start"]["quat"],
+                    "start_contact": t["start"]["contact"],
+                    "action": t["action"],
+                    "expected_pos": t["expected"]["pos"],
+                    "expected_quat": t["expected"]["quat"],
+                    "expected_contact": t["expected"]["contact"],
+                    "observed_pos": t["observed"]["pos"],
+                    "observed_quat": t["observed"]["quat"],
+                    "observed_contact": t["observed"]["contact"],
+                    "error_pos_m": t["error_pos_m"],
+                    "error_rot": t["error_rot"],
+                    "sigma_pos_m": t["sigma_pos_m"],
+                    "sigma_rot": t["sigma_rot"],
+                    "bound_z": t["bound_z"],
+                }
+            )
+    table = pd.DataFrame(
+        rows,
+        columns=[
+            "episode",
+            "trial",
+            "frame_index",
+            "waypoint_index",
+            "phase",
+            "label",
+            "reason",
+            "start_pos",
+            "start_quat",
+            "start_contact",
+            "action",
+            "expected_pos",
+            "expected_quat",
+            "expected_contact",
+            "observed_pos",
+            "observed_quat",
+            "observed_contact",
+            "error_pos_m",
+            "error_rot",
+            "sigma_pos_m",
+            "sigma_rot",
+            "bound_z",
+        ],
+    )
     atomic_write(session.transitions_path, lambda f: table.to_parquet(f, index=False, write_page_checksum=True), fsync=False)
     return len(table)
 

@@ -90,7 +90,9 @@ def session_info(root: Path, quick: bool = False) -> dict:
     """The session's summary and the problems found validating it (``quick``: skip the hash pass)."""
     session = Session(root)
     if not session.root.exists():
-        raise SessionError(f"no session at {root}: the directory does not exist; record one with `patchdata record --out {root}` or give the directory a recorder wrote")
+        raise SessionError(
+            f"no session at {root}: the directory does not exist; record one with `patchdata record --out {root}` or give the directory a recorder wrote"
+        )
     if not session.exists():
         raise SessionError(f"no session at {root}: it has neither a manifest nor episode files; give the directory `patchdata record --out` wrote")
     notes: list[str] = []
@@ -109,7 +111,9 @@ def session_info(root: Path, quick: bool = False) -> dict:
         notes.append(f"no checksums recorded (written before patchdata recorded them): structure checked, not bytes; `patchdata recover {root}` records them")
     major = check_readable(manifest.get("schema_version"), root) if manifest else None
     if major is not None and major < schema.schema_major(schema.SCHEMA_VERSION):
-        notes.append(f"schema {manifest.get('schema_version')} (older, read as it is); `patchdata migrate {root}` rewrites its derived views in schema {schema.SCHEMA_VERSION}")
+        notes.append(
+            f"schema {manifest.get('schema_version')} (older, read as it is); `patchdata migrate {root}` rewrites its derived views in schema {schema.SCHEMA_VERSION}"
+        )
 
     listed = {e["file"]: e for e in (manifest or {}).get("episodes", []) if e.get("file")}
     contents = report.episodes
@@ -146,7 +150,9 @@ def session_info(root: Path, quick: bool = False) -> dict:
         elif info is not None:
             lerobot_frames, lerobot_episodes = info.get("total_frames"), info.get("total_episodes")
             if lerobot_frames != frames or lerobot_episodes != with_frames:
-                problems.append(f"the LeRobot dataset holds {lerobot_episodes} episodes / {lerobot_frames} frames, the MCAP files {with_frames} / {frames}; {recover}")
+                problems.append(
+                    f"the LeRobot dataset holds {lerobot_episodes} episodes / {lerobot_frames} frames, the MCAP files {with_frames} / {frames}; {recover}"
+                )
             elif report.lerobot_rows is not None and report.lerobot_rows != lerobot_frames:
                 problems.append(f"the LeRobot data files hold {report.lerobot_rows} rows, its info.json says {lerobot_frames} frames; {recover}")
         table_n = table_rows(report.table)
@@ -155,7 +161,9 @@ def session_info(root: Path, quick: bool = False) -> dict:
         else:
             table_unexpected = unexpected_in_table(report.table)
             if table_n != transitions or (table_unexpected is not None and table_unexpected != unexpected):
-                problems.append(f"{schema.TRANSITIONS_FILE} has {table_n} rows ({table_unexpected} unexpected), the MCAP files {transitions} transitions ({unexpected}); {recover}")
+                problems.append(
+                    f"{schema.TRANSITIONS_FILE} has {table_n} rows ({table_unexpected} unexpected), the MCAP files {transitions} transitions ({unexpected}); {recover}"
+                )
         recorded_lerobot = ((manifest or {}).get("software") or {}).get("lerobot")
         if info is not None and not quick and (not has_checksums or recorded_lerobot != _installed("lerobot")):
             # checksums show the files are those lerobot loaded when they were built; without

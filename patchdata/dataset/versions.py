@@ -51,7 +51,9 @@ def check_readable(version: str | None, source: str | Path) -> int:
     try:
         major = schema.schema_major(version)
     except ValueError:
-        raise NewerSchemaError(f"{source} declares schema version {version!r}, which this patchdata does not know; it reads schema {readable_majors_text()}") from None
+        raise NewerSchemaError(
+            f"{source} declares schema version {version!r}, which this patchdata does not know; it reads schema {readable_majors_text()}"
+        ) from None
     if major not in schema.READABLE_MAJORS:
         if major > max(schema.READABLE_MAJORS):
             raise NewerSchemaError(
@@ -83,4 +85,3 @@ def require_readable_session(root: Path) -> int | None:
     if version is None:
         return None
     return check_readable(version, root)
-

@@ -229,9 +229,18 @@ def observation_row(obs, target_key: str, held: tuple[str, float] | None, latch)
     piece = skill_target(obs, held[0]) if held is not None and held[0] in obs.objects else None
     error = 0.0 if piece is None else float(held_yaw_error(piece.yaw, target.yaw, held[1]))
     held_pos = obs.eef_pos if piece is None else piece.position
-    return skill_observation(obs.eef_pos[None], obs.eef_quat[None], np.array([obs.gripper_width]), np.array([float(obs.contact)]),
-                             np.asarray(obs.force)[None], np.array([touch]), target.position[None], np.array([target.yaw]), np.array([error]),
-                             np.asarray(held_pos)[None])[0]
+    return skill_observation(
+        obs.eef_pos[None],
+        obs.eef_quat[None],
+        np.array([obs.gripper_width]),
+        np.array([float(obs.contact)]),
+        np.asarray(obs.force)[None],
+        np.array([touch]),
+        target.position[None],
+        np.array([target.yaw]),
+        np.array([error]),
+        np.asarray(held_pos)[None],
+    )[0]
 
 
 def search_action(obs, target_key: str, held: tuple[str, float] | None, latch, config: SearchConfig) -> tuple[np.ndarray, np.ndarray]:
@@ -309,4 +318,3 @@ class ObservedInsertionExpert(ScriptedInsertionExpert):
             if search_done(row, self.search):
                 return
             yield action
-

@@ -31,6 +31,7 @@ from patchdata.tasks.base import down_quat, grip_yaw
 from patchdata.tasks.shape_insertion import ShapeInsertionTask
 from patchdata.config import DictConfig
 
+
 @dataclass(frozen=True)
 class ExpertConfig(DictConfig):
     """Settings of the scripted expert."""
@@ -51,7 +52,6 @@ class ExpertConfig(DictConfig):
     expert slides it this far clear of the obstacle: DART noise of 5 mm on a lift could
     otherwise swing it into a box a few millimetres away."""
     max_steps: int = 600
-
 
 
 class ScriptedInsertionExpert:

@@ -142,7 +142,9 @@ class Handover:
     trial: str = ""
 
     @classmethod
-    def after(cls, reason: str, task: "Task", transition: "Transition | None" = None, last_action: np.ndarray | None = None, no_plan: dict | None = None) -> "Handover":
+    def after(
+        cls, reason: str, task: "Task", transition: "Transition | None" = None, last_action: np.ndarray | None = None, no_plan: dict | None = None
+    ) -> "Handover":
         """The hand-over of an episode: ``reason`` and what the rollout knows about it."""
         if reason == FinishReason.HANDOVER and transition is not None:
             message = explain_transition(transition)
@@ -227,8 +229,10 @@ def where_line(offset: np.ndarray, right: np.ndarray, away: np.ndarray, turn_deg
     metres; ``right``/``away`` the view's horizontal axes; ``turn_deg`` the piece's turn
     from the slot's, counter-clockwise seen from above, None for a round piece)."""
     r, a = float(np.asarray(offset) @ right) * 1000, float(np.asarray(offset) @ away) * 1000
-    parts = [f"{abs(r):.0f} mm {'right' if r > 0 else 'left'}" if round(abs(r)) else "",
-             f"{abs(a):.0f} mm {'away from you' if a > 0 else 'towards you'}" if round(abs(a)) else ""]
+    parts = [
+        f"{abs(r):.0f} mm {'right' if r > 0 else 'left'}" if round(abs(r)) else "",
+        f"{abs(a):.0f} mm {'away from you' if a > 0 else 'towards you'}" if round(abs(a)) else "",
+    ]
     if turn_deg is not None and round(abs(turn_deg)):
         parts.append(f"turned {abs(turn_deg):.0f} deg {'counter-clockwise' if turn_deg > 0 else 'clockwise'}")
     return ", ".join(p for p in parts if p) or "right over the slot"
@@ -378,8 +382,14 @@ class TeleopExpert(Controller):
 
     def summary(self) -> dict[str, Any]:
         """Device, takes, time used and extensions (the episode's ``controller_summary``)."""
-        return {"device": getattr(self.device, "name", type(self.device).__name__), "takes": self.take, "steps": self.steps,
-                "budget_steps": self.budget, "extensions": self.extensions, "camera": self.viewer.camera if self.viewer else self.config.camera}
+        return {
+            "device": getattr(self.device, "name", type(self.device).__name__),
+            "takes": self.take,
+            "steps": self.steps,
+            "budget_steps": self.budget,
+            "extensions": self.extensions,
+            "camera": self.viewer.camera if self.viewer else self.config.camera,
+        }
 
     # -- input ----------------------------------------------------------------------------
     def _command(self, move: np.ndarray) -> Command:
@@ -474,7 +484,9 @@ class TeleopExpert(Controller):
 
     def _finish(self) -> None:
         verdict = self._verdict
-        self._decisions.append(Decision(DecisionKind.REVIEW, {"verdict": verdict, "take": self.take, "steps": self.steps, "why": self._why, "segment": self.segment}))
+        self._decisions.append(
+            Decision(DecisionKind.REVIEW, {"verdict": verdict, "take": self.take, "steps": self.steps, "why": self._why, "segment": self.segment})
+        )
         words = {Verdict.ACCEPT: "kept", Verdict.DISCARD: "discarded", Verdict.REDO: "to be redone from the hand-over"}
         self.message = f"{self._take_name()} {words[verdict]}"
         self._say(f"patchdata: {self._take_name()} {words[verdict]} ({self._why}; {self.steps} steps)")
@@ -595,13 +607,15 @@ class TeleopExpert(Controller):
 
     def instructions(self) -> str:
         """What is printed at the hand-over."""
-        lines = [f"=== patchdata: your turn{(' - ' + self.handover.trial) if self.handover.trial else ''}",
-                 f"Why: {self.handover.message}",
-                 "Phase: reset until Shift+M marks where the skill starts, then skill; Enter when done.",
-                 *(["How to insert: " + " ".join(v for _, v in INSERTION_METHOD)] if self.inserting else []),
-                 "The window shows the goal view (a side view in the bottom-right corner) and, live, whether the piece is in the slot; Shift+H hides the panels.",
-                 f"Time: {self.config.budget_s:g} s ({round(self.config.budget_s * self.freq)} steps at {self.freq} Hz); + adds {self.config.extend_s:g} s.",
-                 f"Device: {getattr(self.device, 'name', 'device')}; keys work in the viewer window (they are read from the whole X session):"]
+        lines = [
+            f"=== patchdata: your turn{(' - ' + self.handover.trial) if self.handover.trial else ''}",
+            f"Why: {self.handover.message}",
+            "Phase: reset until Shift+M marks where the skill starts, then skill; Enter when done.",
+            *(["How to insert: " + " ".join(v for _, v in INSERTION_METHOD)] if self.inserting else []),
+            "The window shows the goal view (a side view in the bottom-right corner) and, live, whether the piece is in the slot; Shift+H hides the panels.",
+            f"Time: {self.config.budget_s:g} s ({round(self.config.budget_s * self.freq)} steps at {self.freq} Hz); + adds {self.config.extend_s:g} s.",
+            f"Device: {getattr(self.device, 'name', 'device')}; keys work in the viewer window (they are read from the whole X session):",
+        ]
         lines += [f"  {k:<18} {v}" for k, v in key_table(self.config)]
         return "\n".join(lines)
 

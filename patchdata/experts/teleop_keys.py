@@ -64,7 +64,9 @@ class Binding:
     @property
     def label(self) -> str:
         """How the key is written for a person."""
-        name = {"up": "Up", "down": "Down", "left": "Left", "right": "Right", "space": "Space", "enter": "Enter", "delete": "Delete"}.get(self.key, self.key.upper())
+        name = {"up": "Up", "down": "Down", "left": "Left", "right": "Right", "space": "Space", "enter": "Enter", "delete": "Delete"}.get(
+            self.key, self.key.upper()
+        )
         return f"Shift+{name}" if self.shift else name
 
 
@@ -132,8 +134,14 @@ def viewer_conflicts(bindings=BINDINGS) -> list[Binding]:
 
 
 _PYNPUT_NAMES = {
-    "shift_l": "shift", "shift_r": "shift", "ctrl_l": "ctrl", "ctrl_r": "ctrl",
-    "page_up": "page_up", "page_down": "page_down", "backspace": "backspace", "esc": "escape",
+    "shift_l": "shift",
+    "shift_r": "shift",
+    "ctrl_l": "ctrl",
+    "ctrl_r": "ctrl",
+    "page_up": "page_up",
+    "page_down": "page_down",
+    "backspace": "backspace",
+    "esc": "escape",
 }
 _KEYPAD = {0xFFAB: "+", 0xFF8D: "enter", 0xFF9F: "delete"}
 """X keysyms of the keypad's plus, Enter and Delete."""

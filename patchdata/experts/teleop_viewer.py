@@ -137,8 +137,9 @@ def _nearest_axis(direction: np.ndarray, yaw: float) -> np.ndarray:
     return best if float(best @ direction) >= 0.0 else -best
 
 
-def handover_views(target: np.ndarray, piece: np.ndarray, base: np.ndarray, fingers: np.ndarray | None = None,
-                   target_yaw: float | None = None) -> tuple[View, View]:
+def handover_views(
+    target: np.ndarray, piece: np.ndarray, base: np.ndarray, fingers: np.ndarray | None = None, target_yaw: float | None = None
+) -> tuple[View, View]:
     """The goal view and its side view at a right angle, from perceived positions.
 
     ``target`` and ``piece`` are the perceived goal (e.g. the slot) and the perceived piece
@@ -171,7 +172,7 @@ def handover_views(target: np.ndarray, piece: np.ndarray, base: np.ndarray, fing
         if target_yaw is not None:
             line = _nearest_axis(_unit(line), target_yaw)
     else:
-        line = -to_base                                     # the robot's reach: view from its side
+        line = -to_base  # the robot's reach: view from its side
     line = _unit(line)
     side = _away_from(np.array([-line[1], line[0], 0.0]), to_base)
     side2 = _away_from(line, to_base)

@@ -90,9 +90,18 @@ def check_new(out: Path) -> None:
         raise BundleError(f"{out} exists already; pass a new --out directory (bundles are never overwritten) or remove it first")
 
 
-def write_bundle(out: Path, model_type: str, *, model: Any = None, config: dict | None = None, metrics: dict | None = None,
-                 sessions: list[dict] | None = None, plots: dict[str, Any] | None = None, parts: dict[str, Path] | None = None,
-                 model_dir: Path | None = None) -> Path:
+def write_bundle(
+    out: Path,
+    model_type: str,
+    *,
+    model: Any = None,
+    config: dict | None = None,
+    metrics: dict | None = None,
+    sessions: list[dict] | None = None,
+    plots: dict[str, Any] | None = None,
+    parts: dict[str, Path] | None = None,
+    model_dir: Path | None = None,
+) -> Path:
     """Write a bundle to ``out`` atomically (built in a sibling temp directory, then renamed).
 
     ``model`` is saved with its own ``save(dir)``; ``model_dir`` (a directory such as a
@@ -154,7 +163,9 @@ def read_config(path: Path) -> dict:
     except ValueError:
         major = -1
     if major not in READABLE_MAJORS:
-        raise BundleError(f"{path} has bundle schema {version or 'none'!r}, this patchdata reads {', '.join(f'{m}.x' for m in READABLE_MAJORS)}; use the patchdata that wrote it or train again")
+        raise BundleError(
+            f"{path} has bundle schema {version or 'none'!r}, this patchdata reads {', '.join(f'{m}.x' for m in READABLE_MAJORS)}; use the patchdata that wrote it or train again"
+        )
     if doc.get("model_type") not in MODEL_TYPES:
         raise BundleError(f"{path} holds an unknown model type {doc.get('model_type')!r}; use the patchdata that wrote it")
     return doc
@@ -215,8 +226,10 @@ def describe(path: Path, indent: str = "") -> str:
     metrics = read_metrics(path)
     lines = [f"{indent}{Path(path).name}: {doc['model_type']} (bundle schema {doc['bundle_schema']}, created {doc['created']})"]
     for s in doc.get("sessions", []):
-        lines.append(f"{indent}  trained on {s.get('root')} ({s.get('mode')}, schema {s.get('schema_version')}, "
-                     f"{len(s.get('episodes', []))} episodes, {len(s.get('demo_episodes', []))} demos, fingerprint {s.get('fingerprint')})")
+        lines.append(
+            f"{indent}  trained on {s.get('root')} ({s.get('mode')}, schema {s.get('schema_version')}, "
+            f"{len(s.get('episodes', []))} episodes, {len(s.get('demo_episodes', []))} demos, fingerprint {s.get('fingerprint')})"
+        )
     config = doc.get("config", {})
     if config:
         shown = ", ".join(f"{k}={_short(v)}" for k, v in config.items() if not isinstance(v, dict))
@@ -228,23 +241,33 @@ def describe(path: Path, indent: str = "") -> str:
             lines.append(f"{indent}  metrics: {shown}")
     if isinstance(config.get("spec"), dict):
         spec = config["spec"]
-        lines.append(f"{indent}  skill spec: inputs={spec.get('inputs')}, camera={spec.get('camera') or 'none'}, image_size={spec.get('image_size') or '-'}, "
-                     f"frame={spec.get('frame')}, actions={spec.get('action_encoding')}, max_steps={spec.get('max_steps')}")
+        lines.append(
+            f"{indent}  skill spec: inputs={spec.get('inputs')}, camera={spec.get('camera') or 'none'}, image_size={spec.get('image_size') or '-'}, "
+            f"frame={spec.get('frame')}, actions={spec.get('action_encoding')}, max_steps={spec.get('max_steps')}"
+        )
     for phase, m in (metrics.get("heldout_by_phase") or {}).items():
-        lines.append(f"{indent}  held-out {phase}: {m['frames']} frames, translation RMSE {m['translation_rmse_mm']:.2f} mm, "
-                     f"yaw RMSE {m['yaw_rmse_deg']:.2f} deg, gripper agreement {m['gripper_agreement']:.2f}")
+        lines.append(
+            f"{indent}  held-out {phase}: {m['frames']} frames, translation RMSE {m['translation_rmse_mm']:.2f} mm, "
+            f"yaw RMSE {m['yaw_rmse_deg']:.2f} deg, gripper agreement {m['gripper_agreement']:.2f}"
+        )
     phases = (metrics.get("heldout") or {}).get("by_phase") or {}
     if phases:
-        lines.append(f"{indent}  held-out by plan phase (transitions / unexpected / false alarms / caught at tau): "
-                     + ", ".join(f"{k} {v['transitions']}/{v['unexpected']}/{v['false_alarms']}/{v['caught']}" for k, v in phases.items()))
+        lines.append(
+            f"{indent}  held-out by plan phase (transitions / unexpected / false alarms / caught at tau): "
+            + ", ".join(f"{k} {v['transitions']}/{v['unexpected']}/{v['false_alarms']}/{v['caught']}" for k, v in phases.items())
+        )
     rep = metrics.get("representation") or {}
     if rep:
-        lines.append(f"{indent}  what the inputs know of the true target: its frame errs {rep['frame_error_rms_mm']:.1f} mm RMS; "
-                     f"predicted from the inputs R2 {rep['true_target_r2']:.2f}, RMSE {rep['true_target_rmse_mm']:.1f} mm (grouped folds)")
+        lines.append(
+            f"{indent}  what the inputs know of the true target: its frame errs {rep['frame_error_rms_mm']:.1f} mm RMS; "
+            f"predicted from the inputs R2 {rep['true_target_r2']:.2f}, RMSE {rep['true_target_rmse_mm']:.1f} mm (grouped folds)"
+        )
     if doc.get("plots"):
         lines.append(f"{indent}  plots: {', '.join(doc['plots'])}")
     v = doc.get("versions", {})
-    lines.append(f"{indent}  versions: patchdata {v.get('patchdata')}, torch {v.get('torch')}, scikit-learn {v.get('scikit-learn')}, lerobot {v.get('lerobot')}")
+    lines.append(
+        f"{indent}  versions: patchdata {v.get('patchdata')}, torch {v.get('torch')}, scikit-learn {v.get('scikit-learn')}, lerobot {v.get('lerobot')}"
+    )
     for name in doc.get("parts", []):
         lines.append(describe(Path(path) / name, indent + "  "))
     return "\n".join(lines)

@@ -278,9 +278,23 @@ def skill_inputs(
 # -- the skill's observation: what the robot senses during the skill --------------------------
 
 SKILL_OBSERVATION_COLUMNS = (
-    "rel_x", "rel_y", "rel_z", "rel_yaw_c2", "rel_yaw_s2", "tilt",
-    "gripper_width", "contact", "force_x", "force_y", "force_z", "touched", "sink", "held_yaw_error",
-    "held_dx", "held_dy", "held_distance",
+    "rel_x",
+    "rel_y",
+    "rel_z",
+    "rel_yaw_c2",
+    "rel_yaw_s2",
+    "tilt",
+    "gripper_width",
+    "contact",
+    "force_x",
+    "force_y",
+    "force_z",
+    "touched",
+    "sink",
+    "held_yaw_error",
+    "held_dx",
+    "held_dy",
+    "held_distance",
 )
 """Columns of :func:`skill_observation`: the hand's pose relative to the perceived target, the
 gripper's opening (m), binary contact, the wrist force (N, in the target's frame), whether the

@@ -25,7 +25,12 @@ def forest_mean(forest, X) -> np.ndarray:
     """``forest.predict(X)`` for a fitted scikit-learn forest regressor (module docstring)."""
     from sklearn.ensemble import ExtraTreesRegressor, RandomForestRegressor
 
-    if not speed.current().fast_forest or type(forest) not in (RandomForestRegressor, ExtraTreesRegressor) or forest.n_jobs not in (None, 1) or getattr(forest, "is_categorical_", None) is not None:
+    if (
+        not speed.current().fast_forest
+        or type(forest) not in (RandomForestRegressor, ExtraTreesRegressor)
+        or forest.n_jobs not in (None, 1)
+        or getattr(forest, "is_categorical_", None) is not None
+    ):
         return forest.predict(X)
     X32 = np.asarray(X, dtype=np.float32)
     if X32.ndim != 2 or X32.shape[1] != forest.n_features_in_ or not np.isfinite(X32).all():

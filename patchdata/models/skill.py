@@ -128,8 +128,7 @@ class ForestSkill(RegressorMixin, BaseEstimator):
         target = Yz[:, 0] if Yz.shape[1] == 1 else Yz
         if groups is None:
             warnings.warn(
-                "ForestSkill.fit without groups: every row is its own group, so frames of one episode "
-                "can sit on both sides of a fold; pass groups=episode ids",
+                "ForestSkill.fit without groups: every row is its own group, so frames of one episode can sit on both sides of a fold; pass groups=episode ids",
                 UserWarning,
                 stacklevel=2,
             )
@@ -141,8 +140,7 @@ class ForestSkill(RegressorMixin, BaseEstimator):
         forest = RandomForestRegressor(random_state=self.random_state, n_jobs=1)
         if n_groups < 2:
             warnings.warn(
-                "ForestSkill.fit with a single group (episode): no grouped cross-validation is possible; "
-                "fitting the grid's first value of every parameter",
+                "ForestSkill.fit with a single group (episode): no grouped cross-validation is possible; fitting the grid's first value of every parameter",
                 UserWarning,
                 stacklevel=2,
             )

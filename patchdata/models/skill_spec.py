@@ -60,11 +60,19 @@ class SkillSpec(DictConfig):
         """The spec of a skill bundle's ``config`` (its ``spec``, or one built from legacy keys)."""
         if "spec" in config:
             return cls.from_dict(config["spec"])
-        return cls(inputs="paper", columns=tuple(config.get("columns", ())), camera=config["camera"], image_size=int(config["image_size"]),
-                   frame=config.get("frame", "relative"), action_encoding=config.get("action_encoding"))
+        return cls(
+            inputs="paper",
+            columns=tuple(config.get("columns", ())),
+            camera=config["camera"],
+            image_size=int(config["image_size"]),
+            frame=config.get("frame", "relative"),
+            action_encoding=config.get("action_encoding"),
+        )
 
     def check_render_size(self, size: int) -> None:
         """Refuse (one line) a render size other than the one the skill was trained on."""
         if self.image_size is not None and int(size) != int(self.image_size):
-            raise SkillSpecError(f"the skill reads {self.camera} images of {self.image_size} px but the evaluation renders {size} px; "
-                                 f"pass --camera-size {self.image_size} (a skill is never fed resized images)")
+            raise SkillSpecError(
+                f"the skill reads {self.camera} images of {self.image_size} px but the evaluation renders {size} px; "
+                f"pass --camera-size {self.image_size} (a skill is never fed resized images)"
+            )

@@ -138,7 +138,13 @@ class DoorPlanner:
                 failures[exc.reason] = failures.get(exc.reason, 0) + 1
                 messages.setdefault(exc.reason, str(exc))
                 continue
-            stats = {"collision_checks": world.n_checks, "grasp_candidates": len(candidates), "grasp_rank": rank, "rejected": rejected, "failed_candidates": failures}
+            stats = {
+                "collision_checks": world.n_checks,
+                "grasp_candidates": len(candidates),
+                "grasp_rank": rank,
+                "rejected": rejected,
+                "failed_candidates": failures,
+            }
             info = {"grasp": "flipped" if k else "nominal", "cost_rad": round(cost, 4), "open_angle_rad": round(angle, 4)}
             return Plan(self.task_id, q0, start, tuple(builder.waypoints), time.perf_counter() - t0, info, stats)
         reason = max(failures, key=failures.get)
@@ -254,4 +260,3 @@ class DoorPlanner:
                 b.add("retreat", p.q, p.pose, -1.0, step_m=cfg.fast_step_m)
             break
         return b
-

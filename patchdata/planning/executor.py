@@ -108,4 +108,3 @@ class PlanExecutor(Controller):
         delta = step_toward(wp.target.position, self._task.commanded_position(), wp.step_m)
         self._steps += 1
         return Command(np.concatenate([delta, np.array(wp.target.quat), [wp.gripper]]), self.phase, wp.index)
-

@@ -118,7 +118,9 @@ def cartesian_line(
     return out
 
 
-def path_waypoints(world: WorldModel, path: list[np.ndarray], spacing_m: float = 0.03, rotation_rad: float = 0.25, resolution_rad: float = 0.02) -> list[PathPoint]:
+def path_waypoints(
+    world: WorldModel, path: list[np.ndarray], spacing_m: float = 0.03, rotation_rad: float = 0.25, resolution_rad: float = 0.02
+) -> list[PathPoint]:
     """Waypoints along a joint path (its start excluded, its end included)."""
     fine = [path[0]]
     for a, b in zip(path[:-1], path[1:]):

@@ -109,7 +109,6 @@ class InsertionPlannerConfig(DictConfig):
     """Largest translation per control step in free space and near the board."""
 
 
-
 def board_frame_from_slot(slot: Pose, shape: str) -> Pose:
     """The board frame implied by the perceived slot pose (slot centre on the board surface)."""
     yaw = slot.yaw
@@ -243,7 +242,9 @@ class InsertionPlanner:
         cfg = self.config
         rng = np.random.default_rng(self.seed)
         holding = goal is not None and self.holding(obs, shape)
-        scene, frames = insertion_scene(obs.objects, shape, cfg.obstacle_clearance_m, cfg.obstacle_clearance_z_m, cfg.obstacle_near_clearance_m, piece_in_hand=holding)
+        scene, frames = insertion_scene(
+            obs.objects, shape, cfg.obstacle_clearance_m, cfg.obstacle_clearance_z_m, cfg.obstacle_near_clearance_m, piece_in_hand=holding
+        )
         world = WorldModel(scene)
         q0 = np.asarray(obs.joint_pos, dtype=float)
         start = world.grip_pose(q0)
@@ -324,7 +325,9 @@ class InsertionPlanner:
         out.sort(key=lambda c: (c.pick_in_halo, c.finish_clash, c.quarter_turns != 0, c.cost))
         return out, rejected
 
-    def _grasps(self, world: WorldModel, q0: np.ndarray, shape: str, frames: dict, rng, goal: Pose | None, quarter_turns: int, rejected: dict[str, int]) -> list[GraspCandidate]:
+    def _grasps(
+        self, world: WorldModel, q0: np.ndarray, shape: str, frames: dict, rng, goal: Pose | None, quarter_turns: int, rejected: dict[str, int]
+    ) -> list[GraspCandidate]:
         """The reachable grasp candidates (:meth:`_candidates`); ``quarter_turns`` turns a goal's
         yaw by that many of the piece's symmetry angles away from the sampled one."""
         cfg = self.config

@@ -397,4 +397,3 @@ def inverse(a: Pose) -> Pose:
     """The inverse of a rigid transform."""
     inv = a.rotation.inv()
     return Pose.of(-inv.apply(a.position), inv.as_quat())
-

@@ -43,8 +43,14 @@ OBSTACLE_SIZE = (0.07, 0.08, 0.04)
 path from start to goal, 8 cm across it, 4 cm tall."""
 
 CELL_NAMES: tuple[str, ...] = (
-    "rectangle", "oval", "circle", "triangle",
-    "square", "heart", "star", "hexagon",
+    "rectangle",
+    "oval",
+    "circle",
+    "triangle",
+    "square",
+    "heart",
+    "star",
+    "hexagon",
 )
 """Cells in row-major order: row 0 is nearer the robot, column 0 on its right (-y)."""
 

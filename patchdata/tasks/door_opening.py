@@ -352,7 +352,9 @@ def door_geoms() -> list[dict]:
     t, w, h, gap = DOOR_THICKNESS, DOOR_WIDTH, DOOR_HEIGHT, DOOR_BOTTOM_GAP
     geoms = [_box((0.0, w / 2, gap + h / 2), (t / 2, w / 2, h / 2), "panel", WOOD)]
     for i, z in enumerate((gap + 0.08, gap + h - 0.08)):
-        geoms.append({"type": "cylinder", "size": [0.009, 0.035], "loc": [-t / 2, 0.0, z], "quat": None, "name": f"knuckle{i}", "rgba": HINGE_RGBA, "kind": "visual"})
+        geoms.append(
+            {"type": "cylinder", "size": [0.009, 0.035], "loc": [-t / 2, 0.0, z], "quat": None, "name": f"knuckle{i}", "rgba": HINGE_RGBA, "kind": "visual"}
+        )
     geoms.extend(_in_door(g, HANDLE_IN_DOOR) for g in true_handle_geoms())
     return geoms
 
@@ -410,10 +412,13 @@ def _build_env_class() -> type:
 
         def _load_model(self):
             super()._load_model()
-            arena = table_arena(self, {
-                "overhead": (CAMERA_TARGET + np.array([0.0, -0.05, 0.85]), CAMERA_TARGET, np.array([1.0, 0.0, 0.0]), 55),
-                "angled": (CAMERA_TARGET + np.array([0.5, -0.4, 0.35]), CAMERA_TARGET, np.array([0.0, 0.0, 1.0]), 50),
-            })
+            arena = table_arena(
+                self,
+                {
+                    "overhead": (CAMERA_TARGET + np.array([0.0, -0.05, 0.85]), CAMERA_TARGET, np.array([1.0, 0.0, 0.0]), 55),
+                    "angled": (CAMERA_TARGET + np.array([0.5, -0.4, 0.35]), CAMERA_TARGET, np.array([0.0, 0.0, 1.0]), 50),
+                },
+            )
 
             geoms = door_geoms()
             densities = [600.0 if g["name"] == "panel" else 7800.0 if g["rgba"] == BRASS else 100.0 for g in geoms]
@@ -514,10 +519,7 @@ class DoorOpeningTask(Task):
     def describe_trial(self, trial: int) -> str:
         p = TRIAL_PLACEMENTS[trial]
         x, y = p.hinge_xy()
-        return (
-            f"trial {trial}: door hinge at ({x:.3f}, {y:.3f}) m, yaw {p.yaw_deg:+.0f} deg "
-            f"(offset {100 * p.dx:+.1f}, {100 * p.dy:+.1f} cm from nominal)"
-        )
+        return f"trial {trial}: door hinge at ({x:.3f}, {y:.3f}) m, yaw {p.yaw_deg:+.0f} deg (offset {100 * p.dx:+.1f}, {100 * p.dy:+.1f} cm from nominal)"
 
     # -- scene --------------------------------------------------------------------------
     def target_key(self) -> str:
@@ -563,7 +565,6 @@ class DoorOpeningTask(Task):
 
     def true_objects(self) -> dict[str, Pose]:
         return {"handle/door": self.handle_pose()}
-
 
 
 def judge(task: DoorOpeningTask) -> Outcome:

@@ -173,10 +173,13 @@ def _build_env_class() -> type:
         def _load_model(self):
             super()._load_model()
             target = BOARD_ORIGIN + np.array([0.0, 0.0, board.BOARD_HEIGHT])
-            arena = table_arena(self, {
-                "overhead": (target + np.array([0.0, 0.0, 0.80]), target, np.array([1.0, 0.0, 0.0]), 45),
-                "angled": (target + np.array([0.42, 0.0, 0.30]), target, np.array([0.0, 0.0, 1.0]), 50),
-            })
+            arena = table_arena(
+                self,
+                {
+                    "overhead": (target + np.array([0.0, 0.0, 0.80]), target, np.array([1.0, 0.0, 0.0]), 45),
+                    "angled": (target + np.array([0.42, 0.0, 0.30]), target, np.array([0.0, 0.0, 1.0]), 50),
+                },
+            )
 
             half = board.BOARD_HEIGHT / 2
             geoms = board_geoms()
@@ -214,7 +217,15 @@ def _build_env_class() -> type:
             self.obstacle = None
             if self.use_obstacle:
                 sx, sy, sz = board.OBSTACLE_SIZE
-                geom = {"type": "box", "size": [sx / 2, sy / 2, sz / 2], "loc": [0, 0, 0], "name": "box", "rgba": (0.55, 0.55, 0.58, 1.0), "kind": "all", "quat": None}
+                geom = {
+                    "type": "box",
+                    "size": [sx / 2, sy / 2, sz / 2],
+                    "loc": [0, 0, 0],
+                    "name": "box",
+                    "rgba": (0.55, 0.55, 0.58, 1.0),
+                    "kind": "all",
+                    "quat": None,
+                }
                 self.obstacle = _composite(rs_objects, "obstacle", [geom], None, 0.0, sz / 2)
                 self.obstacle.get_obj().set("pos", f"0.3 0.3 {TABLE_TOP_Z + board.BOARD_HEIGHT + sz / 2}")
                 objects.append(self.obstacle)
@@ -229,18 +240,14 @@ def _build_env_class() -> type:
             model = self.sim.model
             self.piece_body_ids = {s: model.body_name2id(p.root_body) for s, p in self.pieces.items()}
             self.piece_joint = {s: p.joints[0] for s, p in self.pieces.items()}
-            self.plug_geom_ids = {
-                s: [model.geom_name2id(n) for n in p.contact_geoms] for s, p in self.plugs.items()
-            }
+            self.plug_geom_ids = {s: [model.geom_name2id(n) for n in p.contact_geoms] for s, p in self.plugs.items()}
             self.plug_visual_ids = {s: [model.geom_name2id(n) for n in p.visual_geoms] for s, p in self.plugs.items()}
             if self.obstacle is not None:
                 self.obstacle_body_id = model.body_name2id(self.obstacle.root_body)
                 self.obstacle_geom_ids = {model.geom_name2id(n) for n in self.obstacle.contact_geoms}
             names = [model.geom_id2name(i) or "" for i in range(model.ngeom)]
             self.robot_geom_ids = {i for i, n in enumerate(names) if n.startswith(("robot0_", "gripper0_"))}
-            self.piece_geom_ids = {
-                s: {model.geom_name2id(n) for n in p.contact_geoms} for s, p in self.pieces.items()
-            }
+            self.piece_geom_ids = {s: {model.geom_name2id(n) for n in p.contact_geoms} for s, p in self.pieces.items()}
 
         def reward(self, action=None):
             return 0.0
@@ -363,7 +370,6 @@ class ShapeInsertionTask(Task):
         if obstacle is not None:
             objects["obstacle/box"] = obstacle
         return objects
-
 
 
 def judge(task: ShapeInsertionTask) -> Outcome:

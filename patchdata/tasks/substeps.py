@@ -162,7 +162,11 @@ class SubstepLoop:
         env = self.env
         self.robot = robot = env.robots[0]
         composite = robot.composite_controller
-        key = id(composite), *(id(c) for c in composite.part_controllers.values()), *(id(vars(c).get("run_controller")) for c in composite.part_controllers.values())
+        key = (
+            id(composite),
+            *(id(c) for c in composite.part_controllers.values()),
+            *(id(vars(c).get("run_controller")) for c in composite.part_controllers.values()),
+        )
         if key == self._bound:
             return self._applies
         self._bound = key

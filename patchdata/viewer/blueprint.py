@@ -76,7 +76,8 @@ def episode_blueprint(cameras: Sequence[str] = ("overhead", "angled", "wrist"), 
         contents=[E.action_entity(d) for d, _ in E.ACTION_DIMS if d != "gripper"],
     )
     state = rrb.TimeSeriesView(
-        name="gripper, contact, phase, predicted failure", origin=E.TIMESERIES,
+        name="gripper, contact, phase, predicted failure",
+        origin=E.TIMESERIES,
         contents=[E.action_entity("gripper"), E.CONTACT, E.PHASE, E.FAILURE_PROBABILITY],
     )
     transitions = rrb.TimeSeriesView(name="transition error / sigma", origin=E.TRANSITION_SERIES)

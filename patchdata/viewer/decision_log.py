@@ -37,7 +37,10 @@ def decision_text(record: dict) -> tuple[str, str]:
     """The event-log line of a decision, and its level."""
     kind, d = record["kind"], record.get("details") or {}
     if kind == DecisionKind.PREDICTED_FAILURE:
-        return f"predicted failure at waypoint {d.get('waypoint')}: probability {float(d.get('probability', float('nan'))):.2f} (std {float(d.get('std', float('nan'))):.2f})", "WARN"
+        return (
+            f"predicted failure at waypoint {d.get('waypoint')}: probability {float(d.get('probability', float('nan'))):.2f} (std {float(d.get('std', float('nan'))):.2f})",
+            "WARN",
+        )
     if kind == DecisionKind.INITIATION_SAMPLE:
         x, y, z = (float(v) for v in d["pose"]["pos"][:3])
         return f"initiation sample: skill starts at ({x:.3f}, {y:.3f}, {z:.3f}) m", "INFO"
@@ -98,14 +101,21 @@ def log_decisions(rec: rr.RecordingStream, episode: EpisodeData, fps: int) -> No
         rows = [(f, r) for f, r in zip(frames, records) if r["kind"] == kind]
         marks = [decision_marker(r, current_plan(episode.plans, f), episode.state[min(f, last), :3] if episode.n_frames else np.zeros(3)) for f, r in rows]
         index = _indexes([f for f, _ in rows], fps)
-        rec.send_columns(E.decision_entity(kind), index, rr.Points3D.columns(
-            positions=np.array([m[0] for m in marks], dtype=np.float64), labels=[m[1] for m in marks],
-            colors=np.array([E.decision_color(kind)] * len(rows), dtype=np.uint8), radii=np.full(len(rows), MARKER_RADIUS),
-        ))
+        rec.send_columns(
+            E.decision_entity(kind),
+            index,
+            rr.Points3D.columns(
+                positions=np.array([m[0] for m in marks], dtype=np.float64),
+                labels=[m[1] for m in marks],
+                colors=np.array([E.decision_color(kind)] * len(rows), dtype=np.uint8),
+                radii=np.full(len(rows), MARKER_RADIUS),
+            ),
+        )
         if kind == DecisionKind.INITIATION_SAMPLE:
             axes = [sample_axes(r["details"]["pose"]) for _, r in rows]
             columns = rr.Arrows3D.columns(
-                origins=np.concatenate([a[0] for a in axes]), vectors=np.concatenate([a[1] for a in axes]),
+                origins=np.concatenate([a[0] for a in axes]),
+                vectors=np.concatenate([a[1] for a in axes]),
                 colors=np.tile(AXIS_COLORS, (len(rows), 1)),
             )
             rec.send_columns(f"{E.decision_entity(kind)}/axes", index, columns.partition([3] * len(rows)))

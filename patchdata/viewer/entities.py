@@ -90,8 +90,13 @@ PHASE_CODES: dict[str, int] = {phase: code for code, phase in enumerate(PHASES)}
 
 RGB = tuple[int, int, int]
 PHASE_COLORS: dict[str, RGB] = {
-    Phase.PLAN: (66, 133, 244), Phase.EXPERT_RESET: (251, 140, 0), Phase.EXPERT_SKILL: (52, 168, 83),
-    Phase.SKILL: (171, 71, 188), Phase.DMP: (141, 110, 99), Phase.POLICY: (0, 172, 193), Phase.REPLAN: (121, 134, 203),
+    Phase.PLAN: (66, 133, 244),
+    Phase.EXPERT_RESET: (251, 140, 0),
+    Phase.EXPERT_SKILL: (52, 168, 83),
+    Phase.SKILL: (171, 71, 188),
+    Phase.DMP: (141, 110, 99),
+    Phase.POLICY: (0, 172, 193),
+    Phase.REPLAN: (121, 134, 203),
     Phase.SKILL_CORRECTED: (233, 30, 99),
 }
 TRUE_COLOR: RGB = (40, 200, 90)
@@ -110,7 +115,9 @@ EXPECTED_ARM_COLOR: RGBA = (230, 40, 40, 110)
 OBSERVED_ARM_COLOR: RGBA = (255, 190, 40, 120)
 GRIP_PATH_COLOR: RGB = (110, 160, 255)
 DECISION_COLORS: dict[str, RGB] = {
-    DecisionKind.PREDICTED_FAILURE: (216, 27, 96), DecisionKind.INITIATION_SAMPLE: (0, 200, 200), DecisionKind.HANDOVER: (255, 214, 0),
+    DecisionKind.PREDICTED_FAILURE: (216, 27, 96),
+    DecisionKind.INITIATION_SAMPLE: (0, 200, 200),
+    DecisionKind.HANDOVER: (255, 214, 0),
     DecisionKind.REPLAN: (121, 134, 203),
 }
 

@@ -98,16 +98,31 @@ def set_frame_time(rec: rr.RecordingStream, frame_index: int, fps: int) -> None:
 
 def log_series_styles(rec: rr.RecordingStream) -> None:
     """Static names, colours and markers of the time series (shared with the live logger)."""
-    shades = {"dx": ((220, 50, 50), (250, 160, 150)), "dy": ((40, 160, 60), (150, 220, 150)), "dz": ((50, 90, 220), (150, 180, 250)), "gripper": ((120, 60, 180), (200, 160, 230))}
+    shades = {
+        "dx": ((220, 50, 50), (250, 160, 150)),
+        "dy": ((40, 160, 60), (150, 220, 150)),
+        "dz": ((50, 90, 220), (150, 180, 250)),
+        "gripper": ((120, 60, 180), (200, 160, 230)),
+    }
     for dim, _ in E.ACTION_DIMS:
         strong, light = shades[dim]
         rec.log(E.action_entity(dim), rr.SeriesLines(names=[f"{dim} intended", f"{dim} executed"], colors=[strong, light], widths=[2.0, 1.0]), static=True)
     rec.log(E.CONTACT, rr.SeriesLines(names="contact", colors=[(230, 120, 20)], widths=1.5), static=True)
     rec.log(E.PHASE, rr.SeriesLines(names=f"phase ({', '.join(f'{c} {p}' for p, c in E.PHASE_CODES.items())})", colors=[(90, 90, 90)], widths=1.5), static=True)
-    rec.log(E.FAILURE_PROBABILITY, rr.SeriesPoints(names="predicted failure probability", colors=[E.decision_color("predicted_failure")], markers="diamond", marker_sizes=6.0), static=True)
-    rec.log(f"{E.TRANSITION_SERIES}/error", rr.SeriesPoints(names="|error| / sigma (position)", colors=[(60, 160, 220)], markers="circle", marker_sizes=3.0), static=True)
+    rec.log(
+        E.FAILURE_PROBABILITY,
+        rr.SeriesPoints(names="predicted failure probability", colors=[E.decision_color("predicted_failure")], markers="diamond", marker_sizes=6.0),
+        static=True,
+    )
+    rec.log(
+        f"{E.TRANSITION_SERIES}/error",
+        rr.SeriesPoints(names="|error| / sigma (position)", colors=[(60, 160, 220)], markers="circle", marker_sizes=3.0),
+        static=True,
+    )
     rec.log(f"{E.TRANSITION_SERIES}/bound", rr.SeriesLines(names="bound", colors=[(120, 120, 120)], widths=1.0), static=True)
-    rec.log(f"{E.TRANSITION_SERIES}/unexpected", rr.SeriesPoints(names="unexpected", colors=[E.UNEXPECTED_COLOR], markers="cross", marker_sizes=8.0), static=True)
+    rec.log(
+        f"{E.TRANSITION_SERIES}/unexpected", rr.SeriesPoints(names="unexpected", colors=[E.UNEXPECTED_COLOR], markers="cross", marker_sizes=8.0), static=True
+    )
 
 
 def transition_text(record: dict) -> str:
@@ -200,18 +215,28 @@ def _log_plans(rec: rr.RecordingStream, records: list[dict], fps: int) -> None:
     points = np.array([xyz for p in plans for xyz in p[1]], dtype=np.float64)
     labels = [label for p in plans for label in p[2]]
     columns = rr.Points3D.columns(
-        positions=points, labels=labels, show_labels=[False] * len(points), radii=np.full(len(points), 0.003),
+        positions=points,
+        labels=labels,
+        show_labels=[False] * len(points),
+        radii=np.full(len(points), 0.003),
         colors=np.array([PLAN_COLOR] * len(points), dtype=np.uint8),
     )
     rec.send_columns(E.PLAN_WAYPOINTS, index, columns.partition(lengths))
-    rec.send_columns(f"{E.PLAN_WAYPOINTS}/path", index, rr.LineStrips3D.columns(strips=[p[1] for p in plans], radii=np.full(len(plans), 0.001), colors=np.array([PLAN_COLOR] * len(plans), dtype=np.uint8)))
+    rec.send_columns(
+        f"{E.PLAN_WAYPOINTS}/path",
+        index,
+        rr.LineStrips3D.columns(strips=[p[1] for p in plans], radii=np.full(len(plans), 0.001), colors=np.array([PLAN_COLOR] * len(plans), dtype=np.uint8)),
+    )
 
 
 def _log_events(rec: rr.RecordingStream, episode: EpisodeData, fps: int) -> None:
     events = episode.phase_events
     if events:
-        rec.send_columns(f"{E.EVENTS}/phases", _indexes(np.array([e["frame_index"] for e in events]), fps),
-                         rr.TextLog.columns(text=[phase_text(e["phase"], e.get("note", "")) for e in events], level=["INFO"] * len(events)))
+        rec.send_columns(
+            f"{E.EVENTS}/phases",
+            _indexes(np.array([e["frame_index"] for e in events]), fps),
+            rr.TextLog.columns(text=[phase_text(e["phase"], e.get("note", "")) for e in events], level=["INFO"] * len(events)),
+        )
     if episode.summary:
         frame = np.array([int(episode.summary.get("frames", episode.n_frames))])
         text, level = outcome_text(episode.summary)
@@ -240,7 +265,18 @@ def _log_transitions(rec: rr.RecordingStream, records: list[dict], fps: int) -> 
     sphere_colors = np.array([E.UNEXPECTED_COLOR + (255,) if u else E.CONFIDENCE_COLOR for u in unexpected], dtype=np.uint8)
     index = _indexes(frames, fps)
     labels = [f"waypoint {r['waypoint_index']} ({r['phase']})" for r in records]
-    rec.send_columns(E.TRANSITION_EXPECTED, index, rr.Ellipsoids3D.columns(centers=expected_pos, half_sizes=np.repeat(radius[:, None], 3, axis=1), colors=sphere_colors, line_radii=np.full(len(t), 0.0005, dtype=np.float32), labels=labels, show_labels=[False] * len(labels)))
+    rec.send_columns(
+        E.TRANSITION_EXPECTED,
+        index,
+        rr.Ellipsoids3D.columns(
+            centers=expected_pos,
+            half_sizes=np.repeat(radius[:, None], 3, axis=1),
+            colors=sphere_colors,
+            line_radii=np.full(len(t), 0.0005, dtype=np.float32),
+            labels=labels,
+            show_labels=[False] * len(labels),
+        ),
+    )
     rec.send_columns(E.TRANSITION_OBSERVED, index, rr.Points3D.columns(positions=observed_pos, colors=colors, radii=np.full(len(t), 0.003)))
     rec.send_columns(f"{E.TRANSITION_OBSERVED}/error", index, rr.LineStrips3D.columns(strips=np.stack([expected_pos, observed_pos], axis=1), colors=colors))
     z = np.array([x["error_pos_m"] / max(x["sigma_pos_m"], 1e-12) for x in t], dtype=np.float64)
@@ -249,12 +285,25 @@ def _log_transitions(rec: rr.RecordingStream, records: list[dict], fps: int) -> 
     texts = [transition_text(r) for r in records]
     ok = ~unexpected
     if ok.any():
-        rec.send_columns(f"{E.EVENTS}/transitions", _indexes(frames[ok], fps), rr.TextLog.columns(text=[s for s, k in zip(texts, ok) if k], level=["INFO"] * int(ok.sum())))
+        rec.send_columns(
+            f"{E.EVENTS}/transitions", _indexes(frames[ok], fps), rr.TextLog.columns(text=[s for s, k in zip(texts, ok) if k], level=["INFO"] * int(ok.sum()))
+        )
     if unexpected.any():
         u_index = _indexes(frames[unexpected], fps)
-        rec.send_columns(E.EVENTS_UNEXPECTED, u_index, rr.TextLog.columns(text=[s for s, k in zip(texts, unexpected) if k], level=["WARN"] * int(unexpected.sum())))
+        rec.send_columns(
+            E.EVENTS_UNEXPECTED, u_index, rr.TextLog.columns(text=[s for s, k in zip(texts, unexpected) if k], level=["WARN"] * int(unexpected.sum()))
+        )
         reasons = [f"waypoint {r['waypoint_index']}: {x['reason']}" for r, x, k in zip(records, t, unexpected) if k]
-        rec.send_columns(E.TRANSITION_UNEXPECTED, u_index, rr.Points3D.columns(positions=observed_pos[unexpected], labels=reasons, colors=np.array([E.UNEXPECTED_COLOR] * len(reasons), dtype=np.uint8), radii=np.full(len(reasons), 0.008)))
+        rec.send_columns(
+            E.TRANSITION_UNEXPECTED,
+            u_index,
+            rr.Points3D.columns(
+                positions=observed_pos[unexpected],
+                labels=reasons,
+                colors=np.array([E.UNEXPECTED_COLOR] * len(reasons), dtype=np.uint8),
+                radii=np.full(len(reasons), 0.008),
+            ),
+        )
         rec.send_columns(f"{E.TRANSITION_SERIES}/unexpected", u_index, rr.Scalars.columns(scalars=z[unexpected]))
 
 
@@ -266,7 +315,17 @@ def log_transition(rec: rr.RecordingStream, record: dict) -> None:
     exp, obs = t["expected"]["pos"], t["observed"]["pos"]
     r = t["bound_z"] * t["sigma_pos_m"]
     sphere = E.UNEXPECTED_COLOR + (255,) if bad else E.CONFIDENCE_COLOR
-    rec.log(E.TRANSITION_EXPECTED, rr.Ellipsoids3D(centers=[exp], half_sizes=[[r, r, r]], colors=[sphere], line_radii=0.0005, labels=[f"waypoint {record['waypoint_index']} ({record['phase']})"], show_labels=False))
+    rec.log(
+        E.TRANSITION_EXPECTED,
+        rr.Ellipsoids3D(
+            centers=[exp],
+            half_sizes=[[r, r, r]],
+            colors=[sphere],
+            line_radii=0.0005,
+            labels=[f"waypoint {record['waypoint_index']} ({record['phase']})"],
+            show_labels=False,
+        ),
+    )
     rec.log(E.TRANSITION_OBSERVED, rr.Points3D([obs], colors=[color], radii=0.003))
     rec.log(f"{E.TRANSITION_OBSERVED}/error", rr.LineStrips3D([[exp, obs]], colors=[color]))
     z = t["error_pos_m"] / max(t["sigma_pos_m"], 1e-12)

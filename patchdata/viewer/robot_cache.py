@@ -99,9 +99,7 @@ def load_robot(path: Path) -> RobotModel:
         links = [str(name) for name in data["link_names"]]
         meshes = {}
         for k, (cell, budget) in enumerate(json.loads(str(data["details"]))):
-            meshes[MeshDetail(float(cell), int(budget))] = tuple(
-                LinkMesh(link, *(data[f"{k}/{link}/{name}"] for name in _FIELDS)) for link in links
-            )
+            meshes[MeshDetail(float(cell), int(budget))] = tuple(LinkMesh(link, *(data[f"{k}/{link}/{name}"] for name in _FIELDS)) for link in links)
     return RobotModel(model, links, meshes)
 
 

@@ -65,7 +65,9 @@ def _mesh(robot: RobotModel, detail: MeshDetail, link: str, color: E.RGBA | None
     return rr.Mesh3D(vertex_positions=mesh.vertices, triangle_indices=mesh.faces, vertex_normals=mesh.normals, albedo_factor=color)
 
 
-def log_link_meshes(rec: rr.RecordingStream, robot: RobotModel, root: str, detail: MeshDetail, links, color: E.RGBA | None = None, static: bool = False) -> None:
+def log_link_meshes(
+    rec: rr.RecordingStream, robot: RobotModel, root: str, detail: MeshDetail, links, color: E.RGBA | None = None, static: bool = False
+) -> None:
     """Log the meshes of ``links`` under ``root`` (at the current time, or statically), in their own frames."""
     for link in links:
         rec.log(E.link_entity(root, link), _mesh(robot, detail, link, color), static=static)
@@ -250,10 +252,15 @@ def log_robot(rec: rr.RecordingStream, episode: EpisodeData, fps: int) -> None:
     plans = [(r["frame_index"], grip_path(robot, r["plan"])) for r in episode.plans]
     plans = [p for p in plans if len(p[1])]
     if plans:
-        rec.send_columns(E.PLAN_GRIP_PATH, _indexes(np.array([p[0] for p in plans]), fps), rr.LineStrips3D.columns(
-            strips=[p[1].astype(np.float32) for p in plans], radii=np.full(len(plans), 0.0012, dtype=np.float32),
-            colors=np.array([E.GRIP_PATH_COLOR] * len(plans), dtype=np.uint8),
-        ))
+        rec.send_columns(
+            E.PLAN_GRIP_PATH,
+            _indexes(np.array([p[0] for p in plans]), fps),
+            rr.LineStrips3D.columns(
+                strips=[p[1].astype(np.float32) for p in plans],
+                radii=np.full(len(plans), 0.0012, dtype=np.float32),
+                colors=np.array([E.GRIP_PATH_COLOR] * len(plans), dtype=np.uint8),
+            ),
+        )
 
 
 class LiveRobot:

@@ -104,7 +104,7 @@ def _geom_triangles(m: mujoco.MjModel, geom: int) -> tuple[np.ndarray, np.ndarra
         mesh = int(m.geom_dataid[geom])
         v0, nv = m.mesh_vertadr[mesh], m.mesh_vertnum[mesh]
         f0, nf = m.mesh_faceadr[mesh], m.mesh_facenum[mesh]
-        return np.array(m.mesh_vert[v0:v0 + nv], dtype=float), np.array(m.mesh_face[f0:f0 + nf], dtype=np.int64)
+        return np.array(m.mesh_vert[v0 : v0 + nv], dtype=float), np.array(m.mesh_face[f0 : f0 + nf], dtype=np.int64)
     if kind == mujoco.mjtGeom.mjGEOM_BOX:
         return box_mesh(m.geom_size[geom])
     return None  # the Panda's visual geoms are meshes and one box

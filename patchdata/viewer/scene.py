@@ -49,8 +49,10 @@ def log_world(rec: rr.RecordingStream, task_id: str) -> None:
     rec.log(
         E.TABLE,
         rr.Boxes3D(
-            centers=[[0.0, 0.0, TABLE_TOP_Z - TABLE_HALF_SIZE[2]]], half_sizes=[TABLE_HALF_SIZE],
-            colors=[TABLE_COLOR], fill_mode=SOLID,
+            centers=[[0.0, 0.0, TABLE_TOP_Z - TABLE_HALF_SIZE[2]]],
+            half_sizes=[TABLE_HALF_SIZE],
+            colors=[TABLE_COLOR],
+            fill_mode=SOLID,
         ),
         static=True,
     )
@@ -106,7 +108,10 @@ def frame_geometry(frame: str) -> list[tuple[str, object]]:
     from patchdata.tasks import board
 
     if frame == "eef":
-        return [("", rr.TransformAxes3D(axis_length=0.05)), ("", rr.Points3D([[0.0, 0.0, 0.0]], radii=0.006, colors=[(255, 255, 255)], labels=["end effector"], show_labels=False))]
+        return [
+            ("", rr.TransformAxes3D(axis_length=0.05)),
+            ("", rr.Points3D([[0.0, 0.0, 0.0]], radii=0.006, colors=[(255, 255, 255)], labels=["end effector"], show_labels=False)),
+        ]
     source, _, name = frame.partition("/")
     kind, _, shape = name.partition("/")
     truth = source == "true"
@@ -117,7 +122,14 @@ def frame_geometry(frame: str) -> list[tuple[str, object]]:
         centre = [[0.0, 0.0, -board.SLOT_DEPTH / 2]]
         label = [f"{who} {shape} slot"]
         if spec.kind == "disc":
-            return [("", rr.Cylinders3D(centers=centre, radii=[spec.radius], lengths=[board.SLOT_DEPTH], colors=[color], fill_mode=WIREFRAME, labels=label, show_labels=False))]
+            return [
+                (
+                    "",
+                    rr.Cylinders3D(
+                        centers=centre, radii=[spec.radius], lengths=[board.SLOT_DEPTH], colors=[color], fill_mode=WIREFRAME, labels=label, show_labels=False
+                    ),
+                )
+            ]
         half = [[spec.half_x, spec.half_y, board.SLOT_DEPTH / 2]]
         return [("", rr.Boxes3D(centers=centre, half_sizes=half, colors=[color], fill_mode=WIREFRAME, labels=label, show_labels=False))]
     if kind == "piece" and shape in board.PIECES:
@@ -141,7 +153,9 @@ def _piece(shape: str, truth: bool) -> list[tuple[str, object]]:
         if g["type"] == "box":
             arch = rr.Boxes3D(centers=[g["loc"]], half_sizes=[g["size"]], colors=[rgba], fill_mode=fill, labels=label, show_labels=False)
         else:
-            arch = rr.Cylinders3D(centers=[g["loc"]], radii=[g["size"][0]], lengths=[2 * g["size"][1]], colors=[rgba], fill_mode=fill, labels=label, show_labels=False)
+            arch = rr.Cylinders3D(
+                centers=[g["loc"]], radii=[g["size"][0]], lengths=[2 * g["size"][1]], colors=[rgba], fill_mode=fill, labels=label, show_labels=False
+            )
         out.append((g["name"], arch))
     return out
 

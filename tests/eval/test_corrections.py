@@ -26,8 +26,17 @@ def corrections_session(hybrid_bundle, tmp_path_factory):
     from recorders.config import RecorderConfig
 
     root = tmp_path_factory.mktemp("corrections") / "corrections-1"
-    config = RecorderConfig(task="shape-insertion-v0", episodes=1, camera_size=48, seed=0, mode="corrections", expert="observed",
-                            noise=0.0, models=str(hybrid_bundle), trials=(TRIAL,))
+    config = RecorderConfig(
+        task="shape-insertion-v0",
+        episodes=1,
+        camera_size=48,
+        seed=0,
+        mode="corrections",
+        expert="observed",
+        noise=0.0,
+        models=str(hybrid_bundle),
+        trials=(TRIAL,),
+    )
     record_corrections(root, config)
     return root
 
@@ -72,10 +81,18 @@ def test_the_labels_are_the_demonstrators_action_for_the_logged_observation(corr
     errors = []
     for i in rows:  # the latch runs from the skill's first frame, as it did live
         tf = ep.transforms[i]
-        objects = {k[len("perceived/"):]: Pose.of(p, q) for k, (p, q) in tf.items() if k.startswith("perceived/")}
+        objects = {k[len("perceived/") :]: Pose.of(p, q) for k, (p, q) in tf.items() if k.startswith("perceived/")}
         pos, quat = tf["eef"] if "eef" in tf else (ep.state[i, 0:3], ep.state[i, 3:7])
-        obs = Observation(np.asarray(pos, float), np.asarray(quat, float), float(ep.state[i, 7]), bool(ep.contact[i]), np.asarray(ep.force[i], float),
-                          np.asarray(ep.joint_pos[i], float), objects, np.asarray(ep.commanded_pos[i], float))
+        obs = Observation(
+            np.asarray(pos, float),
+            np.asarray(quat, float),
+            float(ep.state[i, 7]),
+            bool(ep.contact[i]),
+            np.asarray(ep.force[i], float),
+            np.asarray(ep.joint_pos[i], float),
+            objects,
+            np.asarray(ep.commanded_pos[i], float),
+        )
         _, action = search_action(obs, f"slot/{shape}", (f"piece/{shape}", PIECES[shape].yaw_period), latch, config)
         errors.append(np.abs(action - ep.intended[i]).max())
     errors = np.array(errors)
@@ -169,8 +186,9 @@ def test_resume_keeps_the_bundle(corrections_session, hybrid_bundle, tmp_path):
     from recorders.config import RecorderConfig
     from recorders.record import prepare_session
 
-    config = RecorderConfig(task="shape-insertion-v0", episodes=2, camera_size=48, mode="corrections", expert="observed", noise=0.0,
-                            models=str(hybrid_bundle), trials=(TRIAL,))
+    config = RecorderConfig(
+        task="shape-insertion-v0", episodes=2, camera_size=48, mode="corrections", expert="observed", noise=0.0, models=str(hybrid_bundle), trials=(TRIAL,)
+    )
     _, effective, todo = prepare_session(corrections_session, config, resume=True)
     assert todo == [1] and effective.mode == "corrections" and effective.models == str(hybrid_bundle)
     with pytest.raises(SessionError, match="resume it with --models"):

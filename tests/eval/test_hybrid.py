@@ -61,8 +61,9 @@ def _models(task, label: float, skill_parts) -> HybridModels:
     pos, quat, contact, action, _ = plan_states(plan)
     target = obs.objects[task.target_key()]
     n = len(pos)
-    X = failure_map_features("relative", pos=pos, quat=quat, contact=contact, action=action,
-                             target_pos=np.tile(target.position, (n, 1)), target_yaw=np.full(n, target.yaw))
+    X = failure_map_features(
+        "relative", pos=pos, quat=quat, contact=contact, action=action, target_pos=np.tile(target.position, (n, 1)), target_yaw=np.full(n, target.yaw)
+    )
     fmap = FailureMap(method="exact", progress=False).fit(X, np.full(n, label))
     grip_above_bottom = board.PIECE_THICKNESS + board.KNOB_HEIGHT - 0.010
     starts = np.array([[0.0, 0.07 + 0.002 * k, grip_above_bottom + 0.004, 0.7071, 0.7071, 0.0, 0.0, 0.0] for k in range(4)])
@@ -76,8 +77,15 @@ def test_the_hybrid_redirects_only_when_the_map_predicts_failure(insertion_task,
     models = _models(insertion_task, label, skill_parts)
     hooks = HybridHooks(insertion_task, models, seed=SEED, trial=TRIAL)
     sink = _Sink()
-    result = run_episode(Rollout(insertion_task, writer=sink, cameras=()), TRIAL, SEED, insertion_task.spec.make_planner,
-                         guard=hooks.guard, handover=hooks.handover, finisher=hooks.finisher)
+    result = run_episode(
+        Rollout(insertion_task, writer=sink, cameras=()),
+        TRIAL,
+        SEED,
+        insertion_task.spec.make_planner,
+        guard=hooks.guard,
+        handover=hooks.handover,
+        finisher=hooks.finisher,
+    )
     kinds = [k for k, _ in sink.decisions]
     if label == 1.0:
         assert kinds[:3] == ["predicted_failure", "initiation_sample", "replan"], kinds

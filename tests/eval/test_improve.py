@@ -26,8 +26,7 @@ def light_jobs():
 def loop(patch_session, tmp_path_factory):
     """suggest and corrections from one demonstration to two, evaluated on one trial."""
     out = tmp_path_factory.mktemp("improve") / "loop"
-    config = ImproveConfig(strategies=("suggest", "corrections"), demos=(1, 2), corrections=1, eval_trials=(4,), eval_seeds=(0,),
-                           camera_size=48, workers=1)
+    config = ImproveConfig(strategies=("suggest", "corrections"), demos=(1, 2), corrections=1, eval_trials=(4,), eval_seeds=(0,), camera_size=48, workers=1)
     lines: list[str] = []
     rows = improve(patch_session, out, config, log=lines.append, jobs=light_jobs())
     return out, config, rows, lines
@@ -64,6 +63,7 @@ def test_suggest_round_records_the_plan(loop):
 
 def test_resume_runs_nothing_new(loop, patch_session):
     out, config, rows, _ = loop
+
     def episodes() -> list[str]:
         return sorted(str(p) for p in out.rglob("*.mcap"))
 
@@ -76,20 +76,30 @@ def test_resume_runs_nothing_new(loop, patch_session):
 
 
 def test_missed_trials_ranks_failures_first():
-    row = {"episodes": [{"trial": 1, "outcome": "partial"}, {"trial": 2, "outcome": "failure"}, {"trial": 3, "outcome": "success"},
-                        {"trial": 1, "outcome": "partial"}, {"trial": 0, "outcome": "partial"}]}
+    row = {
+        "episodes": [
+            {"trial": 1, "outcome": "partial"},
+            {"trial": 2, "outcome": "failure"},
+            {"trial": 3, "outcome": "success"},
+            {"trial": 1, "outcome": "partial"},
+            {"trial": 0, "outcome": "partial"},
+        ]
+    }
     assert missed_trials(row, 3) == (1, 2, 0)
     assert missed_trials(row, 1) == (1,)
     assert missed_trials({"episodes": [{"trial": 5, "outcome": "success"}]}, 2) == ()
 
 
-@pytest.mark.parametrize("more, needle", [
-    (["--demos", "5,1"], "increasing"),
-    (["--demos", "a"], "--demos"),
-    (["--strategy", "magic"], "unknown strategy magic"),
-    (["--demos", "1,2", "--camera-size", "64"], "--camera-size 48"),
-    (["--demos", "9"], "fewer than the start's 9"),
-])
+@pytest.mark.parametrize(
+    "more, needle",
+    [
+        (["--demos", "5,1"], "increasing"),
+        (["--demos", "a"], "--demos"),
+        (["--strategy", "magic"], "unknown strategy magic"),
+        (["--demos", "1,2", "--camera-size", "64"], "--camera-size 48"),
+        (["--demos", "9"], "fewer than the start's 9"),
+    ],
+)
 def test_bad_input_is_one_line(capsys, patch_session, tmp_path, more, needle):
     out = tmp_path / "out"
     assert main(["improve", "--session", str(patch_session), "--out", str(out), "--camera-size", "48", *more]) == 2

@@ -13,9 +13,18 @@ def _plan() -> Plan:
     start = Pose.of(np.array([0.0, 0.0, 0.10]), yaw_quat(0.0))
     targets = [(np.array([0.0, 0.0, 0.07]), 0.0, False), (np.array([0.0, 0.03, 0.07]), 0.6, False), (np.array([0.0, 0.03, 0.05]), 0.6, True)]
     wps = tuple(
-        Waypoint(index=i, phase="insert", q=np.zeros(7), target=Pose.of(p, yaw_quat(y)), gripper=1.0,
-                 action=np.array([float(i), 0, 0, 0, 0, 0, 0]), expected=Pose.of(p, yaw_quat(y)), contact=c)
-        for i, (p, y, c) in enumerate(targets))
+        Waypoint(
+            index=i,
+            phase="insert",
+            q=np.zeros(7),
+            target=Pose.of(p, yaw_quat(y)),
+            gripper=1.0,
+            action=np.array([float(i), 0, 0, 0, 0, 0, 0]),
+            expected=Pose.of(p, yaw_quat(y)),
+            contact=c,
+        )
+        for i, (p, y, c) in enumerate(targets)
+    )
     return Plan(task="test", q_start=np.zeros(7), start=start, waypoints=wps, planning_time_s=0.0)
 
 

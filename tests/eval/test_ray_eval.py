@@ -36,10 +36,20 @@ def without_wall_clock(value):
 def episode_content(path: Path) -> dict:
     """Everything an evaluated episode holds except wall-clock times, in comparable form."""
     ep = read_episode(path)
-    columns = {c: np.asarray(getattr(ep, c)).tobytes() for c in ("state", "intended", "executed", "waypoint_index", "contact", "anomaly", "sim_states", "joint_pos", "force")}
+    columns = {
+        c: np.asarray(getattr(ep, c)).tobytes()
+        for c in ("state", "intended", "executed", "waypoint_index", "contact", "anomaly", "sim_states", "joint_pos", "force")
+    }
     messages = {m: json.dumps(without_wall_clock(getattr(ep, m)), sort_keys=True) for m in ("transitions", "plans", "phase_events", "decisions", "transforms")}
-    return {"frames": ep.n_frames, "phase": list(ep.phase), "columns": columns, "messages": messages,
-            "summary": without_wall_clock(ep.summary), "metadata": ep.metadata, "images": {k: list(v) for k, v in ep.images.items()}}
+    return {
+        "frames": ep.n_frames,
+        "phase": list(ep.phase),
+        "columns": columns,
+        "messages": messages,
+        "summary": without_wall_clock(ep.summary),
+        "metadata": ep.metadata,
+        "images": {k: list(v) for k, v in ep.images.items()},
+    }
 
 
 def kill_mid_episode(events: list[dict], episode: int, killed: list[int]):
@@ -82,6 +92,8 @@ def test_two_ray_workers_one_killed_evaluate_the_same_as_one_local_worker(planne
     info = session_info(root)
     assert info["valid"], info["problems"]
     assert Session(root).finished_episodes() == [4, target] and not Session(root).partial_files()
-    assert without_wall_clock([r["episodes"] for r in collect(out, cells, planner_config)]) == without_wall_clock([r["episodes"] for r in collect(reference, cells, planner_config)])
+    assert without_wall_clock([r["episodes"] for r in collect(out, cells, planner_config)]) == without_wall_clock(
+        [r["episodes"] for r in collect(reference, cells, planner_config)]
+    )
     for a, b in zip(Session(ref_root).episode_paths(), Session(root).episode_paths(), strict=True):
         assert a.name == b.name and episode_content(a) == episode_content(b), a.name

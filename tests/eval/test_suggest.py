@@ -28,8 +28,7 @@ def one_line_error(capsys, argv: list[str]) -> str:
 
 
 def suggest_argv(bundle, session, out, *more: str) -> list[str]:
-    return ["suggest", "--models", str(bundle), "--session", str(session), "--trials", TRIALS, "--seeds-per-trial", "1",
-            "--quiet", "--out", str(out), *more]
+    return ["suggest", "--models", str(bundle), "--session", str(session), "--trials", TRIALS, "--seeds-per-trial", "1", "--quiet", "--out", str(out), *more]
 
 
 @pytest.fixture(scope="module")
@@ -85,13 +84,16 @@ def _forged_bundle(bundle, tmp_path, as_full_demo: bool = False, **changes):
 OTHER = "0000000000000000"
 
 
-@pytest.mark.parametrize("changes, expected", [
-    ({"fingerprint": OTHER}, "changed since"),
-    ({"fingerprint": OTHER, "name": "other", "root": "/elsewhere/other"}, "was not trained on"),
-    ({"fingerprint": OTHER, "task": "door-opening-v0"}, "was trained on door-opening-v0 sessions"),
-    ({"fingerprint": OTHER, "obstacle": True}, "recorded without the obstacle"),
-    ({"fingerprint": OTHER, "as_full_demo": True}, "is the full-demo session"),
-])
+@pytest.mark.parametrize(
+    "changes, expected",
+    [
+        ({"fingerprint": OTHER}, "changed since"),
+        ({"fingerprint": OTHER, "name": "other", "root": "/elsewhere/other"}, "was not trained on"),
+        ({"fingerprint": OTHER, "task": "door-opening-v0"}, "was trained on door-opening-v0 sessions"),
+        ({"fingerprint": OTHER, "obstacle": True}, "recorded without the obstacle"),
+        ({"fingerprint": OTHER, "as_full_demo": True}, "is the full-demo session"),
+    ],
+)
 def test_a_bundle_and_a_session_that_do_not_belong_together_are_refused(hybrid_bundle, patch_session, tmp_path, capsys, changes, expected):
     forged = _forged_bundle(hybrid_bundle, tmp_path, **changes)
     out = tmp_path / "plan.json"
@@ -126,8 +128,11 @@ def test_the_evaluations_failures_raise_their_trials_score(hybrid_bundle, patch_
     run = tmp_path / "eval"
     run.mkdir()
     cell = {"key": "shape-insertion/hybrid", "task": "shape-insertion-v0", "obstacle": False, "condition": "hybrid"}
-    episodes = [{"trial": 1, "seed": 1_000_000, "outcome": "failure"}, {"trial": 1, "seed": 1_000_001, "outcome": "partial"},
-                {"trial": 4, "seed": 1_000_000, "outcome": "success"}]
+    episodes = [
+        {"trial": 1, "seed": 1_000_000, "outcome": "failure"},
+        {"trial": 1, "seed": 1_000_001, "outcome": "partial"},
+        {"trial": 4, "seed": 1_000_000, "outcome": "success"},
+    ]
     (run / "results.json").write_text(json.dumps({"config": {"models": str(hybrid_bundle)}, "cells": [cell], "episodes": {cell["key"]: episodes}}))
     out = tmp_path / "plan.json"
     assert main(suggest_argv(hybrid_bundle, patch_session, out, "--budget", "2", "--eval", str(run))) == 0

@@ -96,8 +96,15 @@ def test_guard_redirects_and_handover_stops_the_plan_mid_way(insertion_task):
         reasons.append(reason)
         return _Hold(5)
 
-    result = run_episode(Rollout(insertion_task, writer=sink, cameras=()), 4, 0, insertion_task.spec.make_planner,
-                         guard=guard, handover=lambda t: t.index == 2, finisher=finisher)
+    result = run_episode(
+        Rollout(insertion_task, writer=sink, cameras=()),
+        4,
+        0,
+        insertion_task.spec.make_planner,
+        guard=guard,
+        handover=lambda t: t.index == 2,
+        finisher=finisher,
+    )
     assert guarded["waypoints"] > 6
     assert [t.index for t in result.transitions] == [0, 1, 2]
     assert result.handover is not None and result.handover.index == 2

@@ -11,7 +11,16 @@ from patchdata.vocabulary import DecisionKind, FinishReason, Phase, ReviewOutcom
 def test_the_stored_strings_are_the_old_literals():
     assert [p.value for p in Phase] == ["plan", "expert_reset", "expert_skill", "skill", "dmp", "policy", "replan", "skill_corrected"]
     assert [r.value for r in FinishReason] == ["handover", "no_plan", "plan_done", "redirected", "no_planner"]
-    assert {k.value for k in DecisionKind} == {"no_plan", "review", "failure_map", "predicted_failure", "initiation_sample", "replan", "replan_failed", "handover"}
+    assert {k.value for k in DecisionKind} == {
+        "no_plan",
+        "review",
+        "failure_map",
+        "predicted_failure",
+        "initiation_sample",
+        "replan",
+        "replan_failed",
+        "handover",
+    }
     assert [v.value for v in Verdict] == ["accept", "discard", "redo"]
     assert [o.value for o in ReviewOutcome] == ["accepted", "discarded"]
 

@@ -147,8 +147,12 @@ def test_recover_rebuilds_damaged_derived_files(session_copy):
     rng = random.Random()
     episodes = {p.name: sha256(p) for p in Session(session_copy).episode_paths()}
     frames = session_info(session_copy)["frames"]
-    done = [truncate(session_copy / TABLE, rng), flip_bit(session_copy / LEROBOT_DATA, rng),
-            truncate(session_copy / VIDEO, rng), flip_bit(session_copy / LEROBOT_EPISODES, rng)]
+    done = [
+        truncate(session_copy / TABLE, rng),
+        flip_bit(session_copy / LEROBOT_DATA, rng),
+        truncate(session_copy / VIDEO, rng),
+        flip_bit(session_copy / LEROBOT_EPISODES, rng),
+    ]
     before = session_info(session_copy)
     assert sorted(before["damaged"]) == sorted([TABLE, LEROBOT_DATA, VIDEO, LEROBOT_EPISODES]), (done, before["problems"])
     report = recover_session(session_copy)

@@ -94,8 +94,9 @@ def test_a_real_full_disk_stops_parallel_workers_cleanly(recorded_session, tmp_p
         shutil.copytree(recorded_session, out)
         kept = _hashes(out)
         patchdata = str(Path(sys.executable).parent / "patchdata")
-        proc = subprocess.run([patchdata, "record", "--episodes", "4", "--out", str(out), "--resume", "--workers", "2"],
-                              capture_output=True, text=True, timeout=1200)
+        proc = subprocess.run(
+            [patchdata, "record", "--episodes", "4", "--out", str(out), "--resume", "--workers", "2"], capture_output=True, text=True, timeout=1200
+        )
         assert proc.returncode == 2, proc.stderr[-3000:]
         lines = _error_line(proc.stderr)
         assert len(lines) == 1, proc.stderr[-3000:]

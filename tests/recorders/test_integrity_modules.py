@@ -9,12 +9,35 @@ import pytest
 from patchdata.dataset import checksums, integrity, mcap_records, parquet_checks
 
 HOMES = {
-    checksums: ["BLOCK_SIZE", "MANIFEST_CHECKSUM_KEY", "MANIFEST_CHECKSUMS_KEY", "FileDigest", "hash_file", "read_hashed",
-                "recorded_digests", "seal_manifest", "manifest_seal"],
+    checksums: [
+        "BLOCK_SIZE",
+        "MANIFEST_CHECKSUM_KEY",
+        "MANIFEST_CHECKSUMS_KEY",
+        "FileDigest",
+        "hash_file",
+        "read_hashed",
+        "recorded_digests",
+        "seal_manifest",
+        "manifest_seal",
+    ],
     mcap_records: ["MCAP_MAGIC", "McapContents", "check_mcap", "check_mcap_ends"],
     parquet_checks: ["check_parquet", "parquet_rows"],
-    integrity: ["EPISODE", "TABLE", "LEROBOT", "MANIFEST", "Finding", "Verification", "derived_files", "digest_derived",
-                "file_kind", "repair_command", "verify_session", "check_episode_files", "table_rows", "unexpected_in_table"],
+    integrity: [
+        "EPISODE",
+        "TABLE",
+        "LEROBOT",
+        "MANIFEST",
+        "Finding",
+        "Verification",
+        "derived_files",
+        "digest_derived",
+        "file_kind",
+        "repair_command",
+        "verify_session",
+        "check_episode_files",
+        "table_rows",
+        "unexpected_in_table",
+    ],
 }
 
 

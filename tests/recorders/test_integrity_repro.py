@@ -50,9 +50,25 @@ def test_the_same_seed_records_the_same_episodes_with_one_worker_or_two(recorded
     patchdata = str(Path(sys.executable).parent / "patchdata")
     cfg = Session(recorded_session).config()  # recorded in this process, one episode after the other
     proc = subprocess.run(
-        [patchdata, "record", "--episodes", str(cfg["episodes"]), "--camera-size", str(cfg["camera_size"]), "--seed", str(cfg["seed"]),
-         "--expert", cfg["expert"], "--out", str(out), "--workers", "2"],
-        capture_output=True, text=True, timeout=1800,
+        [
+            patchdata,
+            "record",
+            "--episodes",
+            str(cfg["episodes"]),
+            "--camera-size",
+            str(cfg["camera_size"]),
+            "--seed",
+            str(cfg["seed"]),
+            "--expert",
+            cfg["expert"],
+            "--out",
+            str(out),
+            "--workers",
+            "2",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=1800,
     )
     assert proc.returncode == 0, proc.stderr[-2000:]
     first, second = Session(recorded_session).episode_paths(), Session(out).episode_paths()

@@ -87,8 +87,12 @@ def test_every_reader_refuses_a_newer_session(newer_session, tmp_path, capsys):
         _one_line_refusal(capsys)
     assert _hashes(newer_session) == before
     session = Session(newer_session)
-    for read in (session.read_manifest, lambda: read_episode(session.episode_paths()[0]), lambda: read_episodes(session, skip_damaged=True),
-                 lambda: require_readable_session(newer_session)):
+    for read in (
+        session.read_manifest,
+        lambda: read_episode(session.episode_paths()[0]),
+        lambda: read_episodes(session, skip_damaged=True),
+        lambda: require_readable_session(newer_session),
+    ):
         with pytest.raises(NewerSchemaError, match="newer patchdata"):
             read()
 
@@ -119,9 +123,15 @@ def make_v1_session(root: Path) -> None:
     build_transitions(session, episodes)
     keys = ("episode", "trial", "seed", "frames", "outcome", "reason", "transitions", "unexpected", "demo", "status")
     manifest = {
-        "schema_version": "1.0", "created_by": "patchdata record", "updated": "2026-12-01T00:00:00Z",
-        "software": {"patchdata": "0.1.0", "lerobot": "0.6.1"}, "task": config["task"], "seed": config["seed"],
-        "config": config, "task_config": {}, "phases": ["plan", "expert_reset", "expert_skill"],
+        "schema_version": "1.0",
+        "created_by": "patchdata record",
+        "updated": "2026-12-01T00:00:00Z",
+        "software": {"patchdata": "0.1.0", "lerobot": "0.6.1"},
+        "task": config["task"],
+        "seed": config["seed"],
+        "config": config,
+        "task_config": {},
+        "phases": ["plan", "expert_reset", "expert_skill"],
         "episodes": [{**{k: ep.summary.get(k) for k in keys}, "file": f"episodes/{ep.path.name}"} for ep in episodes],
     }
     session.manifest_path.write_text(json.dumps(manifest, indent=2))

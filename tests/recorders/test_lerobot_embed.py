@@ -45,7 +45,9 @@ def test_a_dataset_with_images_is_still_embedded(monkeypatch):
     lerobot_embed.install()
     calls = []
     monkeypatch.setattr(lerobot_embed, "_original", lambda ds: calls.append(ds) or ds)
-    images = datasets.Dataset.from_dict({"im": [np.zeros((2, 2, 3), np.uint8)], "x": [1.0]}, features=datasets.Features({"im": datasets.Image(), "x": datasets.Value("float32")}))
+    images = datasets.Dataset.from_dict(
+        {"im": [np.zeros((2, 2, 3), np.uint8)], "x": [1.0]}, features=datasets.Features({"im": datasets.Image(), "x": datasets.Value("float32")})
+    )
     plain = datasets.Dataset.from_dict({"x": [1.0]})
     assert lerobot_embed._embed_images(plain) is plain and not calls
     lerobot_embed._embed_images(images)

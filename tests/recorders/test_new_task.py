@@ -110,8 +110,16 @@ def test_a_registered_task_records_with_its_own_planner_and_expert(lift_task_id,
 @pytest.fixture
 def gap_task_id():
     task_id = "throwaway-gap-v0"
-    register(id=task_id, entry_point=f"{__name__}:LiftTask", description="no plan in trial 0", n_trials=2,
-             planner=f"{__name__}:GapPlanner", expert=f"{__name__}:UpExpert", outcome=f"{__name__}:judge_lift", pick_phases=("up",))
+    register(
+        id=task_id,
+        entry_point=f"{__name__}:LiftTask",
+        description="no plan in trial 0",
+        n_trials=2,
+        planner=f"{__name__}:GapPlanner",
+        expert=f"{__name__}:UpExpert",
+        outcome=f"{__name__}:judge_lift",
+        pick_phases=("up",),
+    )
     yield task_id
     unregister(task_id)
 

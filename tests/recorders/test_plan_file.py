@@ -38,14 +38,17 @@ def test_the_plan_sets_each_episodes_trial_and_seed():
         RecorderConfig(episodes=3, plan=PLAN.episodes)
 
 
-@pytest.mark.parametrize("text, expected", [
-    (None, "no plan file"),
-    ("{not json", "not valid JSON"),
-    ('{"kind": "something else"}', "is not a recording plan"),
-    ('{"kind": "patchdata-recording-plan", "version": 1, "task": "shape-insertion-v0", "episodes": []}', "lists no episodes"),
-    ('{"kind": "patchdata-recording-plan", "version": 1, "task": "shape-insertion-v0", "episodes": [{"trial": "a", "seed": 1}]}', "integer trial and seed"),
-    ('{"kind": "patchdata-recording-plan", "version": 9, "task": "shape-insertion-v0", "episodes": [{"trial": 1, "seed": 1}]}', "version 9"),
-])
+@pytest.mark.parametrize(
+    "text, expected",
+    [
+        (None, "no plan file"),
+        ("{not json", "not valid JSON"),
+        ('{"kind": "something else"}', "is not a recording plan"),
+        ('{"kind": "patchdata-recording-plan", "version": 1, "task": "shape-insertion-v0", "episodes": []}', "lists no episodes"),
+        ('{"kind": "patchdata-recording-plan", "version": 1, "task": "shape-insertion-v0", "episodes": [{"trial": "a", "seed": 1}]}', "integer trial and seed"),
+        ('{"kind": "patchdata-recording-plan", "version": 9, "task": "shape-insertion-v0", "episodes": [{"trial": 1, "seed": 1}]}', "version 9"),
+    ],
+)
 def test_record_refuses_an_unreadable_plan_in_one_line(capsys, tmp_path, text, expected):
     plan = tmp_path / "plan.json"
     if text is not None:

@@ -87,8 +87,24 @@ def killed_driver_session(recorded_session, ray_cluster, tmp_path_factory) -> di
     out = tmp_path_factory.mktemp("ray") / "killed"
     log = out.parent / "driver.log"
     patchdata = str(Path(sys.executable).parent / "patchdata")
-    argv = [patchdata, "record", "--episodes", str(config["episodes"]), "--camera-size", str(config["camera_size"]), "--seed", str(config["seed"]),
-            "--expert", config["expert"], "--out", str(out), "--ray", ray_cluster, "--workers", "2"]
+    argv = [
+        patchdata,
+        "record",
+        "--episodes",
+        str(config["episodes"]),
+        "--camera-size",
+        str(config["camera_size"]),
+        "--seed",
+        str(config["seed"]),
+        "--expert",
+        config["expert"],
+        "--out",
+        str(out),
+        "--ray",
+        ray_cluster,
+        "--workers",
+        "2",
+    ]
     with open(log, "w") as f:
         driver = subprocess.Popen(argv, stdout=f, stderr=subprocess.STDOUT)
     try:
@@ -103,8 +119,15 @@ def killed_driver_session(recorded_session, ray_cluster, tmp_path_factory) -> di
     finally:
         if driver.poll() is None:
             driver.kill()
-    return {"out": out, "log": log.read_text(), "victim": victim, "retry": retry, "finished": session.finished_episodes(),
-            "partials": session.partial_files(), "config": config}
+    return {
+        "out": out,
+        "log": log.read_text(),
+        "victim": victim,
+        "retry": retry,
+        "finished": session.finished_episodes(),
+        "partials": session.partial_files(),
+        "config": config,
+    }
 
 
 @pytest.mark.slow
@@ -127,12 +150,15 @@ def test_a_driver_killed_mid_session_leaves_a_session_that_resume_completes(kill
     assert_same_episodes(recorded_session, out)  # every episode equals one local worker's
 
 
-@pytest.mark.parametrize("argv, needle", [
-    (["record", "--ray", "--expert", "keyboard", "--out", "x"], "drop --ray"),
-    (["record", "--ray", "--viz", "--out", "x"], "drop --ray"),
-    (["record", "--ray", "--workers", "0", "--out", "x"], "--workers 0 is invalid"),
-    (["eval", "--ray", "--workers", "0", "--conditions", "planner", "--out", "x"], "--workers 0 is invalid"),
-])
+@pytest.mark.parametrize(
+    "argv, needle",
+    [
+        (["record", "--ray", "--expert", "keyboard", "--out", "x"], "drop --ray"),
+        (["record", "--ray", "--viz", "--out", "x"], "drop --ray"),
+        (["record", "--ray", "--workers", "0", "--out", "x"], "--workers 0 is invalid"),
+        (["eval", "--ray", "--workers", "0", "--conditions", "planner", "--out", "x"], "--workers 0 is invalid"),
+    ],
+)
 def test_bad_ray_input_gets_one_line_and_exit_2(argv, needle, capsys, tmp_path, monkeypatch):
     from patchdata.cli import main
 

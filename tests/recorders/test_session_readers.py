@@ -109,16 +109,19 @@ def test_info_cli(recorded_session, capsys):
     assert "episodes  2" in out and "valid" in out
 
 
-@pytest.mark.parametrize("argv, needle", [
-    (["record", "--episodes", "0", "--out", "x"], "episodes must be at least 1"),
-    (["record", "--noise", "-1", "--out", "x"], "noise beta"),
-    (["record", "--workers", "0", "--out", "x"], "--workers 0 is invalid"),
-    (["record", "--expert", "keyboard", "--out", "x"], "needs a display"),
-    (["record", "--task", "door-opening", "--obstacle", "--out", "x"], "--obstacle is not an option"),
-    (["record", "--teleop-step", "0", "--out", "x"], "teleop step must be in"),
-    (["info", "nowhere"], "no session at nowhere"),
-    (["recover", "nowhere"], "no session at nowhere"),
-])
+@pytest.mark.parametrize(
+    "argv, needle",
+    [
+        (["record", "--episodes", "0", "--out", "x"], "episodes must be at least 1"),
+        (["record", "--noise", "-1", "--out", "x"], "noise beta"),
+        (["record", "--workers", "0", "--out", "x"], "--workers 0 is invalid"),
+        (["record", "--expert", "keyboard", "--out", "x"], "needs a display"),
+        (["record", "--task", "door-opening", "--obstacle", "--out", "x"], "--obstacle is not an option"),
+        (["record", "--teleop-step", "0", "--out", "x"], "teleop step must be in"),
+        (["info", "nowhere"], "no session at nowhere"),
+        (["recover", "nowhere"], "no session at nowhere"),
+    ],
+)
 def test_bad_input(argv, needle, capsys, tmp_path, monkeypatch):
     from patchdata.cli import main
 

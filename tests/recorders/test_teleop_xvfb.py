@@ -38,7 +38,9 @@ SCENE = (slice(1 / 8, 0.6), slice(0.45, 1.0))
 def display():
     """A fresh virtual X display, e.g. ``:12``."""
     read, write = os.pipe()
-    server = subprocess.Popen(["Xvfb", "-displayfd", str(write), "-screen", "0", f"{SCREEN[0]}x{SCREEN[1]}x24", "-nolisten", "tcp"], pass_fds=(write,), stderr=subprocess.DEVNULL)
+    server = subprocess.Popen(
+        ["Xvfb", "-displayfd", str(write), "-screen", "0", f"{SCREEN[0]}x{SCREEN[1]}x24", "-nolisten", "tcp"], pass_fds=(write,), stderr=subprocess.DEVNULL
+    )
     os.close(write)
     with os.fdopen(read) as pipe:
         number = pipe.readline().strip()
@@ -136,14 +138,22 @@ def _lift_align_lower(turn: str, turns: int, moves: list[tuple[str, int]]) -> li
     board; turn it and move it, one degree and one millimetre a tap, by what the hand-over's
     Piece line says; lower it until it drops in (and presses home); let go, lift the hand,
     keep it."""
-    return ["shift+m", *["ctrl+shift+Up"] * 3, *[f"ctrl+shift+{turn}"] * turns, *[f"ctrl+{key}" for key, n in moves for _ in range(n)],
-            *["ctrl+shift+Down"] * 6, "space", "shift+Up", "Return"]
+    return [
+        "shift+m",
+        *["ctrl+shift+Up"] * 3,
+        *[f"ctrl+shift+{turn}"] * turns,
+        *[f"ctrl+{key}" for key, n in moves for _ in range(n)],
+        *["ctrl+shift+Down"] * 6,
+        "space",
+        "shift+Up",
+        "Return",
+    ]
 
 
 GUIDED = {
-    1: _lift_align_lower("Right", 4, [("Right", 4)]),                 # "4 mm left, turned 4 deg counter-clockwise"
-    3: _lift_align_lower("Right", 0, [("Right", 4), ("Down", 2)]),    # "4 mm left, 2 mm away from you"
-    5: _lift_align_lower("Right", 9, [("Left", 3)]),                  # "3 mm right, turned 9 deg counter-clockwise"
+    1: _lift_align_lower("Right", 4, [("Right", 4)]),  # "4 mm left, turned 4 deg counter-clockwise"
+    3: _lift_align_lower("Right", 0, [("Right", 4), ("Down", 2)]),  # "4 mm left, 2 mm away from you"
+    5: _lift_align_lower("Right", 9, [("Left", 3)]),  # "3 mm right, turned 9 deg counter-clockwise"
 }
 """Trial -> the keys a person types, following the guide, from what the hand-over screen shows:
 the Piece line of the panel (quoted beside each; the recorder's outcome check of the state
@@ -182,8 +192,23 @@ def test_a_person_seats_the_piece_following_the_on_screen_guide(display, tmp_pat
     out = tmp_path / "human"
     log_path = tmp_path / "record.log"
     log = open(log_path, "w")
-    cmd = [sys.executable, "-m", "patchdata", "record", "--task", "shape-insertion", "--episodes", "6", "--expert", "keyboard",
-           "--camera-size", "48", "--images", "--out", str(out)]
+    cmd = [
+        sys.executable,
+        "-m",
+        "patchdata",
+        "record",
+        "--task",
+        "shape-insertion",
+        "--episodes",
+        "6",
+        "--expert",
+        "keyboard",
+        "--camera-size",
+        "48",
+        "--images",
+        "--out",
+        str(out),
+    ]
     proc = subprocess.Popen(cmd, env=_env(display), stdout=log, stderr=subprocess.STDOUT)
     taps: dict[int, int] = {}
     shots: dict[str, np.ndarray] = {}
@@ -194,12 +219,12 @@ def test_a_person_seats_the_piece_following_the_on_screen_guide(display, tmp_pat
             taps[trial] = len(keys)
             if not shots:
                 first = _screenshot(display, window)
-                _keys(display, window, "plus")            # 30 s more: a message appears top right
+                _keys(display, window, "plus")  # 30 s more: a message appears top right
                 _changed(display, window, first, (slice(0, 1 / 8), slice(2 / 3, 1)), timeout=120)
                 shots["handover"] = _settled(display, window, timeout=120)
-                _keys(display, window, "shift+h")         # the panels go
+                _keys(display, window, "shift+h")  # the panels go
                 shots["hidden"] = _changed(display, window, shots["handover"], (slice(0, 0.3), slice(0, 0.3)), timeout=120)
-                _keys(display, window, "shift+h", *["shift+c"] * 4)   # back, and round the cameras to the goal view
+                _keys(display, window, "shift+h", *["shift+c"] * 4)  # back, and round the cameras to the goal view
                 shots["round"] = _settled(display, window, timeout=120)
             # spaced out: a tap waits for a control step, and the hand settles before the next
             _keys(display, window, *keys, pause=1.2)
@@ -217,11 +242,11 @@ def test_a_person_seats_the_piece_following_the_on_screen_guide(display, tmp_pat
     h, w = handover.shape[:2]
     keys_box = handover[: int(h * 0.45), : int(w * 0.38)].mean(axis=2)
     assert (keys_box > 170).mean() > 0.03 and (keys_box < 120).mean() > 0.4, "the key table (top left): light text on a dark box"
-    for name, shot in shots.items():                   # for a person to look at (docs/images has them)
+    for name, shot in shots.items():  # for a person to look at (docs/images has them)
         Image.fromarray(shot).save(tmp_path / f"{name}.png")
     inset = (slice(h - 270, h - 8), slice(w - 360, w - 8))
     assert _diff(handover, shots["hidden"])[inset].mean() > 0.2, "Shift+H hid the side view inset"
-    board = (slice(int(0.12 * h), int(0.4 * h)), slice(int(0.72 * w), int(0.98 * w)))   # the board beyond the piece, which may settle
+    board = (slice(int(0.12 * h), int(0.4 * h)), slice(int(0.72 * w), int(0.98 * w)))  # the board beyond the piece, which may settle
     assert _diff(handover, shots["round"])[board].mean() < 0.01, "Shift+C four times came back to the same goal view"
 
     seated = {}
@@ -229,7 +254,7 @@ def test_a_person_seats_the_piece_following_the_on_screen_guide(display, tmp_pat
         episode = read_episode(ep, with_images=False)
         summary = episode.summary
         if summary["trial"] in GUIDED:
-            assert summary["review"] == "accepted", summary                    # Enter kept it
+            assert summary["review"] == "accepted", summary  # Enter kept it
             seated[summary["trial"]] = (summary["outcome"], summary["reason"])
             expert = np.array([p.startswith("expert_") for p in episode.phase])
             assert "expert_skill" in episode.phase, "Shift+M marked the skill's start"
@@ -295,8 +320,27 @@ viewer.close()
 print("PROBE " + json.dumps(changed))
 """
 
-PATCHDATA_KEYS = ["Up", "Down", "Left", "Right", "shift+Up", "shift+Down", "shift+Left", "shift+Right", "ctrl+Up", "ctrl+shift+Left",
-                  "space", "shift+m", "shift+c", "shift+h", "plus", "KP_Add", "Return", "Delete", "shift+r"]
+PATCHDATA_KEYS = [
+    "Up",
+    "Down",
+    "Left",
+    "Right",
+    "shift+Up",
+    "shift+Down",
+    "shift+Left",
+    "shift+Right",
+    "ctrl+Up",
+    "ctrl+shift+Left",
+    "space",
+    "shift+m",
+    "shift+c",
+    "shift+h",
+    "plus",
+    "KP_Add",
+    "Return",
+    "Delete",
+    "shift+r",
+]
 
 
 def test_no_patchdata_key_triggers_a_viewer_function(display, tmp_path):
@@ -307,10 +351,12 @@ def test_no_patchdata_key_triggers_a_viewer_function(display, tmp_path):
     assert {b.key for b in BINDINGS} <= typed
     probe = tmp_path / "probe.py"
     probe.write_text(VIEWER_PROBE)
-    run = subprocess.run([sys.executable, str(probe), *PATCHDATA_KEYS, "m", "bracketleft", "Escape"], env=_env(display), capture_output=True, text=True, timeout=600)
+    run = subprocess.run(
+        [sys.executable, str(probe), *PATCHDATA_KEYS, "m", "bracketleft", "Escape"], env=_env(display), capture_output=True, text=True, timeout=600
+    )
     line = next((ln for ln in run.stdout.splitlines() if ln.startswith("PROBE ")), None)
     assert line is not None, run.stdout[-2000:] + run.stderr[-3000:]
-    changed = json.loads(line[len("PROBE "):])
+    changed = json.loads(line[len("PROBE ") :])
     assert changed.pop("m") == ["flags"], "the control: the viewer's m toggles a rendering flag"
     assert changed.pop("bracketleft") == ["cam"], "the control: the viewer's [ switches to a fixed camera"
     assert changed.pop("Escape") == ["cam"], "the control: the viewer's Esc goes back to the free camera"

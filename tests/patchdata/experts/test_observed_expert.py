@@ -27,8 +27,7 @@ def _obs(eef=(0.03, 0.0, 0.9), width=0.0114, contact=False, slot=(0.0, 0.0, 0.88
     objects = {"slot/circle": Pose.of(np.array(slot)), "piece/circle": Pose.of(np.array(eef) - [0, 0, 0.023], down_quat(piece_yaw))}
     if close:
         objects["close/slot/circle"] = Pose.of(np.array(slot) + [0.001, 0.0, 0.0])
-    return Observation(np.array(eef, dtype=float), down_quat(0.0), width, contact, np.zeros(3), np.zeros(7), objects,
-                       commanded_pos=np.array(eef, dtype=float))
+    return Observation(np.array(eef, dtype=float), down_quat(0.0), width, contact, np.zeros(3), np.zeros(7), objects, commanded_pos=np.array(eef, dtype=float))
 
 
 def test_the_skill_acts_on_the_close_range_reading_where_there_is_one():

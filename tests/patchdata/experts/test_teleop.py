@@ -67,7 +67,7 @@ class KeyOperator:
             self.helper = ScriptedInsertionExpert(self.task)
             self.shape = self.task.trial.shape
         self.phases.append(self.phase)
-        if keys.pending:                  # the last tap has not been done yet: watch
+        if keys.pending:  # the last tap has not been done yet: watch
             return
         if self.wait > 0:
             self.wait -= 1
@@ -113,7 +113,7 @@ class KeyOperator:
             elif piece[2] > surface + 0.001:
                 keys.tap("down", shift=True, ctrl=True)
             elif not self._toward(keys, rest, coarse_above=0.02, tol=0.0005):
-                keys.tap("down", shift=True, ctrl=True)       # over the hole: press it in
+                keys.tap("down", shift=True, ctrl=True)  # over the hole: press it in
         elif self.phase == "release":
             keys.tap("down", shift=True, ctrl=True)
             keys.tap("space")
@@ -157,9 +157,9 @@ def test_keyboard_device_reads_modifiers_fine_steps_and_commands():
     keys.tap("up")
     keys.tap("up", shift=True)
     keys.tap("left", shift=True, ctrl=True)
-    keys.tap("m")                      # plain m: the viewer's, ignored with a hint
+    keys.tap("m")  # plain m: the viewer's, ignored with a hint
     keys.tap("m", shift=True)
-    keys.tap("+", shift=True)          # + is Shift+= on a US keyboard
+    keys.tap("+", shift=True)  # + is Shift+= on a US keyboard
     first = keys.read()
     assert list(first.move) == [0.0, 1.0, 0.0] and not first.fine
     assert first.commands == [] and first.ignored == ["m"], "commands wait behind the taps typed before them"
@@ -170,7 +170,7 @@ def test_keyboard_device_reads_modifiers_fine_steps_and_commands():
     assert third.turn == 1.0 and third.fine
     assert fourth.commands == ["skill", "extend"] and not fourth.moving
     assert not idle.moving and idle.commands == []
-    for _ in range(10):                # a held key auto-repeats: only a few taps wait
+    for _ in range(10):  # a held key auto-repeats: only a few taps wait
         keys.press("right")
     assert sum(keys.read().moving for _ in range(10)) == KeyboardDevice.MAX_PENDING
 
@@ -182,24 +182,24 @@ def test_spacemouse_reports_move_relative_to_the_view_with_a_dead_zone():
         raw = [int(v) & 0xFFFF for v in (x, y, z, 0, 0, rz)]
         return [1] + [b for v in raw for b in (v & 0xFF, v >> 8)]
 
-    mouse.feed(report(350, -175, -350, 0))     # right, pushed away (y < 0), lifted (z < 0)
+    mouse.feed(report(350, -175, -350, 0))  # right, pushed away (y < 0), lifted (z < 0)
     reading = mouse.read()
     np.testing.assert_allclose(reading.move, [1.0, 0.5, 1.0])
-    mouse.feed(report(20, 0, 0, 350))           # below the dead zone; twisted clockwise
+    mouse.feed(report(20, 0, 0, 350))  # below the dead zone; twisted clockwise
     reading = mouse.read()
     np.testing.assert_allclose(reading.move, [0.0, 0.0, 0.0])
     assert reading.turn == -1.0
-    mouse.feed([3, 1])                          # left button: gripper
-    mouse.feed([3, 3])                          # right button too: skill
+    mouse.feed([3, 1])  # left button: gripper
+    mouse.feed([3, 3])  # right button too: skill
     mouse.feed([3, 0])
     assert mouse.read().commands == ["gripper", "skill"]
 
 
 def test_free_camera_axes_follow_the_view():
-    right, away = free_camera_axes(0.0, -90.0)      # straight down, image up = +x
+    right, away = free_camera_axes(0.0, -90.0)  # straight down, image up = +x
     np.testing.assert_allclose(away, [1, 0, 0], atol=1e-9)
     np.testing.assert_allclose(right, [0, -1, 0], atol=1e-9)
-    right, away = free_camera_axes(90.0, -30.0)     # looking along +y
+    right, away = free_camera_axes(90.0, -30.0)  # looking along +y
     np.testing.assert_allclose(away, [0, 1, 0], atol=1e-9)
     np.testing.assert_allclose(right, [1, 0, 0], atol=1e-9)
 
@@ -264,7 +264,9 @@ def test_scripted_keys_lift_move_and_insert_the_piece(insertion_task):
     full = np.isclose(lengths, 0.01, atol=1e-6) | np.isclose(lengths, 0.001, atol=1e-6)
     sideways = np.linalg.norm(moves[:, :2], axis=1)
     # cut at the floor, or a setpoint already below it brought back up (at most the press depth)
-    pressed = (((moves[:, 2] < 0) & (moves[:, 2] > -0.01 - 1e-6)) | ((moves[:, 2] > 0) & (moves[:, 2] <= TeleopConfig().press_depth_m + 1e-6))) & (np.isclose(sideways, 0, atol=1e-7) | np.isclose(sideways, 0.001, atol=1e-6) | np.isclose(sideways, 0.01, atol=1e-6))
+    pressed = (((moves[:, 2] < 0) & (moves[:, 2] > -0.01 - 1e-6)) | ((moves[:, 2] > 0) & (moves[:, 2] <= TeleopConfig().press_depth_m + 1e-6))) & (
+        np.isclose(sideways, 0, atol=1e-7) | np.isclose(sideways, 0.001, atol=1e-6) | np.isclose(sideways, 0.01, atol=1e-6)
+    )
     assert np.all(full[tapped] | pressed[tapped]), moves[tapped & ~full & ~pressed].round(6).tolist()
     assert full[tapped].mean() > 0.5, "most taps are whole steps"
     diff = np.array([f.executed[:3] - f.intended[:3] for f in expert])
@@ -292,7 +294,7 @@ def test_an_idle_operator_leaves_the_hand_where_it_is(insertion_task):
     result, sink = _demo(task, idle)
     assert result.review == "accepted" and result.finisher_steps == 601
     moved = np.linalg.norm(where["end"] - where["start"])
-    bound = BETA * math.sqrt(3)   # the most one noisy step could move the setpoint
+    bound = BETA * math.sqrt(3)  # the most one noisy step could move the setpoint
     print(f"idle 600 steps: the hand moved {moved * 1000:.2f} mm (one step's noise bound {bound * 1000:.1f} mm)")
     assert moved < bound
     assert all(np.all(f.executed == f.intended) for f in sink.frames if f.phase.startswith("expert_"))
@@ -393,7 +395,7 @@ def test_pressing_down_does_not_wind_up_and_one_tap_lifts_the_hand(insertion_tas
         seen.append((obs.contact, obs.eef_pos[2], task.commanded_position()[2]))
         presses(keys)
 
-    _expert_run(task, watch, trial=2)                       # twenty 10 mm presses from 19 cm above the board
+    _expert_run(task, watch, trial=2)  # twenty 10 mm presses from 19 cm above the board
     # the step after a reading in contact puts the setpoint at most the press depth below the hand
     contact = [(hand, after[2]) for (c, hand, _), after in zip(seen[:520], seen[1:521]) if c]
     assert len(contact) > 10, "the presses reach the board"
@@ -454,7 +456,7 @@ def test_shift_c_brings_back_the_goal_view_as_the_person_left_it_and_shift_h_hid
     task = insertion_task
     task.reset(trial=0, seed=0)
     viewer = TeleopViewer(task, window=False, objects=task.observe().objects)
-    viewer._cam.azimuth += 40.0            # as a mouse drag would
+    viewer._cam.azimuth += 40.0  # as a mouse drag would
     viewer._cam.distance *= 1.5
     turned = (viewer._cam.azimuth, viewer._cam.distance)
     axes = viewer.axes()
@@ -495,7 +497,9 @@ def test_the_panel_shows_the_outcome_check_live_and_takes_after_a_redo(insertion
     from patchdata.tasks.outcome import Outcome
 
     assert judge_line(Outcome("success", "seated", {"fraction_in_slot": 1.0, "tilt_deg": 0.4, "offset_from_slot_m": 0.001})).startswith("SEATED")
-    assert "partly in the slot: 45%" in judge_line(Outcome("partial", "not_fully_seated", {"fraction_in_slot": 0.45, "tilt_deg": 2.0, "offset_from_slot_m": 0.003}))
+    assert "partly in the slot: 45%" in judge_line(
+        Outcome("partial", "not_fully_seated", {"fraction_in_slot": 0.45, "tilt_deg": 2.0, "offset_from_slot_m": 0.003})
+    )
 
 
 def test_a_spacemouse_deflection_gets_noise_scaled_to_its_step(insertion_task):

@@ -114,7 +114,9 @@ def test_skill_targets_round_trip_to_the_world_action():
 
     rng = np.random.default_rng(3)
     n = 20
-    current = (Rotation.from_euler("z", rng.uniform(-3, 3, (n, 1))) * Rotation.from_euler("x", rng.normal(0, 0.02, (n, 1))) * Rotation.from_matrix(DOWN_MATRIX)).as_quat()
+    current = (
+        Rotation.from_euler("z", rng.uniform(-3, 3, (n, 1))) * Rotation.from_euler("x", rng.normal(0, 0.02, (n, 1))) * Rotation.from_matrix(DOWN_MATRIX)
+    ).as_quat()
     commanded = (Rotation.from_euler("z", (grip_yaw(current) + rng.uniform(-0.3, 0.3, n))[:, None]) * Rotation.from_matrix(DOWN_MATRIX)).as_quat()
     action = np.column_stack([rng.normal(0, 0.005, (n, 3)), commanded, rng.choice([-1.0, 1.0], n)])
     target_yaw = rng.uniform(-np.pi, np.pi, n)

@@ -173,9 +173,7 @@ def test_true_handle_is_curved_and_differs_from_the_planner_bar(door_task):
     import mujoco
 
     sim_model = door_task.sim.model._model
-    colliding = [
-        g for g in range(sim_model.ngeom) if sim_model.geom_bodyid[g] == door_task.env.door_body_id and sim_model.geom_contype[g]
-    ]
+    colliding = [g for g in range(sim_model.ngeom) if sim_model.geom_bodyid[g] == door_task.env.door_body_id and sim_model.geom_contype[g]]
     names = {sim_model.geom(g).name: int(sim_model.geom_type[g]) for g in colliding}
     lever = [n for n, kind in names.items() if "lever" in n and kind == mujoco.mjtGeom.mjGEOM_CAPSULE]
     assert len(lever) == door.ARC_SEGMENTS + door.CURL_SEGMENTS

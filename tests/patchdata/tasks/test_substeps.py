@@ -23,7 +23,10 @@ def _trace(task, trial: int, settings) -> list:
             task.step(action)
             arm = task.robot.part_controllers["right"]
             layout = (arm.mass_matrix.flags["C_CONTIGUOUS"], arm.mass_matrix.flags["F_CONTIGUOUS"], arm.J_full.flags["C_CONTIGUOUS"])
-            out.append([np.array(getattr(d, f)) for f in FIELDS] + [np.array(arm.torques), np.array(arm.joint_pos), np.array(arm.mass_matrix), layout, task.env.timestep, task.env.cur_time])
+            out.append(
+                [np.array(getattr(d, f)) for f in FIELDS]
+                + [np.array(arm.torques), np.array(arm.joint_pos), np.array(arm.mass_matrix), layout, task.env.timestep, task.env.cur_time]
+            )
     return out
 
 

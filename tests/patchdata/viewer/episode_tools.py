@@ -15,13 +15,26 @@ def frames_of(episode: EpisodeData) -> list[Frame]:
     out = []
     for i in range(episode.n_frames):
         s = episode.state[i]
-        out.append(Frame(
-            index=i, images={c: episode.image(c, i) for c in episode.images}, state=s, eef_pos=s[:3], eef_quat=s[3:7],
-            gripper_width=float(s[7]), contact=bool(episode.contact[i]), force=episode.force[i], joint_pos=episode.joint_pos[i],
-            intended=episode.intended[i], executed=episode.executed[i], phase=episode.phase[i],
-            waypoint_index=int(episode.waypoint_index[i]), anomaly=bool(episode.anomaly[i]), sim_state=episode.sim_states[i],
-            poses={k: (np.array(p), np.array(q)) for k, (p, q) in episode.transforms[i].items()},
-        ))
+        out.append(
+            Frame(
+                index=i,
+                images={c: episode.image(c, i) for c in episode.images},
+                state=s,
+                eef_pos=s[:3],
+                eef_quat=s[3:7],
+                gripper_width=float(s[7]),
+                contact=bool(episode.contact[i]),
+                force=episode.force[i],
+                joint_pos=episode.joint_pos[i],
+                intended=episode.intended[i],
+                executed=episode.executed[i],
+                phase=episode.phase[i],
+                waypoint_index=int(episode.waypoint_index[i]),
+                anomaly=bool(episode.anomaly[i]),
+                sim_state=episode.sim_states[i],
+                poses={k: (np.array(p), np.array(q)) for k, (p, q) in episode.transforms[i].items()},
+            )
+        )
     return out
 
 

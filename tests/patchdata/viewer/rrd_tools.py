@@ -39,8 +39,11 @@ def rerun_server(save_to: Path, home: Path) -> Iterator[str]:
     # .venv/bin/rerun is a Python launcher that starts the binary as a child: give both their
     # own process group so that stopping the server stops the binary too.
     proc = subprocess.Popen(
-        [RERUN, "--port", str(port), "--save", str(save_to)], env=rerun_env(home),
-        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True,
+        [RERUN, "--port", str(port), "--save", str(save_to)],
+        env=rerun_env(home),
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        start_new_session=True,
     )
     try:
         deadline = time.monotonic() + 30

@@ -38,8 +38,10 @@ def test_clustering_keeps_the_surface_within_a_cell_with_far_fewer_triangles():
 def test_a_cell_finer_than_the_mesh_keeps_every_triangle():
     xs, ys = np.meshgrid(np.arange(10) * 0.01, np.arange(10) * 0.01, indexing="ij")
     vertices = np.stack([xs.ravel(), ys.ravel(), np.zeros(100)], axis=1) + 0.0005  # off the grid lines
-    faces = np.array([[i * 10 + j, (i + 1) * 10 + j, i * 10 + j + 1] for i in range(9) for j in range(9)]
-                     + [[i * 10 + j + 1, (i + 1) * 10 + j, (i + 1) * 10 + j + 1] for i in range(9) for j in range(9)])
+    faces = np.array(
+        [[i * 10 + j, (i + 1) * 10 + j, i * 10 + j + 1] for i in range(9) for j in range(9)]
+        + [[i * 10 + j + 1, (i + 1) * 10 + j, (i + 1) * 10 + j + 1] for i in range(9) for j in range(9)]
+    )
     v, f = cluster_vertices(vertices, faces, 0.001)
     assert len(v) == 100 and len(f) == len(faces)
     corners = {tuple(map(tuple, np.round(tri, 9))) for tri in vertices[faces]}

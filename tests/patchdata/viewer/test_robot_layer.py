@@ -17,8 +17,16 @@ from patchdata.viewer.robot_cache import panda
 from patchdata.viewer.robot_model import ARM_DETAIL, GHOST_DETAIL
 
 MOVING_LINKS = (
-    "robot0_link1", "robot0_link2", "robot0_link3", "robot0_link4", "robot0_link5", "robot0_link6", "robot0_link7",
-    "gripper0_right_right_gripper", "gripper0_right_leftfinger", "gripper0_right_rightfinger",
+    "robot0_link1",
+    "robot0_link2",
+    "robot0_link3",
+    "robot0_link4",
+    "robot0_link5",
+    "robot0_link6",
+    "robot0_link7",
+    "gripper0_right_right_gripper",
+    "gripper0_right_leftfinger",
+    "gripper0_right_rightfinger",
 )
 FIXED_LINKS = ("robot0_link0", "fixed_mount0_torso", "fixed_mount0_pedestal")
 TOLERANCE_M = 1e-6
@@ -106,11 +114,11 @@ def test_link_poses_match_forward_kinematics_of_the_recorded_state(saved_rrd, ep
         poses = _poses(saved_rrd, f"{E.ROBOT_ARM}/{link}")
         assert sorted(poses) == list(range(episode.n_frames))
         for f in frames:
-            d.qpos[:] = episode.sim_states[f, 1:1 + m.nq]
+            d.qpos[:] = episode.sim_states[f, 1 : 1 + m.nq]
             mujoco.mj_kinematics(m, d)
             body = m.body(link).id
             _assert_pose(*poses[f], d.xpos[body], d.xquat[body], f"{link} at frame {f}")
-    d.qpos[:] = episode.sim_states[0, 1:1 + m.nq]
+    d.qpos[:] = episode.sim_states[0, 1 : 1 + m.nq]
     mujoco.mj_kinematics(m, d)
     for link in FIXED_LINKS:
         ((translation, quat),) = _poses(saved_rrd, f"{E.ROBOT_ARM}/{link}", static=True).values()
@@ -127,7 +135,7 @@ def test_link_meshes_sit_where_the_simulators_visual_geoms_are(saved_rrd, task_m
         for g in range(m.ngeom):
             if m.geom_bodyid[g] == body and m.geom_group[g] == 1 and m.geom_type[g] == mujoco.mjtGeom.mjGEOM_MESH:
                 mesh = m.geom_dataid[g]
-                v = m.mesh_vert[m.mesh_vertadr[mesh]:m.mesh_vertadr[mesh] + m.mesh_vertnum[mesh]]
+                v = m.mesh_vert[m.mesh_vertadr[mesh] : m.mesh_vertadr[mesh] + m.mesh_vertnum[mesh]]
                 rot = np.zeros(9)
                 mujoco.mju_quat2Mat(rot, m.geom_quat[g])
                 original.append(v @ rot.reshape(3, 3).T + m.geom_pos[g])
@@ -221,7 +229,7 @@ def test_unexpected_transition_shows_the_expected_arm_beside_the_observed_one(sa
 
         model_arm = _posed_vertices(robot, lambda n: wd.xpos[body(n)], lambda n: wd.xmat[body(n)].reshape(3, 3))
         np.testing.assert_allclose(np.array(expected[f]), model_arm, atol=1e-5)  # float32 vertices
-        d.qpos[:] = episode.sim_states[f, 1:1 + m.nq]
+        d.qpos[:] = episode.sim_states[f, 1 : 1 + m.nq]
         mujoco.mj_kinematics(m, d)
         recorded_arm = _posed_vertices(robot, lambda n: d.xpos[m.body(n).id], lambda n: d.xmat[m.body(n).id].reshape(3, 3))
         np.testing.assert_allclose(np.array(observed[f]), recorded_arm, atol=1e-5)

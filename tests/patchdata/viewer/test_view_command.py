@@ -15,20 +15,45 @@ from rrd_tools import rrd_rows, rrd_static, rrd_verify, rerun_env
 from patchdata.cli import main
 
 EXPECTED_TEMPORAL = {
-    "/cameras/overhead", "/cameras/angled",
-    "/world/eef", "/world/true/slot/rectangle", "/world/perceived/slot/rectangle",
-    "/world/true/piece/rectangle", "/world/perceived/piece/rectangle",
-    "/world/trajectory", "/world/plan/waypoints",
-    "/world/transitions/expected", "/world/transitions/observed",
-    "/timeseries/action/dx", "/timeseries/action/dy", "/timeseries/action/dz", "/timeseries/action/gripper",
-    "/timeseries/contact", "/timeseries/phase",
-    "/timeseries/transition/error", "/timeseries/transition/bound",
-    "/events/phases", "/events/transitions", "/events/outcome",
-    "/world/robot/arm/robot0_link7", "/world/robot/arm/gripper0_right_leftfinger", "/world/robot/ghost/robot0_link7",
+    "/cameras/overhead",
+    "/cameras/angled",
+    "/world/eef",
+    "/world/true/slot/rectangle",
+    "/world/perceived/slot/rectangle",
+    "/world/true/piece/rectangle",
+    "/world/perceived/piece/rectangle",
+    "/world/trajectory",
+    "/world/plan/waypoints",
+    "/world/transitions/expected",
+    "/world/transitions/observed",
+    "/timeseries/action/dx",
+    "/timeseries/action/dy",
+    "/timeseries/action/dz",
+    "/timeseries/action/gripper",
+    "/timeseries/contact",
+    "/timeseries/phase",
+    "/timeseries/transition/error",
+    "/timeseries/transition/bound",
+    "/events/phases",
+    "/events/transitions",
+    "/events/outcome",
+    "/world/robot/arm/robot0_link7",
+    "/world/robot/arm/gripper0_right_leftfinger",
+    "/world/robot/ghost/robot0_link7",
     "/world/plan/grip_path",
 }
 EXPECTED_STATIC = {"/world", "/world/table", "/world/board", "/world/true/slot/rectangle", "/world/eef", "/episode", "/world/robot/arm/robot0_link0"}
-PER_FRAME = ("/cameras/overhead", "/cameras/angled", "/cameras/wrist", "/world/eef", "/world/robot/arm/robot0_link1", "/world/trajectory", "/timeseries/action/dx", "/timeseries/contact", "/timeseries/phase")
+PER_FRAME = (
+    "/cameras/overhead",
+    "/cameras/angled",
+    "/cameras/wrist",
+    "/world/eef",
+    "/world/robot/arm/robot0_link1",
+    "/world/trajectory",
+    "/timeseries/action/dx",
+    "/timeseries/contact",
+    "/timeseries/phase",
+)
 
 
 def one_line_error(capsys, argv: list[str]) -> str:
@@ -82,8 +107,13 @@ def test_saved_rrd_has_both_timelines_and_a_blueprint(saved_rrd, episode):
 def test_console_script_saves_a_verified_file(viewed_session, tmp_path, rerun_home):
     out = tmp_path / "ep.rrd"
     script = Path(sys.executable).parent / "patchdata"
-    proc = subprocess.run([str(script), "view", str(viewed_session.root), "--episode", "0", "--save", str(out)],
-                          capture_output=True, text=True, timeout=300, env=rerun_env(rerun_home))
+    proc = subprocess.run(
+        [str(script), "view", str(viewed_session.root), "--episode", "0", "--save", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        env=rerun_env(rerun_home),
+    )
     assert proc.returncode == 0, proc.stderr
     assert "episode_000000" in proc.stdout and f"rerun {out}" in proc.stdout
     assert "Traceback" not in proc.stderr

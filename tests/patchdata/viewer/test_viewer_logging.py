@@ -66,8 +66,17 @@ def test_scene_draws_every_kind_of_frame_for_both_tasks(tmp_path):
 
     from patchdata.viewer.scene import frame_geometry, log_frame_geometry, log_world
 
-    frames = ["eef", "true/slot/circle", "perceived/slot/square", "true/piece/circle", "perceived/piece/rectangle",
-              "true/obstacle/box", "perceived/obstacle/box", "true/handle/door", "perceived/handle/door"]
+    frames = [
+        "eef",
+        "true/slot/circle",
+        "perceived/slot/square",
+        "true/piece/circle",
+        "perceived/piece/rectangle",
+        "true/obstacle/box",
+        "perceived/obstacle/box",
+        "true/handle/door",
+        "perceived/handle/door",
+    ]
     for frame in frames:
         assert frame_geometry(frame), frame
     rec = rr.RecordingStream(E.APPLICATION_ID)
