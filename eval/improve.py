@@ -157,10 +157,17 @@ def missed_trials(row: dict, limit: int) -> tuple[int, ...]:
 
 
 def record_suggested(
-    bundle: Path, sessions: list[Path], eval_dir: Path, budget: int, out: Path, config: ImproveConfig, on_episode: Callable | None = None
+    bundle: Path,
+    sessions: list[Path],
+    eval_dir: Path,
+    budget: int,
+    out: Path,
+    config: ImproveConfig,
+    on_episode: Callable | None = None,
+    log: Callable[[str], None] = print,
 ) -> Path | None:
-    """Suggest ``budget`` pairs with ``bundle`` and its evaluation, record them into ``out/session``;
-    None when nothing scores above 0."""
+    """Suggest ``budget`` pairs with ``bundle`` and its evaluation (each pick logged with its
+    reason), record them into ``out/session``; None when nothing scores above 0."""
     from eval.suggest import SuggestConfig, suggest
     from eval.suggest_inputs import load_scoring_models, open_inputs
     from recorders.config import RecorderConfig
@@ -174,7 +181,7 @@ def record_suggested(
         if not result.picks:
             return None
         for i, c in enumerate(result.picks, 1):
-            print(f"   {i:>2}. {c.why()}", flush=True)
+            log(f"   {i:>2}. {c.why()}")
         write_plan(plan_path, result.recording_plan(inputs))
     plan = read_plan(plan_path)
     root = out / "session"
@@ -275,8 +282,10 @@ def run_line(
         rdir.mkdir(parents=True, exist_ok=True)
         if strategy == "suggest":
             budget = target - (have + config.demos[0])
-            log(f"[{strategy} {k}] suggest {budget} pair(s) with the last bundle and its evaluation, then record them")
-            session = record_suggested(bundle, [*extra, base], eval_dir, budget, rdir, config, on_episode)
+            session = None
+            if budget >= 1:
+                log(f"[{strategy} {k}] suggest {budget} pair(s) with the last bundle and its evaluation, then record them")
+                session = record_suggested(bundle, [*extra, base], eval_dir, budget, rdir, config, on_episode, log)
             if session is not None:
                 extra.insert(0, session)
                 have = demo_count(extra)
