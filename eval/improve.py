@@ -34,9 +34,13 @@ import resource
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable
+from typing import TYPE_CHECKING, Callable
 
 from patchdata.config import DictConfig
+
+if TYPE_CHECKING:
+    from trainers.jobs import Jobs
+    from trainers.sessions import SessionRef
 
 STRATEGIES = ("random", "suggest", "corrections")
 """The lines :func:`improve` can draw (module docstring)."""
@@ -108,7 +112,7 @@ def _cpu_s() -> float:
     return own.ru_utime + own.ru_stime + children.ru_utime + children.ru_stime
 
 
-def _refs(sessions: list[Path]):
+def _refs(sessions: list[Path]) -> list["SessionRef"]:
     from trainers.sessions import open_sessions
 
     return open_sessions(sessions)
@@ -119,7 +123,7 @@ def demo_count(sessions: list[Path]) -> int:
     return sum(len(r.demo_episodes) for r in _refs(sessions))
 
 
-def train_round(sessions: list[Path], n_demos: int, out: Path, jobs=None, seed: int = 0) -> Path:
+def train_round(sessions: list[Path], n_demos: int, out: Path, jobs: "Jobs | None" = None, seed: int = 0) -> Path:
     """``train all --demos n_demos`` on ``sessions`` (their demonstrations in session order),
     without the baselines, with ``jobs`` (a :class:`trainers.jobs.Jobs`; default its defaults
     with ``seed``); an existing bundle at ``out`` is kept (resume)."""
@@ -244,7 +248,12 @@ def _row(strategy: str, k: int, n_demos: int, sessions: list[Path], bundle: Path
 
 
 def start_round(
-    base: Path, out: Path, config: ImproveConfig, log: Callable[[str], None] = print, on_episode: Callable[[dict], None] | None = None, jobs=None
+    base: Path,
+    out: Path,
+    config: ImproveConfig,
+    log: Callable[[str], None] = print,
+    on_episode: Callable[[dict], None] | None = None,
+    jobs: "Jobs | None" = None,
 ) -> tuple[RoundRow, dict]:
     """Round 0, every line's start: the first ``demos[0]`` demonstrations of ``base``."""
     started, cpu0 = time.perf_counter(), _cpu_s()
@@ -267,7 +276,7 @@ def run_line(
     start: tuple[RoundRow, dict],
     log: Callable[[str], None] = print,
     on_episode: Callable[[dict], None] | None = None,
-    jobs=None,
+    jobs: "Jobs | None" = None,
 ) -> list[RoundRow]:
     """Rounds 1, 2, ... of one strategy's line from the shared ``start`` (module docstring)."""
     first, start_eval = start
@@ -314,7 +323,12 @@ def run_line(
 
 
 def improve(
-    base: Path, out: Path, config: ImproveConfig, log: Callable[[str], None] = print, on_episode: Callable[[dict], None] | None = None, jobs=None
+    base: Path,
+    out: Path,
+    config: ImproveConfig,
+    log: Callable[[str], None] = print,
+    on_episode: Callable[[dict], None] | None = None,
+    jobs: "Jobs | None" = None,
 ) -> list[RoundRow]:
     """Every line of ``config.strategies`` from the shared start; writes OUT/improve.{json,md,png}.
     ``jobs`` (a :class:`trainers.jobs.Jobs`) trains every round (default: the defaults, ``config.seed``)."""
