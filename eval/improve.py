@@ -30,13 +30,13 @@ Usage::
 from __future__ import annotations
 
 import json
-import resource
 import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Callable
 
 from patchdata.config import DictConfig
+from patchdata.files import atomic_write
 
 if TYPE_CHECKING:
     from trainers.jobs import Jobs
@@ -46,10 +46,7 @@ STRATEGIES = ("random", "suggest", "corrections")
 """The lines :func:`improve` can draw (module docstring)."""
 
 CORRECTIONS_SEED_BASE = 5000
-"""Recording seed of a corrections round: ``5000 + 10 * round`` (away from the base session's)."""
-
-PAPER_CURVE = {1: 7, 5: 15, 10: 16, 20: 19}
-"""The paper's hybrid successes of 21 against its demonstrations (Fig. 6)."""
+"""Recording seed of a corrections round: ``5000 + 10 * round + seed`` (away from the base session's)."""
 
 
 class ImproveError(ValueError):
@@ -108,8 +105,20 @@ class RoundRow:
 
 
 def _cpu_s() -> float:
-    own, children = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
-    return own.ru_utime + own.ru_stime + children.ru_utime + children.ru_stime
+    from trainers.progress import tree_cpu_seconds
+
+    return tree_cpu_seconds()
+
+
+def paper_curve() -> dict[int, int]:
+    """The paper's hybrid successes of 21 by demonstrations (Fig. 6), from :data:`eval.report.PAPER`."""
+    from eval.report import PAPER
+
+    out = {}
+    for (task, obstacle, condition), row in PAPER.items():
+        if task == "shape-insertion" and not obstacle and condition.startswith("hybrid-"):
+            out[int(condition.split("-")[1])] = row["success"]
+    return dict(sorted(out.items()))
 
 
 def _refs(sessions: list[Path]) -> list["SessionRef"]:
@@ -278,13 +287,14 @@ def run_line(
     on_episode: Callable[[dict], None] | None = None,
     jobs: "Jobs | None" = None,
 ) -> list[RoundRow]:
-    """Rounds 1, 2, ... of one strategy's line from the shared ``start`` (module docstring)."""
+    """Rounds 1, 2, ... of one strategy's line from the shared ``start`` (module docstring).
+    ``base`` must hold ``max(config.demos)`` demonstrations for ``random`` and ``corrections``
+    (:func:`improve` checks it before anything runs)."""
     first, start_eval = start
     rows = [RoundRow(**{**first.to_dict(), "strategy": strategy})]
     extra: list[Path] = []  # sessions recorded by this line, newest first (their demonstrations come first)
     bundle, row, eval_dir = Path(first.bundle), start_eval, out / "round-0" / "eval"
     have = 0  # demonstrations of this line's own sessions
-    held = demo_count([base])
     for k, target in enumerate(config.demos[1:], 1):
         started, cpu0 = time.perf_counter(), _cpu_s()
         rdir = out / strategy / f"round-{k}"
@@ -300,10 +310,6 @@ def run_line(
                 have = demo_count(extra)
             n_demos = have + config.demos[0]
         else:
-            if target > held:
-                raise ImproveError(
-                    f"{base} holds {held} demonstrations, fewer than --demos asks ({target}); record more episodes into it (`patchdata record --resume`)"
-                )
             n_demos = target
         if strategy == "corrections":
             trials = missed_trials(row, config.corrections) or tuple(config.eval_trials)
@@ -333,6 +339,11 @@ def improve(
     """Every line of ``config.strategies`` from the shared start; writes OUT/improve.{json,md,png}.
     ``jobs`` (a :class:`trainers.jobs.Jobs`) trains every round (default: the defaults, ``config.seed``)."""
     base, out = Path(base), Path(out)
+    held, needed = demo_count([base]), max(config.demos) if set(config.strategies) - {"suggest"} else config.demos[0]
+    if needed > held:
+        raise ImproveError(
+            f"{base} holds {held} demonstrations, fewer than --demos asks ({needed}); record more episodes into it (`patchdata record --resume`)"
+        )
     out.mkdir(parents=True, exist_ok=True)
     saved = out / "improve-config.json"
     doc = json.loads(json.dumps({**config.to_dict(), "base": str(base)}))
@@ -340,13 +351,12 @@ def improve(
         old = json.loads(saved.read_text())
         if {k: v for k, v in old.items() if k != "strategies"} != {k: v for k, v in doc.items() if k != "strategies"}:
             raise ImproveError(f"{out} holds a loop with other options ({saved}); resume it with the same options or choose another --out")
-    saved.write_text(json.dumps(doc, indent=2))
+    atomic_write(saved, json.dumps(doc, indent=2))
     start = start_round(base, out, config, log, on_episode, jobs)
     rows: list[RoundRow] = []
     for strategy in config.strategies:
         rows += run_line(strategy, base, out, config, start, log, on_episode, jobs)
         write_improve(out, rows)
-    write_improve(out, rows)
     return rows
 
 
@@ -355,19 +365,20 @@ def write_improve(out: Path, rows: list[RoundRow]) -> list[Path]:
     from eval.metrics import wilson
 
     paths = [out / "improve.json", out / "improve.md"]
-    paths[0].write_text(json.dumps([r.to_dict() for r in rows], indent=2))
+    atomic_write(paths[0], json.dumps([r.to_dict() for r in rows], indent=2))
     lines = [
         "| strategy | round | demonstrations | corrections episodes (frames) | success | 95 % | partial | failure | paper (of 21) | wall s | CPU s |",
         "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
+    curve = paper_curve()
     for r in rows:
         lo, hi = wilson(r.success, r.episodes)
-        paper = PAPER_CURVE.get(r.demos)
+        paper = curve.get(r.demos)
         lines.append(
             f"| {r.strategy} | {r.round} | {r.demos} | {r.corrections_episodes} ({r.corrected_frames}) | {r.success}/{r.episodes} | "
             f"{100 * lo:.0f}-{100 * hi:.0f} % | {r.partial} | {r.failure} | {'-' if paper is None else paper} | {r.wall_s:.0f} | {r.cpu_s:.0f} |"
         )
-    paths[1].write_text("\n".join(lines) + "\n")
+    atomic_write(paths[1], "\n".join(lines) + "\n")
     plot = improve_plot(rows, out / "improve.png")
     return paths + ([plot] if plot else [])
 
@@ -398,8 +409,9 @@ def improve_plot(rows: list[RoundRow], path: Path) -> Path | None:
             capsize=3,
             label=labels.get(strategy, strategy),
         )
-    ax.plot(list(PAPER_CURVE), [v / 21 for v in PAPER_CURVE.values()], "D--", color="black", label="paper (real robot, of 21)")
-    ticks = sorted({r.demos for r in rows} | set(PAPER_CURVE))
+    paper = paper_curve()
+    ax.plot(list(paper), [v / 21 for v in paper.values()], "D--", color="black", label="paper (real robot, of 21)")
+    ticks = sorted({r.demos for r in rows} | set(paper))
     ax.set_xscale("log")
     ax.set_xticks(ticks)
     ax.set_xticklabels([str(t) for t in ticks])

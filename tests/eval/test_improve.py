@@ -98,6 +98,7 @@ def test_missed_trials_ranks_failures_first():
         (["--strategy", "magic"], "unknown strategy magic"),
         (["--demos", "1,2", "--camera-size", "64"], "--camera-size 48"),
         (["--demos", "9"], "fewer than the start's 9"),
+        (["--strategy", "random", "--demos", "1,9"], "fewer than --demos asks (9)"),
     ],
 )
 def test_bad_input_is_one_line(capsys, patch_session, tmp_path, more, needle):
