@@ -51,6 +51,10 @@ if TYPE_CHECKING:
     from patchdata.rollout import Rollout
     from patchdata.tasks.base import Observation, Task
 
+MAX_STEPS = 800
+"""Step budget of a condition's finishing controller (replan then skill, DMP, policy): the
+evaluation's default (:attr:`eval.evaluator.EvalConfig.max_steps`, ``--max-steps``) and the
+corrections recorder's."""
 HYBRID_PARTS = ("failure_map", "skill", "initiation")
 """The parts every hybrid needs (a skill that reads images also needs its VAE)."""
 _SWEEP = re.compile(r"^(?P<base>[a-z][a-z-]*?)-(?P<demos>\d+)$")
@@ -175,7 +179,7 @@ class Condition:
         raise NotImplementedError
 
     # -- one episode ----------------------------------------------------------------------
-    def episode_hooks(self, task: Task, models, seed: int, trial: int, max_steps: int = 800) -> EpisodeHooks:
+    def episode_hooks(self, task: Task, models, seed: int, trial: int, max_steps: int = MAX_STEPS) -> EpisodeHooks:
         """The hooks of one episode; ``models`` as :meth:`load_models` gave them."""
         raise NotImplementedError
 
@@ -196,7 +200,7 @@ class Planner(Condition):
         """None: the planner reads no models."""
         return None
 
-    def episode_hooks(self, task: Task, models, seed: int, trial: int, max_steps: int = 800) -> EpisodeHooks:
+    def episode_hooks(self, task: Task, models, seed: int, trial: int, max_steps: int = MAX_STEPS) -> EpisodeHooks:
         """Only the task's planner."""
         return EpisodeHooks(task.spec.make_planner)
 
@@ -229,7 +233,7 @@ class Hybrid(Condition):
         """The hybrid's parts, and the skill's VAE where the skill reads images."""
         needed = self.parts
         if "skill" in parts and "skill" in needed:
-            from patchdata.models.skill_spec import SkillSpec
+            from patchdata.models.specs import SkillSpec
 
             if SkillSpec.from_bundle_config(_read(path / "skill")["config"]).reads_image and not (path / "skill" / "vae").exists():
                 needed = needed + ("vae",)
@@ -249,7 +253,7 @@ class Hybrid(Condition):
         """The learned skill must read images of ``camera_size`` (a scripted expert reads none)."""
         if not self.learned:
             return
-        from patchdata.models.skill_spec import SkillSpec, SkillSpecError
+        from patchdata.models.specs import SkillSpec, SkillSpecError
 
         try:
             SkillSpec.from_bundle_config(_read(path / self.skill_part)["config"]).check_render_size(camera_size)
@@ -263,7 +267,7 @@ class Hybrid(Condition):
             return HybridModels.load(path, self.skill_part)
         return HybridModels.load(path, expert=self.expert)
 
-    def episode_hooks(self, task: Task, models, seed: int, trial: int, max_steps: int = 800) -> EpisodeHooks:
+    def episode_hooks(self, task: Task, models, seed: int, trial: int, max_steps: int = MAX_STEPS) -> EpisodeHooks:
         """Algorithm 2's guard, hand-over and finisher (:class:`eval.hybrid.HybridHooks`)."""
         from eval.hybrid import HybridHooks
 
@@ -333,7 +337,7 @@ class DMP(Condition):
 
         return DMPModels.load(path / "dmp")
 
-    def episode_hooks(self, task: Task, models, seed: int, trial: int, max_steps: int = 800) -> EpisodeHooks:
+    def episode_hooks(self, task: Task, models, seed: int, trial: int, max_steps: int = MAX_STEPS) -> EpisodeHooks:
         """The planner's plan cut to the grasp, then the DMP once the plan is done."""
         pick = keep_pick(task)
         grasp: dict = {}
@@ -359,12 +363,21 @@ class Imitation(Condition):
     parts = ("imitation",)
     missing_hint = DMP.missing_hint
 
+    def check_render_size(self, path: Path, camera_size: int) -> None:
+        """The policy must read images of ``camera_size`` (its spec's size)."""
+        from patchdata.models.specs import SkillSpecError, load_spec
+
+        try:
+            load_spec(path / "imitation").check_render_size(camera_size)
+        except SkillSpecError as exc:
+            raise ConditionError(f"{path / 'imitation'}: {exc}") from None
+
     def _load(self, path: Path):
         from eval.learned import ImitationModels
 
         return ImitationModels.load(path / "imitation")
 
-    def episode_hooks(self, task: Task, models, seed: int, trial: int, max_steps: int = 800) -> EpisodeHooks:
+    def episode_hooks(self, task: Task, models, seed: int, trial: int, max_steps: int = MAX_STEPS) -> EpisodeHooks:
         """No planner: the policy acts from the first step."""
         return EpisodeHooks(None, finisher=lambda reason: models.policy(), finisher_max_steps=max_steps)
 

@@ -37,6 +37,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from eval.conditions import MAX_STEPS
 from eval.hybrid import HybridHooks
 from patchdata.control import Command, Controller
 from patchdata.dataset.mcap_episode import EpisodeWriter
@@ -48,10 +49,6 @@ from recorders.episode import EpisodeRunner, episode_summary
 if TYPE_CHECKING:
     from patchdata.tasks.base import Observation, Task
 
-MAX_STEPS = 800
-"""Step budget of the hybrid's finishing controller (replan, then the skill): the evaluator's
-(:attr:`eval.protocol.EvalConfig.max_steps`)."""
-
 
 class CorrectionsError(ValueError):
     """A bundle or option cannot record corrections; the message says why and the fix (one line)."""
@@ -62,7 +59,7 @@ def check_bundle(path: Path, task: str) -> None:
     skill is the observation formulation (the one the demonstrator's labels are for)."""
     from eval.conditions import ConditionError, parse_condition
     from patchdata.models.bundle import BundleError, read_config
-    from patchdata.models.skill_spec import SkillSpec, SkillSpecError
+    from patchdata.models.specs import SkillSpec, SkillSpecError
 
     path = Path(path)
     try:

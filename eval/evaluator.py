@@ -20,7 +20,7 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from eval.conditions import Condition
+from eval.conditions import MAX_STEPS, Condition
 from patchdata.config import DictConfig
 
 EVAL_SEED_BASE = 1_000_000
@@ -39,7 +39,7 @@ class EvalConfig(DictConfig):
     images: bool = False
     """Log every camera with every frame (off: only what a controller reads is rendered)."""
     camera_size: int = 64
-    max_steps: int = 800
+    max_steps: int = MAX_STEPS
     """Step budget of a finishing controller (skill, DMP, policy)."""
 
 

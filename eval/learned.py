@@ -1,5 +1,7 @@
 """Trained bundles as the evaluator's controllers: the hybrid's models, the DMP, imitation.
 
+Every part is read through its spec (:mod:`patchdata.models.specs`), never by key.
+
 A ``patchdata train all`` bundle holds the parts ``failure_map``, ``vae``, ``skill`` (with
 its own ``vae``), ``initiation`` and, when full-demo sessions were given, ``dmp`` and
 ``imitation``. The hybrid sweep's bundles (models trained on N demonstrations) are
@@ -32,6 +34,7 @@ from scipy.spatial.transform import Rotation, Slerp
 
 from patchdata.control import Command, Controller
 from patchdata.geometry import Pose, clip_norm, step_toward
+from patchdata.models.specs import SKILL_MAX_STEPS, DMPSpec, FailureMapSpec, InitiationSpec, PolicySpec, SkillSpec
 from patchdata.planning.plan import Plan
 from patchdata.tasks.base import Observation, Task, down_quat
 from patchdata.vocabulary import Phase
@@ -57,29 +60,19 @@ def _target(obs: Observation, key: str) -> tuple[np.ndarray, float]:
 
 
 class ForestController(Controller):
-    """A random-forest policy on [VAE z of one camera, end-effector pose] (skill or imitation)."""
+    """A random-forest policy on [VAE z of one camera, end-effector pose] (skill or imitation),
+    as its :class:`~patchdata.models.specs.SkillSpec` says."""
 
-    def __init__(
-        self,
-        vae,
-        forest,
-        camera: str,
-        image_size: int,
-        frame: str,
-        phase: str,
-        max_steps: int = 600,
-        release_steps: int = 15,
-        action_encoding: str | None = None,
-    ) -> None:
+    def __init__(self, vae, forest, spec: SkillSpec, phase: str, release_steps: int = 15) -> None:
         self.vae = vae
-        self.action_encoding = action_encoding
+        self.action_encoding = spec.action_encoding
         self.forest = forest
-        self.cameras = (camera,)
-        self.camera = camera
-        self.image_size = int(image_size)
-        self.frame = frame
+        self.cameras = (spec.camera,)
+        self.camera = spec.camera
+        self.image_size = int(spec.image_size)
+        self.frame = spec.frame
         self.phase = phase
-        self.max_steps = max_steps
+        self.max_steps = spec.max_steps
         self.release_steps = release_steps
         self._steps = 0
         self._closed = False
@@ -133,11 +126,11 @@ class ObservationSkillController(Controller):
 
     cameras: tuple[str, ...] = ()
 
-    def __init__(self, forest, phase: str = Phase.SKILL, max_steps: int = 600, action_encoding: str | None = None) -> None:
+    def __init__(self, forest, spec: SkillSpec, phase: str = Phase.SKILL) -> None:
         self.forest = forest
-        self.action_encoding = action_encoding
+        self.action_encoding = spec.action_encoding
         self.phase = phase
-        self.max_steps = max_steps
+        self.max_steps = spec.max_steps
         self._steps = 0
         self._key = ""
         self._held = None
@@ -179,7 +172,7 @@ class ExpertSkill(Controller):
 
     noisy = False
 
-    def __init__(self, which: str, max_steps: int = 600, search=None) -> None:
+    def __init__(self, which: str, max_steps: int = SKILL_MAX_STEPS, search=None) -> None:
         self.which = which
         self.max_steps = max_steps
         self.search = search
@@ -207,74 +200,58 @@ class ExpertSkill(Controller):
 
 
 class HybridModels:
-    """The hybrid's failure map, initiation set and skill (see :class:`eval.hybrid.HybridModels`)."""
+    """The hybrid's failure map, initiation set and skill (see :class:`eval.hybrid.HybridModels`),
+    each with its spec; without a skill (``forest`` None) they only score plans."""
 
     def __init__(
         self,
         failure_map,
-        features: str,
-        threshold: float,
+        failure_spec: FailureMapSpec,
         initiation,
-        init_frame: str,
-        vae,
-        forest,
-        camera: str | None,
-        image_size: int | None,
-        skill_frame: str,
-        skill_steps: int = 600,
-        action_encoding: str | None = None,
-        spec=None,
+        initiation_spec: InitiationSpec,
+        forest=None,
+        skill_spec: SkillSpec | None = None,
+        vae=None,
         expert: str | None = None,
     ) -> None:
-        self.action_encoding = action_encoding
-        self.spec = spec
-        """The skill's :class:`~patchdata.models.skill_spec.SkillSpec`."""
+        self.failure_map = failure_map
+        self.failure_spec = failure_spec
+        self.initiation = initiation
+        self.initiation_spec = initiation_spec
+        self.forest = forest
+        self.skill_spec = skill_spec
+        self.vae = vae
         self.expert = expert
         """``observed`` or ``true``: a scripted expert acts instead of the learned skill (diagnostics)."""
         self.expert_search = None
         """With ``expert="observed"``: that demonstrator's settings (None: its defaults)."""
-        self.failure_map = failure_map
-        self.features = features
-        self.threshold = float(threshold)
-        self.initiation = initiation
-        self.init_frame = init_frame
-        self.vae = vae
-        self.forest = forest
-        self.camera = camera
-        self.image_size = image_size
-        self.skill_frame = skill_frame
-        self.skill_steps = skill_steps
+
+    @property
+    def threshold(self) -> float:
+        """The failure map's tau."""
+        return float(self.failure_spec.threshold)
+
+    @property
+    def init_frame(self) -> str:
+        """The frame of the initiation set's states."""
+        return self.initiation_spec.frame
 
     @classmethod
-    def load(cls, path: Path, skill_part: str = "skill", expert: str | None = None) -> "HybridModels":
+    def load(cls, path: Path, skill_part: str | None = "skill", expert: str | None = None) -> "HybridModels":
         """From a ``train all`` bundle; ``skill_part`` names the skill (``skill``, or ``skill_paper``:
-        the paper's formulation), ``expert`` puts a scripted expert in the skill's place."""
-        from patchdata.models.bundle import load_model, read_config
-        from patchdata.models.skill_spec import SkillSpec
+        the paper's formulation; None: no skill, the models only score plans), ``expert`` puts a
+        scripted expert in the skill's place."""
+        from patchdata.models.bundle import load_model
 
-        fm_doc = read_config(path / "failure_map")["config"]
-        init_doc = read_config(path / "initiation")["config"]
-        skill_doc = read_config(path / skill_part)["config"]
-        spec = SkillSpec.from_bundle_config(skill_doc)
+        failure_map, failure_spec = load_model(path / "failure_map"), FailureMapSpec.from_bundle(path / "failure_map")
+        initiation, initiation_spec = load_model(path / "initiation"), InitiationSpec.from_bundle(path / "initiation")
+        if skill_part is None:
+            return cls(failure_map, failure_spec, initiation, initiation_spec)
+        spec = SkillSpec.from_bundle(path / skill_part)
         vae = None
         if spec.reads_image:
             vae = load_model(path / skill_part / "vae") if (path / skill_part / "vae").exists() else load_model(path / "vae")
-        return cls(
-            load_model(path / "failure_map"),
-            fm_doc.get("features", "relative"),
-            fm_doc.get("threshold", 0.75),
-            load_model(path / "initiation"),
-            init_doc.get("frame", "relative"),
-            vae,
-            load_model(path / skill_part),
-            spec.camera,
-            spec.image_size,
-            spec.frame,
-            spec.max_steps,
-            action_encoding=spec.action_encoding,
-            spec=spec,
-            expert=expert,
-        )
+        return cls(failure_map, failure_spec, initiation, initiation_spec, load_model(path / skill_part), spec, vae, expert)
 
     def plan_failure(self, plan: Plan, obs: Observation, target_key: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """GP mean, standard deviation and transition index of the states along the plan."""
@@ -285,7 +262,7 @@ class HybridModels:
         target_pos, yaw = _target(obs, target_key)
         n = len(states.pos)
         X = failure_map_features(
-            self.features,
+            self.failure_spec.features,
             pos=states.pos,
             quat=states.quat,
             contact=states.contact,
@@ -311,12 +288,10 @@ class HybridModels:
     def skill(self) -> Controller:
         """A new skill controller (the expert of a diagnostic condition, if one is set)."""
         if self.expert is not None:
-            return ExpertSkill(self.expert, self.skill_steps, self.expert_search)
-        if self.spec is not None and self.spec.inputs == "observation":
-            return ObservationSkillController(self.forest, Phase.SKILL, self.skill_steps, self.action_encoding)
-        return ForestController(
-            self.vae, self.forest, self.camera, self.image_size, self.skill_frame, Phase.SKILL, self.skill_steps, action_encoding=self.action_encoding
-        )
+            return ExpertSkill(self.expert, self.skill_spec.max_steps, self.expert_search)
+        if self.skill_spec.inputs == "observation":
+            return ObservationSkillController(self.forest, self.skill_spec, Phase.SKILL)
+        return ForestController(self.vae, self.forest, self.skill_spec, Phase.SKILL)
 
 
 class DMPController(Controller):
@@ -364,20 +339,20 @@ class DMPController(Controller):
 class DMPModels:
     """The DMP part of a bundle."""
 
-    def __init__(self, dmp, config: dict) -> None:
+    def __init__(self, dmp, spec: DMPSpec) -> None:
         self.model = dmp
-        self.config = config
+        self.spec = spec
 
     @classmethod
     def load(cls, path: Path) -> "DMPModels":
         """From the bundle's ``dmp`` part."""
-        from patchdata.models.bundle import load_model, read_config
+        from patchdata.models.bundle import load_model
 
-        return cls(load_model(path), read_config(path)["config"])
+        return cls(load_model(path), DMPSpec.from_bundle(path))
 
     def dmp(self, place_yaw: float | None = None) -> Controller:
         """A new DMP controller."""
-        return DMPController(self.model, self.config["goal_in_target_frame"], self.config.get("frames", 100), self.config.get("dt", 0.05), place_yaw)
+        return DMPController(self.model, self.spec.goal_in_target_frame, self.spec.frames, self.spec.dt, place_yaw)
 
 
 class LeRobotController(Controller):
@@ -385,14 +360,14 @@ class LeRobotController(Controller):
 
     phase = Phase.POLICY
 
-    def __init__(self, policy, pre, post, cameras: tuple[str, ...], image_size: int, task_text: str, max_steps: int = 600, release_steps: int = 15) -> None:
+    def __init__(self, policy, pre, post, spec: PolicySpec, release_steps: int = 15) -> None:
         self.policy = policy
         self.pre = pre
         self.post = post
-        self.cameras = cameras
-        self.image_size = image_size
-        self.task_text = task_text
-        self.max_steps = max_steps
+        self.cameras = spec.cameras
+        self.image_size = spec.image_size
+        self.task_text = spec.task_text
+        self.max_steps = spec.max_steps
         self.release_steps = release_steps
         self._steps = 0
         self._closed = False
@@ -425,43 +400,35 @@ class LeRobotController(Controller):
 
 
 class ImitationModels:
-    """The imitation part of a bundle: a forest policy or a lerobot policy."""
+    """The imitation part of a bundle: a forest policy (a :class:`~patchdata.models.specs.SkillSpec`)
+    or a lerobot policy (a :class:`~patchdata.models.specs.PolicySpec`)."""
 
-    def __init__(self, path: Path, doc: dict) -> None:
+    def __init__(self, path: Path, model_type: str, spec: SkillSpec | PolicySpec) -> None:
         self.path = path
-        self.doc = doc
+        self.model_type = model_type
+        self.spec = spec
         self._loaded = None
 
     @classmethod
     def load(cls, path: Path) -> "ImitationModels":
         """From the bundle's ``imitation`` part."""
         from patchdata.models.bundle import read_config
+        from patchdata.models.specs import load_spec
 
-        return cls(path, read_config(path))
+        return cls(path, read_config(path)["model_type"], load_spec(path))
 
     def policy(self) -> Controller:
         """A new policy controller."""
         from patchdata.models.bundle import load_lerobot_processors, load_model
 
-        config = self.doc["config"]
-        if self.doc["model_type"] == "imitation-forest":
+        if self.model_type == "imitation-forest":
             if self._loaded is None:
                 self._loaded = (load_model(self.path / "vae"), load_model(self.path))
             vae, forest = self._loaded
-            return ForestController(
-                vae,
-                forest,
-                config["camera"],
-                int(config["image_size"]),
-                config.get("frame", "relative"),
-                Phase.POLICY,
-                action_encoding=config.get("action_encoding"),
-            )
+            return ForestController(vae, forest, self.spec, Phase.POLICY)
         if self._loaded is None:
             policy = load_model(self.path)
             policy.eval()
             self._loaded = (policy, *load_lerobot_processors(self.path))
         policy, pre, post = self._loaded
-        cameras = tuple(k.split(".")[-1] for k in policy.config.input_features if k.startswith("observation.images."))
-        size = int(next((f.shape[-1] for k, f in policy.config.input_features.items() if k.startswith("observation.images.")), 64))
-        return LeRobotController(policy, pre, post, cameras, size, config.get("task_text", ""))
+        return LeRobotController(policy, pre, post, self.spec)

@@ -201,13 +201,14 @@ def _run_parallel(out: Path, config: EvalConfig, items: list[Item], workers: int
 def finalize_sessions(out: Path, cells: list[Cell], config: EvalConfig) -> None:
     """Write each cell's transition table, LeRobot dataset and manifest from its MCAP files."""
     from patchdata.dataset.session import Session, rebuild_derived
+    from patchdata.tasks.config import TaskConfig
 
     for cell in cells:
         session = Session(out / cell.key)
         if not session.episode_paths():
             continue
         manifest_config = {**config.to_dict(), **cell.to_dict(), "use_videos": False, "created_by": "patchdata eval"}
-        rebuild_derived(session, manifest_config, 20)
+        rebuild_derived(session, manifest_config, TaskConfig().control_freq)
 
 
 def collect(out: Path, cells: list[Cell], config: EvalConfig) -> list[dict]:

@@ -192,24 +192,8 @@ def load_scoring_models(bundle: Path):
     """The bundle's failure map and initiation set as an :class:`eval.learned.HybridModels`
     (no skill: scoring never acts), so the map is evaluated along a plan exactly as the hybrid does."""
     from eval.learned import HybridModels
-    from patchdata.models.bundle import load_model, read_config
 
     try:
-        fm_doc = read_config(Path(bundle) / "failure_map")["config"]
-        init_doc = read_config(Path(bundle) / "initiation")["config"]
-        failure_map = load_model(Path(bundle) / "failure_map")
-        initiation = load_model(Path(bundle) / "initiation")
+        return HybridModels.load(Path(bundle), skill_part=None)
     except Exception as exc:  # damaged weights: any loader error
         raise SuggestError(f"{bundle} is damaged ({type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''}); train the bundle again") from None
-    return HybridModels(
-        failure_map,
-        fm_doc.get("features", "relative"),
-        fm_doc.get("threshold", 0.75),
-        initiation,
-        init_doc.get("frame", "relative"),
-        None,
-        None,
-        None,
-        None,
-        init_doc.get("frame", "relative"),
-    )

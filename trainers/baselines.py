@@ -83,6 +83,7 @@ def transport_and_insert(demo: Demonstrations) -> np.ndarray:
 def fit_dmp(refs: list[SessionRef], job: DMPJob, progress: bool = True) -> Trained:
     """Fit the goal-scaled DMP to one full-demo demonstration's transport and insertion."""
     from patchdata.models import DMP
+    from patchdata.models.specs import DMPSpec
     from trainers.plots import trajectory
 
     require_mode(refs, "full-demo", "the DMP")
@@ -117,6 +118,7 @@ def fit_dmp(refs: list[SessionRef], job: DMPJob, progress: bool = True) -> Train
         "quat_goal_in_target_frame": (turn * Rotation.from_quat(d.eef_quat[-1])).as_quat().tolist(),
         "segment": "expert frames from the grasp (the planner's, then its lift) to the release",
     }
+    config["spec"] = DMPSpec(goal_in_target_frame=tuple(config["goal_in_target_frame"]), frames=config["frames"], dt=dt).to_dict()
     metrics = {
         "rmse_same_goal_m": np.sqrt(np.mean((same - traj) ** 2, axis=0)).tolist(),
         "rmse_same_goal_unit_amplitude_m": np.sqrt(np.mean((unit - traj) ** 2, axis=0)).tolist(),

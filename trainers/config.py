@@ -15,6 +15,7 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field, fields
 
+from patchdata.models.specs import FAILURE_THRESHOLD, SKILL_MAX_STEPS
 from patchdata.vocabulary import Phase
 
 DEFAULT_CAMERA = "wrist"
@@ -56,7 +57,7 @@ class FailureMapJob(_Config):
     features: str = DEFAULT_FEATURES
     method: str = "auto"
     """``exact`` (scikit-learn GP regression), ``sparse`` (GPyTorch SVGP) or ``auto`` (by size)."""
-    threshold: float = 0.75
+    threshold: float = FAILURE_THRESHOLD
     cv_folds: int = 3
     """Folds grouped by episode for the held-out AUC."""
     n_jobs: int = 1
@@ -100,7 +101,7 @@ class SkillJob(_Config):
 
     inputs: str = "observation"
     """``observation`` or ``paper`` (:data:`SKILL_INPUTS`)."""
-    max_steps: int = 600
+    max_steps: int = SKILL_MAX_STEPS
     """The skill's step budget when it acts (evaluation)."""
     camera: str = DEFAULT_CAMERA
     frame: str = DEFAULT_FRAME

@@ -156,7 +156,11 @@ def fit_failure_map(refs: list[SessionRef], job: FailureMapJob, n_demos: int | N
         "fit_wall_s": fit_s,
         "fit_cpu_s": fit_cpu,
     }
-    config = {**job.to_dict(), "columns": list(feature_set(job.features).columns), "inputs": "transition start state s_t"}
+    from patchdata.models.specs import FailureMapSpec
+
+    columns = tuple(feature_set(job.features).columns)
+    spec = FailureMapSpec(features=job.features, columns=columns, threshold=job.threshold)
+    config = {**job.to_dict(), "columns": list(columns), "inputs": "transition start state s_t", "spec": spec.to_dict()}
     for attr in ("method_", "kernel_"):
         if hasattr(model, attr):
             config[attr.rstrip("_") + "_fitted"] = str(getattr(model, attr))

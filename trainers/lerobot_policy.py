@@ -33,6 +33,7 @@ import tempfile
 import time
 from pathlib import Path
 
+from patchdata.models.specs import PolicySpec
 from trainers.config import ImitationJob
 from trainers.result import Trained
 from trainers.sessions import DataError, SessionRef
@@ -223,6 +224,7 @@ def fit_lerobot_policy(refs: list[SessionRef], job: ImitationJob, progress: bool
         "input_features": sorted(policy_config.get("input_features", {})),
         "output_features": sorted(policy_config.get("output_features", {})),
         "dataset": f"patchdata/{ref.name} at {ref.root / 'lerobot'}",
+        "spec": PolicySpec.from_policy_config(job.policy, policy_config).to_dict(),
     }
     metrics = {
         "steps": job.steps,

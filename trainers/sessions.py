@@ -18,6 +18,7 @@ from pathlib import Path
 
 from patchdata.dataset import schema
 from patchdata.dataset.session import Session, SessionError
+from patchdata.tasks.config import TaskConfig
 
 
 class DataError(Exception):
@@ -112,7 +113,7 @@ def open_session(root: Path) -> SessionRef:
         mode=str(config.get("mode", "patch")),
         obstacle=bool(config.get("obstacle", False)),
         camera_size=int(config.get("camera_size", 0)),
-        fps=int((manifest.get("task_config") or {}).get("control_freq", 20)),
+        fps=int((manifest.get("task_config") or {}).get("control_freq", TaskConfig().control_freq)),
         episodes=tuple(int(e["episode"]) for e in entries),
         demo_episodes=tuple(int(e["episode"]) for e in entries if e.get("demo")),
         trials={int(e["episode"]): int(e.get("trial", -1)) for e in entries},

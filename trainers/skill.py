@@ -213,7 +213,7 @@ def fit_observation_skill(demos: Demonstrations, job: SkillJob, progress: bool =
     """The ``observation`` formulation: the skill observation row -> the setpoint's lead."""
     from patchdata.models.features import ACTION_COLUMNS, SKILL_OBSERVATION_COLUMNS, TOWARD_ENCODING, lead_targets, to_toward_frame
     from trainers.data import target_yaw
-    from patchdata.models.skill_spec import SkillSpec
+    from patchdata.models.specs import SkillSpec
 
     sub = _skill_frames(demos, job.phases)
     if not np.all(np.isfinite(sub.commanded)):
@@ -270,7 +270,7 @@ def fit_skill(refs: list[SessionRef], demos: Demonstrations, job: SkillJob, vae:
     started, cpu = time.perf_counter(), time.process_time()
     model = fit_forest(X, y, sub.groups, job, progress, "skill")
     metrics = _fit_metrics(model, X, sub, time.perf_counter() - started, time.process_time() - cpu)
-    from patchdata.models.skill_spec import SkillSpec
+    from patchdata.models.specs import SkillSpec
 
     metrics["representation"] = representation_metrics(X, sub, sub.groups, job.seed)
     spec = SkillSpec(
@@ -385,6 +385,8 @@ def heldout_initiation(states: np.ndarray, job: InitiationJob) -> dict:
 
 def fit_initiation(refs: list[SessionRef], demos: Demonstrations, job: InitiationJob, progress: bool = True) -> Trained:
     """Fit the initiation set on the skill's start states."""
+    from patchdata.models.specs import InitiationSpec
+
     states = initiation_states(demos, job.frame)
     with working(f"fit initiation set ({len(states)} demonstrations)", enabled=progress and len(states) > 50):
         model = make_initiation(job, len(states)).fit(states)
@@ -399,5 +401,6 @@ def fit_initiation(refs: list[SessionRef], demos: Demonstrations, job: Initiatio
         "columns": list(INITIATION_COLUMNS[job.frame]),
         "shrinkage_used": shrinkage_for(job, len(states)),
         "target": "perceived target slot at the skill's start" if job.frame == "relative" else None,
+        "spec": InitiationSpec(frame=job.frame, columns=tuple(INITIATION_COLUMNS[job.frame])).to_dict(),
     }
     return Trained("initiation", model=model, config=config, metrics=metrics)

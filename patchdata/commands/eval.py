@@ -47,6 +47,7 @@ from patchdata.commands.common import add_parallel_arguments, add_task_argument,
 def configure(parser: argparse.ArgumentParser) -> None:
     """Options of ``patchdata eval``; the conditions are listed from their registry."""
     from eval.conditions import condition_names, describe_conditions
+    from eval.evaluator import EvalConfig
 
     parser.epilog = f"conditions (--conditions):\n{describe_conditions()}"
     add_task_argument(parser)
@@ -63,8 +64,13 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", type=Path, required=True, metavar="DIR", help="output directory (resumed when it holds the same evaluation)")
     add_parallel_arguments(parser)
     parser.add_argument("--images", action="store_true", help="log every camera with every frame (slower; default: only what controllers read)")
-    parser.add_argument("--camera-size", type=int, default=64, metavar="PX", help="camera height and width (default: 64)")
-    parser.add_argument("--max-steps", type=int, default=800, metavar="N", help="step budget of the skill, DMP or policy (default: 800)")
+    defaults = EvalConfig()
+    parser.add_argument(
+        "--camera-size", type=int, default=defaults.camera_size, metavar="PX", help=f"camera height and width (default: {defaults.camera_size})"
+    )
+    parser.add_argument(
+        "--max-steps", type=int, default=defaults.max_steps, metavar="N", help=f"step budget of the skill, DMP or policy (default: {defaults.max_steps})"
+    )
 
 
 def parse_seeds(text: str) -> tuple[int, ...]:

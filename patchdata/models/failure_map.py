@@ -63,6 +63,8 @@ from typing import Any
 import numpy as np
 from sklearn.base import BaseEstimator
 from sklearn.exceptions import ConvergenceWarning
+
+from patchdata.models.specs import FAILURE_THRESHOLD
 from sklearn.metrics import roc_auc_score
 from sklearn.utils.validation import check_is_fitted, validate_data
 
@@ -91,7 +93,7 @@ class FailureMap(BaseEstimator):
     def __init__(
         self,
         method: str = "auto",
-        threshold: float = 0.75,
+        threshold: float = FAILURE_THRESHOLD,
         exact_max_points: int = 3000,
         n_inducing: int = 256,
         epochs: int = 2,

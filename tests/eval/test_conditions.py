@@ -81,6 +81,18 @@ def test_a_missing_part_names_how_to_train_it(tmp_path):
         parse_condition("expert-true").check_models(bundle, "shape-insertion-v0")
 
 
+def test_an_imitation_policy_is_never_fed_resized_images(tmp_path):
+    from patchdata.models.bundle import write_bundle
+
+    legacy = {"camera": "wrist", "image_size": 128, "frame": "relative", "policy": "forest"}  # written before the spec
+    part = write_bundle(tmp_path / "imitation", "imitation-forest", config=legacy)
+    bundle = write_bundle(tmp_path / "bundle", "hybrid", parts={"imitation": part})
+    imitation = parse_condition("imitation")
+    imitation.check_models(bundle, "shape-insertion-v0", camera_size=128)
+    with pytest.raises(ConditionError, match=r"imitation: the skill reads wrist images of 128 px but the evaluation renders 64 px; pass --camera-size 128"):
+        imitation.check_models(bundle, "shape-insertion-v0", camera_size=64)
+
+
 def test_eval_help_lists_the_registry():
     out = subprocess.run([sys.executable, "-m", "patchdata", "eval", "--help"], capture_output=True, text=True, timeout=120, check=True).stdout
     for name in condition_names():

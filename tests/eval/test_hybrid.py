@@ -14,6 +14,7 @@ from eval.hybrid import HybridHooks, plan_states
 from eval.learned import HybridModels
 from patchdata.models import FailureMap, ForestSkill, ImageVAE, InitiationSet
 from patchdata.models.features import failure_map_features
+from patchdata.models.specs import FailureMapSpec, InitiationSpec, SkillSpec
 from patchdata.rollout import Rollout, planner_seed, run_episode
 from patchdata.tasks import board
 
@@ -69,7 +70,8 @@ def _models(task, label: float, skill_parts) -> HybridModels:
     starts = np.array([[0.0, 0.07 + 0.002 * k, grip_above_bottom + 0.004, 0.7071, 0.7071, 0.0, 0.0, 0.0] for k in range(4)])
     iset = InitiationSet(quaternion_columns=(3, 4, 5, 6)).fit(starts)
     vae, forest = skill_parts
-    return HybridModels(fmap, "relative", 0.75, iset, "relative", vae, forest, "wrist", 32, "relative", skill_steps=5)
+    skill = SkillSpec(inputs="paper", columns=(), camera="wrist", image_size=32, frame="relative", action_encoding=None, max_steps=5)
+    return HybridModels(fmap, FailureMapSpec("relative", ()), iset, InitiationSpec("relative", ()), forest, skill, vae)
 
 
 @pytest.mark.parametrize("label", [1.0, 0.0])

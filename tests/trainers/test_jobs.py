@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from patchdata.models.bundle import describe, load_model, load_parts, read_config, read_metrics
+from patchdata.models.specs import FailureMapSpec, InitiationSpec, SkillSpec, load_spec
 from trainers.config import DMPJob, FailureMapJob, ImitationJob, SkillJob, VAEJob
 from trainers.data import demonstrations, failure_table
 from trainers.jobs import Jobs, run_job
@@ -49,6 +50,7 @@ def test_failure_map_beats_chance_on_held_out_episodes(refs, tmp_path):
     assert (path / "failure_map.png").exists()
     config = read_config(path)
     assert config["config"]["features"] == "relative" and config["sessions"][0]["fingerprint"] == refs[0].fingerprint
+    assert load_spec(path) == FailureMapSpec(features="relative", columns=tuple(config["config"]["columns"]), threshold=FailureMapJob().threshold)
     assert read_metrics(path)["heldout_auc"] == pytest.approx(heldout["auc"])
 
 
@@ -63,7 +65,6 @@ def test_vae_round_trips(refs, vae_result, tmp_path):
 
 def test_the_observation_skill_reads_its_spec_and_reports_its_phases(refs, tmp_path):
     from patchdata.models.features import SKILL_OBSERVATION_COLUMNS
-    from patchdata.models.skill_spec import SkillSpec
     from trainers.skill import observation_rows, skill_rows
 
     result = run_job("skill", refs, TINY, progress=False)
@@ -125,6 +126,7 @@ def test_initiation_set_round_trips(refs, tmp_path):
     assert np.array_equal(result.model.mahalanobis(states), loaded.mahalanobis(states))
     assert result.model.contains(states).all()
     assert np.allclose(result.model.sample(4, 0), loaded.sample(4, 0))
+    assert load_spec(path) == InitiationSpec(frame="relative", columns=tuple(read_config(path)["config"]["columns"]))
 
 
 def test_initiation_states_convert_back_to_the_world(refs):
@@ -159,6 +161,8 @@ def test_dmp_reproduces_its_demonstration(full_refs, tmp_path):
     path = result.save(tmp_path / "dmp", sessions(full_refs))
     assert np.array_equal(load_model(path).rollout(traj[0], goal), moved)
     assert read_config(path)["config"]["episode"] == e
+    spec = load_spec(path)
+    assert spec.frames == len(traj) and spec.dt == pytest.approx(1.0 / full_refs[s].fps)
 
 
 def test_imitation_forest_round_trips(full_refs, tmp_path):
@@ -166,6 +170,7 @@ def test_imitation_forest_round_trips(full_refs, tmp_path):
     result = run_job("imitation", full_refs, jobs, progress=False)
     path = result.save(tmp_path / "il", sessions(full_refs))
     assert read_config(path)["model_type"] == "imitation-forest"
+    assert load_spec(path) == SkillSpec.from_bundle_config(read_config(path)["config"]) and load_spec(path).camera == "wrist"
     demos = demonstrations(full_refs, whole_episode=True)
     from trainers.skill import latents, skill_inputs_of
 
