@@ -33,6 +33,7 @@ import numpy as np
 
 from patchdata.dataset import schema
 from patchdata.dataset.mcap_episode import DamagedEpisodeError, EpisodeData, read_episode
+from patchdata.tasks.registry import TrialObjects, UnknownTaskError, spec
 from patchdata.vocabulary import Phase
 from trainers.sessions import DataError, SessionRef, correction_episodes, first_demos, open_sessions
 
@@ -43,26 +44,17 @@ sessions' frames where the learned skill drove and the demonstrator labelled."""
 SKILL_CODE = schema.PHASES.index(Phase.EXPERT_SKILL)
 
 
-def target_frame(task: str, trial: int) -> str:
-    """The /tf child frame of the trial's target: the goal slot, or the door's handle."""
-    if task.startswith("shape-insertion"):
-        from patchdata.tasks.board import trials
-
-        return f"slot/{trials()[trial].shape}"
-    if task.startswith("door-opening"):
-        return "handle/door"
-    raise DataError(f"no target object is known for task {task!r}; train on shape-insertion or door-opening sessions")
-
-
-def held_frame(task: str, trial: int) -> tuple[str, float] | None:
-    """The /tf child frame of the object the trial carries and the turn that maps it onto
-    itself (:meth:`patchdata.tasks.base.Task.held_object`), or None."""
-    if task.startswith("shape-insertion"):
-        from patchdata.tasks.board import PIECES, trials
-
-        shape = trials()[trial].shape
-        return f"piece/{shape}", PIECES[shape].yaw_period
-    return None
+def trial_objects(ep: EpisodeData, task: str, trial: int) -> TrialObjects:
+    """The /tf child frames of an episode's target and carried object (with the turn that maps
+    it onto itself): as the episode's metadata records them, or -- sessions recorded before it
+    did -- as the task registry names them for ``trial``."""
+    recorded = TrialObjects.from_metadata(ep.metadata)
+    if recorded is not None:
+        return recorded
+    try:
+        return spec(task).trial_objects(trial)
+    except (UnknownTaskError, ValueError):
+        raise DataError(f"no target object is known for task {task!r}; train on sessions of a registered task that names one") from None
 
 
 def target_yaw(quat: np.ndarray) -> np.ndarray:
@@ -262,7 +254,7 @@ def failure_table(refs: list[SessionRef], episodes: list[tuple[int, int]] | None
             for e in np.unique(t["episode"]):
                 rows = np.flatnonzero(t["episode"].to_numpy() == e)
                 ep = _episode(ref, int(e))
-                name = target_frame(ref.task, int(t["trial"].iloc[rows[0]]))
+                name = trial_objects(ep, ref.task, int(t["trial"].iloc[rows[0]])).target
                 target_pos[rows], target_quat[rows] = _poses(ep, name, start[rows])
                 bar.update()
         tables.append(
@@ -293,11 +285,12 @@ def _episode_frames(s: int, ref: SessionRef, e: int, whole_episode: bool) -> Dem
     if rows.size == 0:
         return None
     trial = int(ep.summary.get("trial", ref.trials.get(e, -1)))
-    name = target_frame(ref.task, trial)
+    objects = trial_objects(ep, ref.task, trial)
+    name = objects.target
     target_pos, target_quat = _poses(ep, name, rows)
     skill_pos, skill_quat = _poses_preferring(ep, [f"close/{name}", name], rows)
     state = ep.state[rows].astype(np.float64)
-    held = held_frame(ref.task, trial)
+    held = objects.held
     if held is not None:
         held_pos, held_quat = _poses_preferring(ep, [f"close/{held[0]}", held[0]], rows)
     else:

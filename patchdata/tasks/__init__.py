@@ -7,7 +7,7 @@ Usage::
     task = make_task("door-opening", camera_size=64, obstacle=True)  # the obstacle where supported
 """
 
-from patchdata.tasks.registry import TaskSpec, UnknownTaskError, load_entry_point, make, make_task, register, registered, spec, unregister
+from patchdata.tasks.registry import TaskSpec, TrialObjects, UnknownTaskError, load_entry_point, make, make_task, register, registered, spec, unregister
 
 register(
     id="shape-insertion-v0",
@@ -22,6 +22,7 @@ register(
     pick_phases=("approach", "descend", "grasp", "lift"),
     probe="patchdata.probes:open_loop_insertion",
     viewer_scene="patchdata.viewer.scene:log_board",
+    objects="patchdata.tasks.board:trial_objects",
 )
 register(
     id="door-opening-v0",
@@ -32,6 +33,7 @@ register(
     expert="patchdata.experts.door_scripted:ScriptedDoorExpert",
     outcome="patchdata.tasks.door_opening:judge",
     pick_phases=("approach", "reach", "grasp"),
+    objects="patchdata.tasks.door_opening:trial_objects",
 )
 
-__all__ = ["TaskSpec", "UnknownTaskError", "load_entry_point", "make", "make_task", "register", "registered", "spec", "unregister"]
+__all__ = ["TaskSpec", "TrialObjects", "UnknownTaskError", "load_entry_point", "make", "make_task", "register", "registered", "spec", "unregister"]

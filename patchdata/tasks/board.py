@@ -16,6 +16,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from patchdata.tasks.registry import TrialObjects
+
 CELL_PITCH = 0.13
 """Distance between neighbouring cell centres, both directions."""
 
@@ -185,3 +187,10 @@ def obstacle_placement(trial: Trial) -> ObstaclePlacement:
     mid = start + direction * (gap_from + gap_to) / 2
     yaw = math.atan2(direction[1], direction[0])
     return ObstaclePlacement((float(mid[0]), float(mid[1])), float(yaw))
+
+
+def trial_objects(trial: int) -> TrialObjects:
+    """The perceived objects of ``trial``: its goal slot, and the piece it carries with the turn
+    that maps the piece onto itself."""
+    shape = trials()[trial].shape
+    return TrialObjects(f"slot/{shape}", (f"piece/{shape}", PIECES[shape].yaw_period))

@@ -55,6 +55,7 @@ from patchdata.geometry import Pose
 from patchdata.tasks.base import TABLE_TOP_Z, Observation, Task, TaskConfig, table_arena
 from patchdata.tasks.impedance import FRANKA_EXAMPLE, CartesianImpedance, ImpedanceSwitch
 from patchdata.tasks.outcome import Outcome, classify_door
+from patchdata.tasks.registry import TrialObjects
 
 
 # -- door -----------------------------------------------------------------------------
@@ -130,6 +131,15 @@ WOOD = (0.55, 0.36, 0.22, 1.0)
 FRAME_RGBA = (0.86, 0.84, 0.78, 1.0)
 BRASS = (0.85, 0.68, 0.3, 1.0)
 HINGE_RGBA = (0.35, 0.35, 0.38, 1.0)
+
+
+HANDLE_KEY = "handle/door"
+"""The perceived handle frame: every door trial's target."""
+
+
+def trial_objects(trial: int) -> TrialObjects:
+    """The perceived objects of ``trial``: the handle (nothing is carried)."""
+    return TrialObjects(HANDLE_KEY, None)
 
 
 @dataclass(frozen=True)
@@ -523,7 +533,7 @@ class DoorOpeningTask(Task):
 
     # -- scene --------------------------------------------------------------------------
     def target_key(self) -> str:
-        return "handle/door"
+        return HANDLE_KEY
 
     def _configure_trial(self, trial: int, rng: np.random.Generator) -> None:
         env = self.env

@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import re
 from dataclasses import dataclass, field, replace
-from typing import Any
+from typing import Any, NamedTuple
 
 from patchdata.entry_points import load_entry_point
 
@@ -35,6 +35,32 @@ class UnknownTaskError(KeyError):
 
     def __str__(self) -> str:
         return str(self.args[0])
+
+
+class TrialObjects(NamedTuple):
+    """The perceived objects a trial is about: what every recorded episode's metadata names
+    (``target_key``; ``held_object`` and ``held_yaw_period``) and what learned models express
+    poses relative to (:meth:`patchdata.tasks.base.Task.target_key`, ``held_object``)."""
+
+    target: str
+    """The object the trial's goal is defined on (e.g. ``"slot/circle"``)."""
+    held: tuple[str, float] | None
+    """The object carried to the target and the turn (radians) that maps it onto itself, or None."""
+
+    def metadata(self) -> dict[str, str]:
+        """The episode metadata entries that record them (MCAP metadata values are strings)."""
+        out = {"target_key": self.target}
+        if self.held is not None:
+            out.update(held_object=self.held[0], held_yaw_period=repr(float(self.held[1])))
+        return out
+
+    @classmethod
+    def from_metadata(cls, metadata: dict[str, str]) -> "TrialObjects | None":
+        """The objects an episode's metadata records (None for an episode recorded before it did)."""
+        if "target_key" not in metadata:
+            return None
+        held = (metadata["held_object"], float(metadata["held_yaw_period"])) if "held_object" in metadata else None
+        return cls(metadata["target_key"], held)
 
 
 @dataclass(frozen=True)
@@ -64,6 +90,8 @@ class TaskSpec:
     """Optional open-loop probe ``probe(task, poses=...)`` (``patchdata trial``)."""
     viewer_scene: str | None = None
     """Optional ``log_scene(rec, ...)`` drawing the task's static scene in Rerun."""
+    objects: str | None = None
+    """Function ``objects(trial) -> TrialObjects``: the perceived objects of a trial."""
     kwargs: dict = field(default_factory=dict)
 
     @property
@@ -103,6 +131,12 @@ class TaskSpec:
             raise ValueError(f"task {self.id} has no observation-only expert; use the scripted one")
         return load_entry_point(self.observed_expert)(task, config)
 
+    def trial_objects(self, trial: int) -> TrialObjects:
+        """The perceived objects of ``trial`` (ValueError if the task names none)."""
+        if self.objects is None:
+            raise ValueError(f"task {self.id} names no target object")
+        return load_entry_point(self.objects)(trial)
+
     def judge(self, task):
         """The outcome of ``task``'s current true state."""
         if self.outcome is None:
@@ -117,7 +151,7 @@ def register(id: str, entry_point: str, description: str, n_trials: int, support
     """Register a task under a versioned id such as ``"door-opening-v0"``.
 
     ``parts`` are the other :class:`TaskSpec` fields (``planner``, ``expert``, ``outcome``,
-    ``pick_phases``, ``probe``, ``viewer_scene``) and ``kwargs`` for the task's config.
+    ``pick_phases``, ``probe``, ``viewer_scene``, ``objects``) and ``kwargs`` for the task's config.
     """
     match = _ID.match(id)
     if match is None or match.group("version") is None:

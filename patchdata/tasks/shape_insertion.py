@@ -282,13 +282,13 @@ class ShapeInsertionTask(Task):
         return f"trial {t.index}: {t.shape} piece from the {t.start_cell} cell into the {t.goal_cell} slot"
 
     def target_key(self) -> str:
-        return f"slot/{self.trial.shape}"
+        return board.trial_objects(self.trial.index).target
 
     def close_range_keys(self) -> tuple[str, ...]:
         return (self.target_key(), f"piece/{self.trial.shape}")
 
     def held_object(self) -> tuple[str, float]:
-        return f"piece/{self.trial.shape}", board.PIECES[self.trial.shape].yaw_period
+        return board.trial_objects(self.trial.index).held
 
     # -- scene --------------------------------------------------------------------------
     def _configure_trial(self, trial: int, rng: np.random.Generator) -> None:

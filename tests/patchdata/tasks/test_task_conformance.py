@@ -66,3 +66,12 @@ def test_steps_and_observes(task):
 def test_trial_out_of_range(task):
     with pytest.raises(IndexError, match="out of range"):
         task.reset(trial=task.n_trials, seed=0)
+
+
+def test_the_registry_names_the_objects_the_task_reports(task):
+    for trial in (0, task.n_trials - 1):
+        task.reset(trial=trial, seed=0)
+        objects = task.spec.trial_objects(trial)
+        assert objects == (task.target_key(), task.held_object())
+        assert objects.target in task.observe().objects
+        assert type(objects).from_metadata({"trial": str(trial), **objects.metadata()}) == objects
