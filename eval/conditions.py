@@ -47,9 +47,7 @@ from patchdata.vocabulary import FinishReason
 
 if TYPE_CHECKING:
     from patchdata.control import Controller
-    from patchdata.planning.plan import Plan
-    from patchdata.rollout import Rollout
-    from patchdata.tasks.base import Observation, Task
+    from patchdata.tasks.base import Task
 
 MAX_STEPS = 800
 """Step budget of a condition's finishing controller (replan then skill, DMP, policy): the
@@ -84,15 +82,6 @@ class EpisodeHooks:
             "finisher": self.finisher,
             "finisher_max_steps": self.finisher_max_steps,
         }
-
-
-def keep_pick(task: Task) -> Callable[[Plan | None, Observation, Rollout], Plan | None]:
-    """A guard that keeps only the grasp of the plan (the task's ``pick_phases``)."""
-
-    def guard(plan: Plan | None, obs: Observation, rollout: Rollout) -> Plan | None:
-        return None if plan is None else plan.keeping(task.spec.pick_phases)
-
-    return guard
 
 
 def _read(path: Path) -> dict:
@@ -339,6 +328,8 @@ class DMP(Condition):
 
     def episode_hooks(self, task: Task, models, seed: int, trial: int, max_steps: int = MAX_STEPS) -> EpisodeHooks:
         """The planner's plan cut to the grasp, then the DMP once the plan is done."""
+        from patchdata.runner import keep_pick
+
         pick = keep_pick(task)
         grasp: dict = {}
 

@@ -40,8 +40,8 @@ import numpy as np
 from eval.conditions import MAX_STEPS
 from eval.hybrid import HybridHooks
 from patchdata.control import Command, Controller
-from patchdata.dataset.mcap_episode import EpisodeWriter
 from patchdata.rollout import Rollout, run_episode
+from patchdata.runner import episode_metadata, logged_episode
 from patchdata.vocabulary import Phase
 from recorders.config import RecorderConfig, episode_start
 from recorders.episode import EpisodeRunner, episode_summary
@@ -195,21 +195,13 @@ class CorrectionsRunner(EpisodeRunner):
         """Record one corrections episode into ``path``; returns its summary."""
         cfg, task = self.config, self.task
         trial, seed = episode_start(cfg, episode, task.n_trials)
-        metadata = {
-            "episode": episode,
-            "trial": trial,
-            "seed": seed,
-            "task": task.task_id,
-            "description": task.describe_trial(trial),
-            "mode": cfg.mode,
-            "models": cfg.models,
-        }
+        metadata = episode_metadata(task, episode, trial, seed, cfg.mode, models=cfg.models)
         self.models.reset()
-        with EpisodeWriter(path, fps=task.config.control_freq, metadata=metadata, attachments=attachments) as writer:
-            sink = self.viewer.tee(writer, metadata) if self.viewer is not None else writer
+        hooks = HybridHooks(task, self.models, seed=seed, trial=trial, executor=self.executor)
+
+        def run(sink):
             rollout = Rollout(task, self.detector, writer=sink, noise=0.0)
-            hooks = HybridHooks(task, self.models, seed=seed, trial=trial, executor=self.executor)
-            result = run_episode(
+            return run_episode(
                 rollout,
                 trial,
                 seed,
@@ -220,19 +212,18 @@ class CorrectionsRunner(EpisodeRunner):
                 finisher=hooks.finisher,
                 finisher_max_steps=MAX_STEPS,
             )
-            summary = episode_summary(episode, result)
-            summary.update(
-                {
-                    "demo": False,  # nobody demonstrated: the learned skill drove
-                    "corrected_frames": self.models.corrected_frames(),
-                    "finisher": result.finisher,
-                    "finisher_steps": result.finisher_steps,
-                    **hooks.summary(),
-                }
-            )
-            sink.write_phase(result.frames, "done", result.outcome.outcome)
-            sink.write_summary(result.frames, summary)
-        return summary
+
+        def summarize(result) -> dict:
+            return {
+                **episode_summary(episode, result),
+                "demo": False,  # nobody demonstrated: the learned skill drove
+                "corrected_frames": self.models.corrected_frames(),
+                "finisher": result.finisher,
+                "finisher_steps": result.finisher_steps,
+                **hooks.summary(),
+            }
+
+        return logged_episode(path, task, metadata, run, summarize, attachments, self.viewer)
 
 
 def record_corrections(

@@ -114,9 +114,9 @@ class Evaluator:
     def run(self, item: Item) -> dict:
         """Run and log one episode; returns its summary."""
         from patchdata.anomaly import AnomalyDetector
-        from patchdata.dataset.mcap_episode import EpisodeWriter
         from patchdata.dataset.session import Session
         from patchdata.rollout import Rollout, run_episode
+        from patchdata.runner import episode_metadata, logged_episode
         from recorders.episode import episode_summary
 
         cell, config = item.cell, self.config
@@ -124,36 +124,27 @@ class Evaluator:
         session = Session(self.out / cell.key)
         session.episode_dir.mkdir(parents=True, exist_ok=True)
         seed = EVAL_SEED_BASE + item.seed
-        metadata = {
-            "episode": item.episode,
-            "trial": item.trial,
-            "seed": seed,
-            "task": task.task_id,
-            "description": task.describe_trial(item.trial),
-            "mode": "eval",
-            "condition": cell.condition.name,
-        }
+        metadata = episode_metadata(task, item.episode, item.trial, seed, "eval", condition=cell.condition.name)
         hooks = cell.condition.episode_hooks(task, self.models(cell), seed, item.trial, config.max_steps)
         t0 = time.perf_counter()
-        with EpisodeWriter(session.episode_path(item.episode), fps=task.config.control_freq, metadata=metadata) as writer:
-            cameras = None if config.images else ()
-            rollout = Rollout(task, AnomalyDetector(), writer=writer, cameras=cameras)
-            result = run_episode(rollout, item.trial, seed, **hooks.run_kwargs())
-            summary = episode_summary(item.episode, result)
-            summary.update(
-                {
-                    "condition": cell.condition.name,
-                    "demo": False,
-                    "eval_seed": item.seed,
-                    "time_s": round(time.perf_counter() - t0, 3),
-                    "finisher": result.finisher,
-                    "finisher_steps": result.finisher_steps,
-                    **hooks.summary(),
-                }
-            )
-            writer.write_phase(result.frames, "done", result.outcome.outcome)
-            writer.write_summary(result.frames, summary)
-        return summary
+
+        def run(sink):
+            rollout = Rollout(task, AnomalyDetector(), writer=sink, cameras=None if config.images else ())
+            return run_episode(rollout, item.trial, seed, **hooks.run_kwargs())
+
+        def summarize(result) -> dict:
+            return {
+                **episode_summary(item.episode, result),
+                "condition": cell.condition.name,
+                "demo": False,
+                "eval_seed": item.seed,
+                "time_s": round(time.perf_counter() - t0, 3),
+                "finisher": result.finisher,
+                "finisher_steps": result.finisher_steps,
+                **hooks.summary(),
+            }
+
+        return logged_episode(session.episode_path(item.episode), task, metadata, run, summarize)
 
     def close(self) -> None:
         """Release the simulators."""

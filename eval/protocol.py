@@ -36,7 +36,6 @@ Usage::
 from __future__ import annotations
 
 import json
-import multiprocessing as mp
 from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -100,7 +99,7 @@ def work_items(out: Path, cells: list[Cell], config: EvalConfig) -> list[Item]:
     return items
 
 
-def _worker(out: str, config: EvalConfig, items: list[Item], queue, threads: int) -> None:
+def _worker(out: str, config: EvalConfig, items: list[Item], threads: int, queue) -> None:
     from patchdata._runtime import limit_threads
 
     limit_threads(threads)
@@ -173,27 +172,9 @@ def run_cells(
 
 
 def _run_parallel(out: Path, config: EvalConfig, items: list[Item], workers: int, report: Callable[[dict], None]) -> None:
-    ctx = mp.get_context("spawn")
-    queue = ctx.Queue()
-    shards = [items[i::workers] for i in range(workers) if items[i::workers]]
-    procs = [ctx.Process(target=_worker, args=(str(out), config, shard, queue, 1), daemon=True) for shard in shards]
-    for p in procs:
-        p.start()
-    running, errors = len(procs), []
-    try:
-        while running:
-            msg = queue.get()
-            if msg.get("worker_done"):
-                running -= 1
-                if "error" in msg:
-                    errors.append(msg)
-                continue
-            report(msg)
-    finally:
-        for p in procs:
-            if p.is_alive():
-                p.terminate()
-            p.join(timeout=10)
+    from patchdata.runner import run_in_processes, shards
+
+    errors = run_in_processes(_worker, [(str(out), config, shard, 1) for shard in shards(items, workers)], report)
     if errors:
         raise RuntimeError(f"an evaluation worker failed: {errors[0]['error']}\n{errors[0].get('traceback', '')}")
 

@@ -36,11 +36,11 @@ from typing import TYPE_CHECKING
 
 from patchdata.anomaly import AnomalyDetector, Transition
 from patchdata.control import Controller, GeneratorController
-from patchdata.dataset.mcap_episode import EpisodeWriter
 from patchdata.experts.teleop import Handover
 from patchdata.planning.executor import ExecutorConfig
 from patchdata.planning.plan import Plan
 from patchdata.rollout import EpisodeResult, Rollout, run_episode
+from patchdata.runner import episode_metadata, keep_pick, logged_episode
 from patchdata.tasks.base import Observation, Task
 from patchdata.vocabulary import FinishReason
 from recorders.config import SCRIPTED_EXPERTS, RecorderConfig, episode_start
@@ -90,9 +90,9 @@ class Algorithm1:
 
     def guard(self, plan: Plan | None, obs: Observation, rollout: Rollout) -> Plan | None:
         """Full-demo mode keeps only the grasp of the plan."""
-        if plan is None or self.config.mode != "full-demo":
+        if self.config.mode != "full-demo":
             return plan
-        return plan.keeping(self.task.spec.pick_phases)
+        return keep_pick(self.task)(plan, obs, rollout)
 
     def handover(self, transition: Transition) -> bool:
         """Patch mode stops the plan at the first unexpected transition."""
@@ -184,15 +184,12 @@ class EpisodeRunner:
         """Record one episode into ``path``; returns its summary."""
         cfg, task = self.config, self.task
         trial, seed = episode_start(cfg, episode, task.n_trials)
-        metadata = {"episode": episode, "trial": trial, "seed": seed, "task": task.task_id, "description": task.describe_trial(trial), "mode": cfg.mode}
-        with EpisodeWriter(path, fps=task.config.control_freq, metadata=metadata, attachments=attachments) as writer:
-            sink = self.viewer.tee(writer, metadata) if self.viewer is not None else writer
-            rollout = Rollout(task, self.detector, writer=sink, noise=cfg.noise)
-            result = record_episode(rollout, trial, seed, cfg, self.executor, self.device)
-            summary = episode_summary(episode, result)
-            sink.write_phase(result.frames, "done", result.outcome.outcome)
-            sink.write_summary(result.frames, summary)
-        return summary
+        metadata = episode_metadata(task, episode, trial, seed, cfg.mode)
+
+        def run(sink) -> EpisodeResult:
+            return record_episode(Rollout(task, self.detector, writer=sink, noise=cfg.noise), trial, seed, cfg, self.executor, self.device)
+
+        return logged_episode(path, task, metadata, run, lambda result: episode_summary(episode, result), attachments, self.viewer)
 
     def config_attachment(self) -> dict[str, bytes]:
         """Everything that configures an episode, as the MCAP attachment ``config.json``."""

@@ -27,7 +27,6 @@ full-disk handling (``--mode corrections``: :func:`eval.corrections.record_corre
 from __future__ import annotations
 
 import errno
-import multiprocessing as mp
 import os
 import shutil
 import time
@@ -99,7 +98,7 @@ def _run_episodes(
         task.close()
 
 
-def _worker(root: str, config: RecorderConfig, episodes: list[int], queue, viewer: LiveViewer | None = None, make_runner: Callable | None = None) -> None:
+def _worker(root: str, config: RecorderConfig, episodes: list[int], viewer: LiveViewer | None, make_runner: Callable | None, queue) -> None:
     from patchdata._runtime import limit_threads
 
     limit_threads(1)  # one simulator per core
@@ -311,29 +310,12 @@ def _run_parallel(
     viewer: LiveViewer | None = None,
     runner: Callable | None = None,
 ) -> None:
-    ctx = mp.get_context("spawn")
-    queue = ctx.Queue()
-    shards = [todo[i::workers] for i in range(workers) if todo[i::workers]]
-    procs = [ctx.Process(target=_worker, args=(root, config, shard, queue, viewer, runner), daemon=True) for shard in shards]
-    for p in procs:
-        p.start()
-    running = len(procs)
-    errors = []
-    try:
-        while running:
-            msg = queue.get()
-            if msg.get("worker_done"):
-                running -= 1
-                if msg.get("errno") in WRITE_ERRNOS:
-                    raise _WriteFailed(msg["errno"], msg.get("filename"))  # stop the others: the disk is full
-                if "error" in msg:
-                    errors.append(msg["error"])
-                continue
-            report(msg)
-    finally:
-        for p in procs:
-            if p.is_alive():
-                p.terminate()
-            p.join(timeout=10)
+    from patchdata.runner import run_in_processes, shards
+
+    def on_done(msg: dict) -> None:
+        if msg.get("errno") in WRITE_ERRNOS:
+            raise _WriteFailed(msg["errno"], msg.get("filename"))  # stop the others: the disk is full
+
+    errors = run_in_processes(_worker, [(root, config, shard, viewer, runner) for shard in shards(todo, workers)], report, on_done)
     if errors:
-        raise RuntimeError(f"a recording worker failed: {errors[0]}")
+        raise RuntimeError(f"a recording worker failed: {errors[0]['error']}")

@@ -12,7 +12,7 @@ import pytest
 
 from patchdata.dataset import schema
 from patchdata.dataset.mcap_episode import read_episode
-from trainers.data import SKILL_CODE, demonstrations, episodes_through_demo, failure_table, target_frame
+from trainers.data import SKILL_CODE, demonstrations, episodes_through_demo, failure_table, trial_objects
 from trainers.frames import cache_path, session_frames
 from trainers.sessions import DataError, open_session, open_sessions
 
@@ -41,12 +41,29 @@ def test_failure_table_rows_labels_and_perceived_target(refs, patch_session):
     # each later transition starts where the previous one ended
     ends = parquet[parquet["episode"] == ep].sort_values("frame_index")["frame_index"].to_numpy()
     assert np.array_equal(table.frame_index[rows[1:]], ends[:-1])
-    name = f"perceived/{target_frame(refs[0].task, int(table.trial[rows[0]]))}"
+    name = f"perceived/{trial_objects(episode, refs[0].task, int(table.trial[rows[0]])).target}"
     for r in rows[:5]:
         pos, quat = episode.transforms[int(table.frame_index[r])][name]
         assert np.allclose(table.target_pos[r], pos) and np.allclose(table.target_quat[r], quat)
     # the start state of a transition is the recorded end-effector pose at its start frame
     assert np.allclose(table.start_pos[rows[1]], episode.state[int(table.frame_index[rows[1]]), :3], atol=1e-4)
+
+
+def test_an_episodes_objects_come_from_its_metadata_or_for_old_sessions_from_the_task_registry(refs, patch_session):
+    from types import SimpleNamespace
+
+    from patchdata.tasks import board
+
+    episode = read_episode(next((patch_session / schema.EPISODE_DIR).glob("*.mcap")), with_images=False)
+    trial = int(episode.metadata["trial"])
+    shape = board.trials()[trial].shape
+    assert episode.metadata["target_key"] == f"slot/{shape}"  # recorded with every episode
+    assert trial_objects(episode, refs[0].task, trial) == (f"slot/{shape}", (f"piece/{shape}", board.PIECES[shape].yaw_period))
+    old = SimpleNamespace(metadata={"trial": str(trial)})  # an episode recorded before the key
+    assert trial_objects(old, "shape-insertion-v0", trial) == trial_objects(episode, refs[0].task, trial)
+    assert trial_objects(old, "door-opening-v0", 3) == ("handle/door", None)
+    with pytest.raises(DataError, match="no target object is known"):
+        trial_objects(old, "juggling-v0", 0)
 
 
 def test_demonstrations_hold_the_expert_segments(refs):
