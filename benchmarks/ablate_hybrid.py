@@ -99,7 +99,8 @@ def _run(index: int, job: tuple[str, list[int], int, str, int, bool], queue) -> 
     from eval.conditions import parse_condition
     from eval.protocol import EVAL_SEED_BASE
     from patchdata.anomaly import AnomalyDetector
-    from patchdata.rollout import Rollout, run_episode
+    from patchdata.episode import run_episode
+    from patchdata.rollout import Rollout
 
     task, models = _task(variant, camera_size, obstacle), _models(variant, Path(bundle))
     condition = parse_condition("hybrid")

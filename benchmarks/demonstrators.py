@@ -55,7 +55,8 @@ def run_config(name: str, spec: dict, trials: list[int], seed: int, noise: float
     from patchdata.anomaly import AnomalyDetector
     from patchdata.control import GeneratorController
     from patchdata.experts.observed import ObservedInsertionExpert, SearchConfig
-    from patchdata.rollout import Rollout, run_episode
+    from patchdata.episode import run_episode
+    from patchdata.rollout import Rollout
     from patchdata.tasks import spec as task_spec
     from patchdata.vocabulary import FinishReason
 

@@ -51,7 +51,8 @@ def main() -> None:
     from eval.learned import HybridModels
     from eval.protocol import EVAL_SEED_BASE
     from patchdata.commands.common import parse_trials
-    from patchdata.rollout import Rollout, run_episode
+    from patchdata.episode import run_episode
+    from patchdata.rollout import Rollout
     from patchdata.tasks import make
     from trainers.data import demonstrations, load
     from trainers.skill import initiation_states

@@ -105,7 +105,7 @@ def main() -> None:
 def _plan_cpu(task, trial: int, seed: int, settings):
     from patchdata import speed
     from patchdata.planning.plan import NoPlanError
-    from patchdata.rollout import planner_seed
+    from patchdata.episode import planner_seed
 
     obs = task.reset(trial=trial, seed=seed)
     with speed.using(settings):

@@ -64,7 +64,7 @@ class ConditionError(ValueError):
 
 @dataclass
 class EpisodeHooks:
-    """Everything :func:`patchdata.rollout.run_episode` needs for one condition and episode."""
+    """Everything :func:`patchdata.episode.run_episode` needs for one condition and episode."""
 
     make_planner: Callable[[Any], Any] | None
     guard: Callable | None = None

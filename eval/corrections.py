@@ -40,7 +40,8 @@ import numpy as np
 from eval.conditions import MAX_STEPS
 from eval.hybrid import HybridHooks
 from patchdata.control import Command, Controller
-from patchdata.rollout import Rollout, run_episode
+from patchdata.episode import run_episode
+from patchdata.rollout import Rollout
 from patchdata.runner import episode_metadata, logged_episode
 from patchdata.vocabulary import Phase
 from recorders.config import RecorderConfig, episode_start

@@ -115,7 +115,8 @@ class Evaluator:
         """Run and log one episode; returns its summary."""
         from patchdata.anomaly import AnomalyDetector
         from patchdata.dataset.session import Session
-        from patchdata.rollout import Rollout, run_episode
+        from patchdata.episode import run_episode
+        from patchdata.rollout import Rollout
         from patchdata.runner import episode_metadata, logged_episode
         from recorders.episode import episode_summary
 

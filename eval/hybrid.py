@@ -6,7 +6,7 @@
    and the states between them along the planned path, every :data:`PATH_STEP_M`, with the
    perceived target as reference (see :func:`plan_states`). If any has a predicted failure probability
    (the GP mean) of at least tau, the planner replans to a sample of the skill's initiation
-   set (:class:`~patchdata.rollout.Redirect`), that plan is executed, and the skill acts.
+   set (:class:`~patchdata.episode.Redirect`), that plan is executed, and the skill acts.
 2. If the failure map predicted nothing, the plan executes; an unexpected transition during
    execution (a failure the map did not predict) hands over the same way: replan from there
    to a sample of the initiation set, execute, then the skill (the paper's recovery).
@@ -39,7 +39,8 @@ from patchdata.control import Checkpoint, Command, Controller, Decision
 from patchdata.geometry import Pose
 from patchdata.planning.executor import ExecutorConfig, PlanExecutor
 from patchdata.planning.plan import NoPlanError, Plan
-from patchdata.rollout import Redirect, Rollout
+from patchdata.episode import Redirect
+from patchdata.rollout import Rollout
 from patchdata.tasks.base import Observation, Task
 from patchdata.vocabulary import DecisionKind, FinishReason, Phase
 

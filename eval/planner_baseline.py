@@ -1,6 +1,6 @@
 """The pure-planner baseline: plan on the approximate model, execute, label, judge.
 
-It is :func:`patchdata.rollout.run_episode` with no hand-over and no finisher. For every
+It is :func:`patchdata.episode.run_episode` with no hand-over and no finisher. For every
 selected trial: reset the task, plan from the observation (the planner sees only
 perceived poses), run the whole plan on the true simulation waypoint by waypoint with the
 anomaly detector labelling every transition, and judge the outcome on the true state. A trial
@@ -22,7 +22,8 @@ from dataclasses import asdict, dataclass, field
 
 from patchdata.anomaly import AnomalyDetector, TransitionModel
 from patchdata.planning.executor import ExecutorConfig
-from patchdata.rollout import EpisodeResult, Rollout, run_episode
+from patchdata.episode import EpisodeResult, run_episode
+from patchdata.rollout import Rollout
 from patchdata.config import DictConfig
 
 OUTCOMES = ("success", "partial", "failure")

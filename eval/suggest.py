@@ -208,7 +208,7 @@ def score_candidate(
     """Reset ``task`` to ``(trial, seed)``, plan, and score the pair (module docstring);
     ``sigma_prior`` is :func:`prior_sigma` of the map (computed when not given)."""
     from patchdata.planning.plan import NoPlanError
-    from patchdata.rollout import planner_seed
+    from patchdata.episode import planner_seed
 
     obs = task.reset(trial=trial, seed=seed)
     key = task.target_key()

@@ -1,4 +1,4 @@
-"""The one rollout loop every controller runs on, and the episode skeleton built on it.
+"""The one rollout loop every controller runs on.
 
 :class:`Rollout` holds a task, the anomaly detector and (optionally) an episode writer. Its
 :meth:`Rollout.run` asks a :class:`~patchdata.control.Controller` for actions, steps the task
@@ -8,27 +8,13 @@ labels each plan transition at the controller's :class:`~patchdata.control.Check
 decisions and phase changes, and stops when the controller is done, a step budget runs out,
 or the ``handover`` hook says so after a labelled transition.
 
-:func:`run_episode` is the episode skeleton of every caller -- the recorder's Algorithm 1,
-the pure-planner baseline, the DMP baseline and the hybrid controller of Algorithm 2 are
-this one function with different hooks (:func:`execute_plan` runs one plan alone, without it):
-
-1. reset the task to ``(trial, seed)`` and plan on the approximate model (``planner``; a
-   planner that raises :class:`~patchdata.planning.plan.NoPlanError` leaves no plan);
-2. ``guard(plan, obs, rollout)`` sees the plan (its expected states) before execution and
-   returns the plan to execute -- the same one or a truncated one -- or a :class:`Redirect`
-   holding a new plan to another goal (Algorithm 2's replan to the skill's initiation set,
-   whose frames get the phase ``redirect_phase``), or None to execute nothing;
-3. the plan executes; after every labelled transition ``handover(transition)`` may stop it
-   (Algorithm 1 at the first unexpected transition, Algorithm 2's recovery);
-4. ``finisher(reason)`` may return a controller to finish the task; the reason is a
-   :class:`~patchdata.vocabulary.FinishReason`: ``"handover"`` (the plan was stopped),
-   ``"no_plan"``, ``"plan_done"`` (the planner's plan ran to its end), ``"redirected"`` (the
-   guard's other plan ran to its end) or ``"no_planner"``;
-5. the outcome is judged on the true state.
+The episode skeleton built on it -- reset, plan, guard, execute, finish, judge -- is
+:func:`patchdata.episode.run_episode`; the task checkpoint and the buffer of a reviewed take
+are :mod:`patchdata.takes`.
 
 **Reviewed takes.** A controller whose ``review`` attribute is true (a person
 demonstrating, :mod:`patchdata.experts.teleop`) runs as a *take*: the loop checkpoints the
-task (:class:`TaskCheckpoint`) and buffers everything the take logs instead of writing it.
+task (:class:`~patchdata.takes.TaskCheckpoint`) and buffers everything the take logs instead of writing it.
 The controller gives its verdict as a :class:`~patchdata.control.Decision` of kind
 ``DecisionKind.REVIEW`` with ``{"verdict": "accept" | "discard" | "redo"}`` (a
 :class:`~patchdata.vocabulary.Verdict`): *accept* writes the
@@ -43,15 +29,13 @@ report it.
 Usage::
 
     rollout = Rollout(task, AnomalyDetector(), writer=None)
-    result = run_episode(rollout, trial=3, seed=5, make_planner=task.spec.make_planner,
-                         handover=lambda t: t.unexpected,
-                         finisher=lambda reason: expert if reason == FinishReason.HANDOVER else None)
-    result.outcome.outcome, result.n_unexpected, result.frames
+    rollout.reset(trial=3, seed=5)
+    segment = rollout.run(controller, max_steps=600, handover=lambda t: t.unexpected)
+    segment.steps, segment.transitions, rollout.frames
 """
 
 from __future__ import annotations
 
-import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, Protocol
@@ -62,23 +46,20 @@ from patchdata.anomaly import AnomalyDetector, RobotState, Transition
 from patchdata.control import Checkpoint, Command, Controller, Decision
 from patchdata.experts.dart import DartNoise
 from patchdata.files import jsonable
-from patchdata.vocabulary import DecisionKind, FinishReason, Phase, ReviewOutcome, Verdict
+from patchdata.takes import BufferedSink, TaskCheckpoint
+from patchdata.vocabulary import DecisionKind, ReviewOutcome, Verdict
 
 if TYPE_CHECKING:
-    from patchdata.planning.executor import ExecutorConfig
     from patchdata.planning.plan import Plan
     from patchdata.tasks.base import Observation, Task
-    from patchdata.tasks.outcome import Outcome
 
 HandoverHook = Callable[[Transition], bool]
-GuardHook = Callable[["Plan | None", "Observation", "Rollout"], "Plan | Redirect | None"]
-FinisherHook = Callable[[str], "Controller | None"]
 DART_STREAM = 7
 """Random stream of an episode's DART noise: ``default_rng([seed, DART_STREAM])``."""
 
 
 class Planner(Protocol):
-    """What :func:`run_episode` needs of a planner."""
+    """What :func:`patchdata.episode.run_episode` needs of a planner."""
 
     def plan(self, obs: "Observation") -> "Plan":
         """A plan from the observed state, or raise NoPlanError."""
@@ -93,14 +74,6 @@ class EpisodeSink(Protocol):
     def write_transition(self, frame_index: int, waypoint_index: int, phase: str, transition: dict) -> None: ...
     def write_decision(self, frame_index: int, kind: str, details: dict) -> None: ...
     def write_summary(self, frame_index: int, summary: dict) -> None: ...
-
-
-@dataclass(frozen=True)
-class Redirect:
-    """A guard's answer that replaces the plan by one to another goal."""
-
-    plan: "Plan"
-    reason: str = ""
 
 
 @dataclass
@@ -148,103 +121,6 @@ class _Snapshot:
         self.sim = task.simulator_state()
 
 
-_MJDATA_ARRAYS = (
-    "qpos",
-    "qvel",
-    "act",
-    "ctrl",
-    "qacc",
-    "qacc_warmstart",
-    "qfrc_applied",
-    "xfrc_applied",
-    "mocap_pos",
-    "mocap_quat",
-    "userdata",
-    "plugin_state",
-)
-"""The MjData fields that, with ``time``, determine what the next ``mj_step`` does."""
-
-
-class TaskCheckpoint:
-    """A task's state at one moment, to put it back there exactly (redoing a take).
-
-    It holds the MuJoCo state, the task's own scalar and array attributes (the setpoint, the
-    perception step counter, flags such as ``hit_obstacle``), robosuite's gripper command
-    state and its step counters; restoring it makes the following steps identical to the
-    ones that followed the capture.
-
-    Usage::
-
-        checkpoint = TaskCheckpoint.capture(task)
-        ...                                   # step the task
-        checkpoint.restore(task)              # back where it was
-    """
-
-    def __init__(
-        self, data: dict[str, np.ndarray], time_s: float, attributes: dict[str, Any], grippers: list[np.ndarray | None], env_counters: dict[str, Any]
-    ) -> None:
-        self.data = data
-        self.time_s = time_s
-        self.attributes = attributes
-        self.grippers = grippers
-        self.env_counters = env_counters
-
-    @staticmethod
-    def _grippers(task: "Task") -> list:
-        return [robot.gripper[arm] for robot in task.env.robots for arm in robot.arms]
-
-    @classmethod
-    def capture(cls, task: "Task") -> "TaskCheckpoint":
-        """The task's state now."""
-        data = task.sim.data._data
-        arrays = {name: np.array(getattr(data, name), copy=True) for name in _MJDATA_ARRAYS}
-        attributes = {
-            k: (v.copy() if isinstance(v, np.ndarray) else v) for k, v in vars(task).items() if isinstance(v, (bool, int, float, np.ndarray, np.generic))
-        }
-        grippers = [None if getattr(g, "current_action", None) is None else np.array(g.current_action, copy=True) for g in cls._grippers(task)]
-        env_counters = {k: getattr(task.env, k) for k in ("timestep", "cur_time") if hasattr(task.env, k)}
-        return cls(arrays, float(data.time), attributes, grippers, env_counters)
-
-    def restore(self, task: "Task") -> None:
-        """Put ``task`` back into the captured state."""
-        import mujoco
-
-        data = task.sim.data._data
-        for name, value in self.data.items():
-            getattr(data, name)[...] = value
-        data.time = self.time_s
-        mujoco.mj_forward(task.sim.model._model, data)
-        for key, value in self.attributes.items():
-            setattr(task, key, value.copy() if isinstance(value, np.ndarray) else value)
-        for gripper, action in zip(self._grippers(task), self.grippers):
-            if action is not None:
-                gripper.current_action = action.copy()
-        for key, value in self.env_counters.items():
-            setattr(task.env, key, value)
-
-
-class _BufferedSink:
-    """An episode sink that keeps every write until it is replayed into the real one."""
-
-    def __init__(self) -> None:
-        self.calls: list[tuple[str, tuple, dict]] = []
-
-    def __getattr__(self, name: str):
-        if not name.startswith("write_"):
-            raise AttributeError(name)
-
-        def record(*args, **kwargs) -> None:
-            self.calls.append((name, args, kwargs))
-
-        return record
-
-    def replay(self, sink: EpisodeSink) -> None:
-        """Write everything kept into ``sink``, in order."""
-        for name, args, kwargs in self.calls:
-            getattr(sink, name)(*args, **kwargs)
-        self.calls = []
-
-
 class _Take:
     """One reviewed take: the checkpoint it starts from and the buffer of what it logs."""
 
@@ -262,7 +138,7 @@ class _Take:
         self._buffer()
 
     def _buffer(self) -> None:
-        self.rollout.writer = _BufferedSink() if self.sink is not None else None
+        self.rollout.writer = BufferedSink() if self.sink is not None else None
 
     def _rewind(self) -> None:
         r = self.rollout
@@ -289,7 +165,7 @@ class _Take:
         """Write what the take logged."""
         buffer = self.rollout.writer
         self.rollout.writer = self.sink
-        if isinstance(buffer, _BufferedSink):
+        if isinstance(buffer, BufferedSink):
             buffer.replay(self.sink)
 
 
@@ -321,7 +197,7 @@ class Rollout:
         self.forces: list[float] = []
         """Norm of the external wrist force at every logged step (newtons)."""
         self.planner: Planner | None = None
-        """The episode's planner (set by :func:`run_episode`; guards and finishers may replan)."""
+        """The episode's planner (set by :func:`patchdata.episode.run_episode`; guards and finishers may replan)."""
         self.last_action: np.ndarray | None = None
         """The last executed action (a finisher can continue the gripper command it left)."""
         self._snapshot: _Snapshot | None = None
@@ -500,165 +376,3 @@ class Rollout:
 def _jsonable(value: Any) -> Any:
     """A decision's details as the episode log writes them: floats to 6 digits, NaN kept."""
     return jsonable(value, digits=6, non_finite="keep")
-
-
-# -- the episode skeleton -------------------------------------------------------------------
-class _UnexpectedCounts:
-    """The unexpected transitions of a result's ``transitions`` field (an episode's or a plan's)."""
-
-    @property
-    def n_unexpected(self) -> int:
-        """Number of unexpected transitions."""
-        return sum(t.unexpected for t in self.transitions)
-
-    @property
-    def first_unexpected(self) -> Transition | None:
-        """The first unexpected transition, if any."""
-        return next((t for t in self.transitions if t.unexpected), None)
-
-
-@dataclass
-class EpisodeResult(_UnexpectedCounts):
-    """How one episode went (see :func:`run_episode`)."""
-
-    trial: int
-    seed: int
-    description: str
-    outcome: "Outcome"
-    plan: "Plan | None" = None
-    """The plan the planner made for the task's own goal (None without one)."""
-    executed_plan: "Plan | None" = None
-    """The plan that was executed (the guard may have changed it)."""
-    no_plan: dict | None = None
-    """``{"reason", "message"}`` when the planner found no plan."""
-    transitions: list[Transition] = field(default_factory=list)
-    handover: Transition | None = None
-    finisher: str | None = None
-    """Why a finishing controller ran (``handover``, ``no_plan``, ``plan_done``, ``no_planner``), or None."""
-    finisher_steps: int = 0
-    """Steps of the finishing controller that the episode keeps (0 for a discarded take)."""
-    review: str | None = None
-    """How a reviewed finisher's demonstration ended: ``accepted`` or ``discarded``."""
-    redos: int = 0
-    """Takes of a reviewed finisher that were redone."""
-    frames: int = 0
-    planning_time_s: float = 0.0
-    execution_time_s: float = 0.0
-    forces: list[float] = field(default_factory=list)
-    controller_summary: dict = field(default_factory=dict)
-    error: str | None = None
-
-    def force_stats(self) -> dict:
-        """Median, 95th percentile and maximum of the external wrist force (N) over the steps."""
-        if not self.forces:
-            return {"median_n": None, "p95_n": None, "max_n": None}
-        f = np.asarray(self.forces)
-        return {"median_n": round(float(np.median(f)), 3), "p95_n": round(float(np.percentile(f, 95)), 3), "max_n": round(float(f.max()), 3)}
-
-
-@dataclass(frozen=True)
-class ExecutionResult(_UnexpectedCounts):
-    """What running one plan with :func:`execute_plan` did."""
-
-    transitions: tuple[Transition, ...]
-    outcome: "Outcome"
-    steps: int
-    completed: bool
-    stopped_at: int | None = None
-
-
-def execute_plan(
-    task: "Task",
-    plan: "Plan",
-    detector: AnomalyDetector | None = None,
-    config: "ExecutorConfig | None" = None,
-) -> ExecutionResult:
-    """Execute ``plan`` on ``task`` from its current state and label every transition.
-
-    The plan runs as a :class:`~patchdata.planning.executor.PlanExecutor` on the rollout loop
-    without logging and without an episode around it (no reset, no planner, no finisher);
-    with ``config.stop_on_unexpected`` it stops at the first unexpected transition.
-    """
-    from patchdata.planning.executor import ExecutorConfig, PlanExecutor
-
-    cfg = config or ExecutorConfig()
-    rollout = Rollout(task, detector)
-    rollout.resume()
-    segment = rollout.run(PlanExecutor(plan, cfg), handover=(lambda t: t.unexpected) if cfg.stop_on_unexpected else None)
-    stopped = segment.handover.index if segment.handover is not None else None
-    return ExecutionResult(tuple(segment.transitions), task.outcome(), segment.steps, stopped is None, stopped)
-
-
-PLANNER_STREAM = 11
-"""Random stream of an episode's planner: ``make_planner(seed=(seed, trial, PLANNER_STREAM))``."""
-
-
-def planner_seed(seed: int, trial: int) -> tuple[int, int, int]:
-    """The planner seed of an episode: every caller plans ``(trial, seed)`` identically."""
-    return (int(seed), int(trial), PLANNER_STREAM)
-
-
-def run_episode(
-    rollout: Rollout,
-    trial: int,
-    seed: int,
-    make_planner: Callable[[Any], Planner] | None,
-    executor_config=None,
-    guard: GuardHook | None = None,
-    handover: HandoverHook | None = None,
-    finisher: FinisherHook | None = None,
-    plan_phase: str = Phase.PLAN,
-    redirect_phase: str = Phase.REPLAN,
-    finisher_max_steps: int | None = None,
-) -> EpisodeResult:
-    """Reset, plan, guard, execute with hand-over, finish and judge (module docstring).
-
-    ``make_planner(seed)`` builds the planner (e.g. ``task.spec.make_planner``); it gets
-    :func:`planner_seed` of the episode, so the same ``(trial, seed)`` gives the same plan
-    in every caller. None means no planner: the finisher acts from the start.
-    """
-    from patchdata.planning.executor import PlanExecutor
-    from patchdata.planning.plan import NoPlanError
-
-    task = rollout.task
-    obs = rollout.reset(trial, seed)
-    result = EpisodeResult(trial, seed, task.describe_trial(trial), task.outcome())
-    t0 = time.perf_counter()
-    plan = None
-    planner = make_planner(planner_seed(seed, trial)) if make_planner is not None else None
-    rollout.planner = planner
-    if planner is not None:
-        try:
-            plan = planner.plan(obs)
-        except NoPlanError as exc:
-            result.no_plan = {"reason": exc.reason, "message": str(exc)}
-            rollout.log_decision(Decision(DecisionKind.NO_PLAN, {"reason": exc.reason, "message": str(exc)}))
-    result.plan = plan
-    guarded = guard(plan, obs, rollout) if guard is not None else plan
-    redirected = isinstance(guarded, Redirect)
-    executed = guarded.plan if redirected else guarded
-    result.executed_plan = executed
-    result.planning_time_s = time.perf_counter() - t0
-    t1 = time.perf_counter()
-    reason = FinishReason.NO_PLANNER if planner is None else (FinishReason.NO_PLAN if plan is None else None)
-    if executed is not None:
-        rollout.log_plan(executed)
-        segment = rollout.run(PlanExecutor(executed, executor_config, phase=redirect_phase if redirected else plan_phase), handover=handover)
-        result.handover = segment.handover
-        reason = FinishReason.HANDOVER if segment.handover is not None else (FinishReason.REDIRECTED if redirected else FinishReason.PLAN_DONE)
-    elif plan is not None:
-        reason = FinishReason.PLAN_DONE
-    controller = finisher(reason) if finisher is not None and reason is not None else None
-    if controller is not None:
-        result.finisher = reason
-        segment = rollout.run(controller, max_steps=finisher_max_steps)
-        result.finisher_steps = segment.steps
-        result.review = segment.review
-        result.redos = segment.redos
-        result.controller_summary = controller.summary()
-    result.execution_time_s = time.perf_counter() - t1
-    result.transitions = list(rollout.transitions)
-    result.frames = rollout.frames
-    result.forces = list(rollout.forces)
-    result.outcome = task.outcome()
-    return result

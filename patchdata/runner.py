@@ -30,7 +30,8 @@ from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
     from patchdata.planning.plan import Plan
-    from patchdata.rollout import EpisodeResult, Rollout
+    from patchdata.episode import EpisodeResult
+    from patchdata.rollout import Rollout
     from patchdata.tasks.base import Observation, Task
     from patchdata.viewer.live import LiveViewer
 

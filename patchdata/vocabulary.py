@@ -49,8 +49,8 @@ class Phase(StrEnum):
 
 
 class FinishReason(StrEnum):
-    """Why :func:`patchdata.rollout.run_episode` asks the finisher for a controller
-    (``finisher(reason)``; :attr:`patchdata.rollout.EpisodeResult.finisher`)."""
+    """Why :func:`patchdata.episode.run_episode` asks the finisher for a controller
+    (``finisher(reason)``; :attr:`patchdata.episode.EpisodeResult.finisher`)."""
 
     HANDOVER = "handover"
     """The ``handover`` hook stopped the plan after a labelled transition."""
@@ -59,7 +59,7 @@ class FinishReason(StrEnum):
     PLAN_DONE = "plan_done"
     """The planner's plan ran to its end."""
     REDIRECTED = "redirected"
-    """The guard's other plan (a :class:`~patchdata.rollout.Redirect`) ran to its end."""
+    """The guard's other plan (a :class:`~patchdata.episode.Redirect`) ran to its end."""
     NO_PLANNER = "no_planner"
     """The episode has no planner: the finisher acts from the start."""
 

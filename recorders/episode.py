@@ -39,7 +39,8 @@ from patchdata.control import Controller, GeneratorController
 from patchdata.experts.teleop import Handover
 from patchdata.planning.executor import ExecutorConfig
 from patchdata.planning.plan import Plan
-from patchdata.rollout import EpisodeResult, Rollout, run_episode
+from patchdata.episode import EpisodeResult, run_episode
+from patchdata.rollout import Rollout
 from patchdata.runner import episode_metadata, keep_pick, logged_episode
 from patchdata.tasks.base import Observation, Task
 from patchdata.vocabulary import FinishReason
@@ -77,7 +78,7 @@ def make_expert(task: Task, config: RecorderConfig, handover: Handover | None = 
 
 @dataclasses.dataclass(frozen=True)
 class Algorithm1:
-    """The hooks of Algorithm 1 on :func:`patchdata.rollout.run_episode` (module docstring).
+    """The hooks of Algorithm 1 on :func:`patchdata.episode.run_episode` (module docstring).
 
     ``rollout`` (when given) tells a human expert why it takes over and which gripper
     command the plan left; ``device`` replaces the configured teleoperation device.

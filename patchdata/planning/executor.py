@@ -9,10 +9,10 @@ gripper command holds the pose while the gripper moves. Then the task is observe
 detector labels the transition from the state before the waypoint to the observed one
 against the plan's expected state and predicted contact.
 
-Usage (one plan on its own, without an episode around it: :func:`patchdata.rollout.execute_plan`)::
+Usage (one plan on its own, without an episode around it: :func:`patchdata.episode.execute_plan`)::
 
     from patchdata.anomaly import AnomalyDetector
-    from patchdata.rollout import execute_plan
+    from patchdata.episode import execute_plan
     result = execute_plan(task, plan, AnomalyDetector())
     result.outcome.outcome, result.n_unexpected
 """

@@ -15,7 +15,8 @@ from eval.learned import HybridModels
 from patchdata.models import FailureMap, ForestSkill, ImageVAE, InitiationSet
 from patchdata.models.features import failure_map_features
 from patchdata.models.specs import FailureMapSpec, InitiationSpec, SkillSpec
-from patchdata.rollout import Rollout, planner_seed, run_episode
+from patchdata.episode import planner_seed, run_episode
+from patchdata.rollout import Rollout
 from patchdata.tasks import board
 
 TRIAL, SEED = 4, 1_000_000

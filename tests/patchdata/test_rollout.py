@@ -8,7 +8,8 @@ import pytest
 from patchdata.anomaly import AnomalyDetector
 from patchdata.control import Command, Controller, Decision
 from patchdata.geometry import Pose
-from patchdata.rollout import Redirect, Rollout, planner_seed, run_episode
+from patchdata.episode import Redirect, planner_seed, run_episode
+from patchdata.rollout import Rollout
 from patchdata.tasks import board
 from patchdata.tasks.base import down_quat
 

@@ -11,7 +11,8 @@ import pytest
 from patchdata import speed
 from patchdata.anomaly import AnomalyDetector
 from patchdata.dataset.mcap_episode import EpisodeWriter, read_episode
-from patchdata.rollout import Rollout, run_episode
+from patchdata.episode import run_episode
+from patchdata.rollout import Rollout
 
 TRIAL, SEED = 4, 1_000_000
 

@@ -41,7 +41,7 @@ def run_plan_until(task, trial: int, phase: str, fraction: float = 1.0) -> None:
     """Reset ``trial`` and execute the planner's plan up to ``fraction`` of its ``phase``."""
     from patchdata.anomaly import AnomalyDetector
     from patchdata.planning import make_planner
-    from patchdata.rollout import execute_plan
+    from patchdata.episode import execute_plan
 
     obs = task.reset(trial=trial, seed=0)
     plan = make_planner("door-opening", 0).plan(obs)

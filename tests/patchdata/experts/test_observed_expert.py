@@ -165,7 +165,8 @@ def test_the_observed_demonstrator_inserts_from_a_model_failure(insertion_task):
     """Algorithm 1 on trial 9 (circle): the plan fails, the demonstrator finishes from there."""
     from patchdata.anomaly import AnomalyDetector
     from patchdata.control import GeneratorController
-    from patchdata.rollout import Rollout, run_episode
+    from patchdata.episode import run_episode
+    from patchdata.rollout import Rollout
 
     task = insertion_task
     rollout = Rollout(task, AnomalyDetector(), noise=0.005)

@@ -5,7 +5,8 @@ from __future__ import annotations
 import numpy as np
 
 from patchdata.control import Command, Controller, Decision
-from patchdata.rollout import Rollout, TaskCheckpoint
+from patchdata.rollout import Rollout
+from patchdata.takes import TaskCheckpoint
 from patchdata.vocabulary import DecisionKind
 from patchdata.tasks.base import down_quat
 

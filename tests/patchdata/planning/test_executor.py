@@ -11,7 +11,7 @@ from patchdata.planning.rrt import birrt
 from patchdata.planning.segments import cartesian_line, path_waypoints
 from patchdata.planning.shape_insertion_planner import InsertionPlanner, insertion_scene
 from patchdata.planning.world_model import WorldModel
-from patchdata.rollout import execute_plan
+from patchdata.episode import execute_plan
 from patchdata.tasks.base import down_quat
 
 
