@@ -35,6 +35,12 @@ class SpeedSettings:
     lean_ik: bool = True
     """The planner's inverse kinematics reuses its buffers and the target's rotation between
     iterations and calls numpy's 6 x 6 solvers without their wrappers (:mod:`patchdata.planning.ik`)."""
+    ik_stall: bool = True
+    """An inverse-kinematics attempt that has settled in a local minimum away from its target
+    ends there instead of creeping to its iteration limit (``IKConfig.stall_step_rad``). The one
+    switch here that is not exact by construction: an attempt could in principle leave such a
+    minimum later. Measured plan-identical instead (``benchmarks/planning_speed.py --compare``,
+    docs/performance.md); off, every attempt runs to the limit."""
     skip_empty_embedding: bool = True
     """lerobot's writer skips its per-frame image embedding when no column holds images
     (:mod:`patchdata.dataset.lerobot_embed`)."""
@@ -42,8 +48,10 @@ class SpeedSettings:
 
 SHIPPED = SpeedSettings()
 """What patchdata runs."""
-REFERENCE = SpeedSettings(cull_cameras=False, lean_substeps=False, fast_rotations=False, fast_forest=False, lean_ik=False, skip_empty_embedding=False)
-"""Every exact speed-up off: the paths the speed-ups are checked against."""
+REFERENCE = SpeedSettings(
+    cull_cameras=False, lean_substeps=False, fast_rotations=False, fast_forest=False, lean_ik=False, ik_stall=False, skip_empty_embedding=False
+)
+"""Every speed-up off: the paths the speed-ups are checked against."""
 
 _current = SHIPPED
 

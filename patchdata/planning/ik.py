@@ -43,6 +43,10 @@ class IKConfig(DictConfig):
     nullspace_gain: float = 0.05
     restart_noise_rad: float = 0.6
     """Standard deviation of the seed perturbation of the first restarts (then uniform)."""
+    stall_step_rad: float = 1e-3
+    """An attempt ends, unconverged, once no joint moves more than this in an iteration: it has
+    settled in a local minimum away from the target (usually against a joint limit), where the
+    remaining iterations would only creep. 0 runs every attempt to ``max_iterations``."""
 
 
 def pose_error(current: Pose, target: Pose) -> tuple[np.ndarray, np.ndarray]:
@@ -60,6 +64,11 @@ def _norm(v: np.ndarray) -> float:
     return math.sqrt(v.dot(v))
 
 
+def _stall_step(cfg: IKConfig) -> float:
+    """The joint step below which an attempt ends unconverged (0 with :mod:`patchdata.speed`'s ``ik_stall`` off)."""
+    return cfg.stall_step_rad if speed.current().ik_stall else 0.0
+
+
 def _attempt(world: WorldModel, target: Pose, q: np.ndarray, q_ref: np.ndarray, cfg: IKConfig) -> np.ndarray | None:
     if speed.current().lean_ik and rotations.fast():
         return _attempt_lean(world, target, q, q_ref, cfg)
@@ -67,6 +76,7 @@ def _attempt(world: WorldModel, target: Pose, q: np.ndarray, q_ref: np.ndarray, 
     q = np.clip(np.array(q, dtype=float), lo, hi)
     lam2 = cfg.damping**2
     eye_q = np.eye(q.size)
+    stall = _stall_step(cfg)
     for _ in range(cfg.max_iterations):
         pose, jac = world.site_jacobian(q)
         dp, dr = pose_error(pose, target)
@@ -80,7 +90,11 @@ def _attempt(world: WorldModel, target: Pose, q: np.ndarray, q_ref: np.ndarray, 
         biggest = np.max(np.abs(dq))
         if biggest > cfg.max_step_rad:
             dq *= cfg.max_step_rad / biggest
-        q = np.clip(q + dq, lo, hi)
+        q_next = np.clip(q + dq, lo, hi)
+        stalled = np.max(np.abs(q_next - q)) < stall
+        q = q_next
+        if stalled:
+            break
     pose = world.grip_pose(q)
     dp, dr = pose_error(pose, target)
     if np.linalg.norm(dp) < cfg.pos_tol_m and np.linalg.norm(dr) < cfg.rot_tol_rad:
@@ -102,6 +116,7 @@ def _attempt_lean(world: WorldModel, target: Pose, q: np.ndarray, q_ref: np.ndar
     damped, tiny = lam2 * _EYE6, 1e-6 * _EYE6
     goal_pos, goal_rot = target.position, rotations.normalized(target.quat)
     jac = np.empty((6, q.size))
+    stall = _stall_step(cfg)
     for _ in range(cfg.max_iterations):
         pos, quat = world.site_jacobian_into(q, jac)
         dp = goal_pos - pos
@@ -116,7 +131,11 @@ def _attempt_lean(world: WorldModel, target: Pose, q: np.ndarray, q_ref: np.ndar
         biggest = np.abs(dq).max()
         if biggest > cfg.max_step_rad:
             dq *= cfg.max_step_rad / biggest
-        q = np.minimum(np.maximum(q + dq, lo), hi)
+        q_next = np.minimum(np.maximum(q + dq, lo), hi)
+        stalled = np.abs(q_next - q).max() < stall
+        q = q_next
+        if stalled:
+            break
     pose = world.grip_pose(q)
     dp, dr = pose_error(pose, target)
     if np.linalg.norm(dp) < cfg.pos_tol_m and np.linalg.norm(dr) < cfg.rot_tol_rad:

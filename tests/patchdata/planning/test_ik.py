@@ -75,3 +75,42 @@ def test_the_lean_path_gives_the_reference_paths_numbers(world):
     assert solved[True][-1] is None and solved[False][-1] is None
     for a, b in zip(solved[False][:-1], solved[True][:-1]):
         assert a is not None and np.array_equal(a, b)
+
+
+def test_a_stalled_attempt_ends_early_and_solutions_do_not_change(world, monkeypatch):
+    """``speed.ik_stall``: an attempt settled away from its target (here a hand yaw the wrist
+    cannot turn to from the home posture, a joint against its limit) stops long before its
+    iteration limit, and the solutions of reachable targets are those of attempts run to the
+    limit."""
+    from dataclasses import replace
+
+    from patchdata import speed
+    from patchdata.planning import ik
+
+    calls: list[int] = []
+    real = WorldModel.site_jacobian_into
+
+    def counted(self, q, jac):
+        calls.append(1)
+        return real(self, q, jac)
+
+    monkeypatch.setattr(WorldModel, "site_jacobian_into", counted)
+    cfg = IKConfig(restarts=0)
+    far = Pose.of([0.05, 0.1, 0.9], down_quat(-2.58))
+    iterations = {}
+    for stall in (False, True):
+        with speed.using(replace(speed.SHIPPED, ik_stall=stall)):
+            calls.clear()
+            assert ik._attempt(world, far, world.home, world.home, cfg) is None
+            iterations[stall] = len(calls)
+    assert iterations[False] == cfg.max_iterations
+    assert iterations[True] < cfg.max_iterations // 2
+
+    rng = np.random.default_rng(9)
+    targets = [world.grip_pose(rng.uniform(world.limits[:, 0] * 0.8, world.limits[:, 1] * 0.8)) for _ in range(8)]
+    solved = {}
+    for stall in (False, True):
+        with speed.using(replace(speed.SHIPPED, ik_stall=stall)):
+            solved[stall] = [solve_ik(world, t, world.home, np.random.default_rng(i), IKConfig(restarts=3)) for i, t in enumerate(targets)]
+    for a, b in zip(solved[False], solved[True]):
+        assert a is not None and np.array_equal(a, b)
