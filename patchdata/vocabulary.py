@@ -46,6 +46,11 @@ class Phase(StrEnum):
     """The learned skill acting while the demonstrator labels (``patchdata record --mode
     corrections``, DAgger): the executed action is the skill's, the intended action the
     observation-only demonstrator's for the same observation (the training label)."""
+    EXPERT_TAKEOVER = "expert_takeover"
+    """A person driving after taking over from the learned skill (``patchdata record --mode
+    corrections --expert keyboard|spacemouse``, HG-DAgger): the intended action is the person's
+    (the training label), the executed one the same with DART noise on an operator step. The
+    learned skill's own frames in such an episode are ``skill``: it drove, nobody labelled them."""
 
 
 class FinishReason(StrEnum):
@@ -83,6 +88,10 @@ class DecisionKind(StrEnum):
     """No plan to the drawn start state was found."""
     HANDOVER = "handover"
     """Control passes to the learned skill."""
+    TAKEOVER = "takeover"
+    """A person watching the learned skill takes over (HG-DAgger); details: the skill's ``skill_steps`` so far, ``takeover`` (1, 2, ...)."""
+    HAND_BACK = "hand_back"
+    """The person hands control back to the learned skill; details: ``why`` (the key, or the time was up), the person's ``steps``."""
 
 
 class Verdict(StrEnum):

@@ -34,7 +34,8 @@ PHASES: tuple[str, ...] = tuple(phase.value for phase in Phase)
 """Per-frame phase codes: index in this tuple (append only: codes are stored), the members of
 :class:`patchdata.vocabulary.Phase` in order: ``plan`` (0), ``expert_reset``, ``expert_skill``,
 ``skill``, ``dmp``, ``policy``, ``replan`` (6), ``skill_corrected`` (7: the learned skill driving
-while the demonstrator labels, ``record --mode corrections``); each member's docstring says
+while the demonstrator labels, ``record --mode corrections``), ``expert_takeover`` (8: a person
+driving after taking over from the learned skill, HG-DAgger); each member's docstring says
 what it means. A new code is additive: sessions without it read as before, and a patchdata
 older than the code refuses a session that holds it (unknown phase)."""
 

@@ -9,7 +9,7 @@ from patchdata.vocabulary import DecisionKind, FinishReason, Phase, ReviewOutcom
 
 
 def test_the_stored_strings_are_the_old_literals():
-    assert [p.value for p in Phase] == ["plan", "expert_reset", "expert_skill", "skill", "dmp", "policy", "replan", "skill_corrected"]
+    assert [p.value for p in Phase] == ["plan", "expert_reset", "expert_skill", "skill", "dmp", "policy", "replan", "skill_corrected", "expert_takeover"]
     assert [r.value for r in FinishReason] == ["handover", "no_plan", "plan_done", "redirected", "no_planner"]
     assert {k.value for k in DecisionKind} == {
         "no_plan",
@@ -20,15 +20,18 @@ def test_the_stored_strings_are_the_old_literals():
         "replan",
         "replan_failed",
         "handover",
+        "takeover",
+        "hand_back",
     }
     assert [v.value for v in Verdict] == ["accept", "discard", "redo"]
     assert [o.value for o in ReviewOutcome] == ["accepted", "discarded"]
 
 
 def test_phase_codes_are_unchanged_and_plain_strings():
-    assert schema.PHASES == ("plan", "expert_reset", "expert_skill", "skill", "dmp", "policy", "replan", "skill_corrected")
+    assert schema.PHASES == ("plan", "expert_reset", "expert_skill", "skill", "dmp", "policy", "replan", "skill_corrected", "expert_takeover")
     assert all(type(p) is str for p in schema.PHASES)
     assert schema.PHASES.index(Phase.EXPERT_SKILL) == 2
+    assert schema.PHASES.index(Phase.SKILL_CORRECTED) == 7 and schema.PHASES.index(Phase.EXPERT_TAKEOVER) == 8  # appended, never inserted
 
 
 def test_a_member_is_its_string_in_json_formatting_and_lookups():
