@@ -151,6 +151,11 @@ class ObservationSkillController(Controller):
         self._latch = TouchDown()
         self._steps = 0
 
+    def observe(self, obs: Observation) -> None:
+        """See an observation without acting on it (a person drives, HG-DAgger): the touch-down
+        latch runs on, so it is what it would be had the skill driven; no step is counted."""
+        self._latch.update(float(obs.eef_pos[2]), bool(obs.contact))
+
     def act(self, obs: Observation, images: dict[str, np.ndarray]) -> Command | None:
         """The forest's lead for the current observation, as an action."""
         from patchdata.experts.observed import SearchConfig, gripper_command, observation_row, search_done, skill_target

@@ -187,11 +187,11 @@ def open_device(device: str):
     raise ValueError(f"unknown teleoperation device {device!r}; use keyboard or spacemouse")
 
 
-def key_table(config: TeleopConfig) -> list[tuple[str, str]]:
-    """The keys and what they do, with this configuration's step sizes filled in."""
+def key_table(config: TeleopConfig, table: tuple[tuple[str, str], ...] = KEY_HELP) -> list[tuple[str, str]]:
+    """The keys of ``table`` and what they do, with this configuration's step sizes filled in."""
     fine = f"{config.fine_step_m * 1000:g} mm, {config.fine_turn_deg:g} deg"
     extend = f"{config.extend_s:g} s"
-    return [(k, v.format(fine=fine, extend=extend)) for k, v in KEY_HELP]
+    return [(k, v.format(fine=fine, extend=extend)) for k, v in table]
 
 
 INSERTION_METHOD = (
@@ -342,6 +342,11 @@ class TeleopExpert(Controller):
                 self._wait_for_verdict()
         if self._verdict is not None:
             return self._finish()
+        return self._operator_step(obs, reading)
+
+    def _operator_step(self, obs: "Observation", reading: Reading) -> Command:
+        """The command of one control step from what the operator asked for in ``reading``:
+        the step in the view's directions, the turn, the floor in contact, the step's DART bound."""
         step = self.config.fine_step_m if reading.fine else self.config.step_m
         turn = self.config.fine_turn_deg if reading.fine else self.config.turn_deg
         right, away = self.viewer.axes()
@@ -394,7 +399,11 @@ class TeleopExpert(Controller):
     # -- input ----------------------------------------------------------------------------
     def _command(self, move: np.ndarray) -> Command:
         action = np.concatenate([move, down_quat(self.yaw), [self.gripper]])
-        return Command(action, f"expert_{self.segment}")
+        return Command(action, self._phase())
+
+    def _phase(self) -> str:
+        """The phase of the operator's commands: ``expert_reset`` until Shift+M, then ``expert_skill``."""
+        return f"expert_{self.segment}"
 
     def _settled(self, obs: "Observation") -> bool:
         """Whether the next key tap may go now: the hand has had time to stop since the last
@@ -450,6 +459,8 @@ class TeleopExpert(Controller):
                 self._judge(Verdict.REDO, "redone by the operator")
             else:
                 self.message = "Shift+R again starts this demonstration again from the hand-over"
+        elif command in ("takeover", "hand_back"):
+            self.message = "Shift+T and Shift+G take over from and give back to a learned skill (record --mode corrections)"
 
     def _confirmed(self, what: str) -> bool:
         asked = self._confirm.get(what)
@@ -584,9 +595,13 @@ class TeleopExpert(Controller):
             ("Hand", f"step {step}, gripper {'closed' if self.gripper > 0 else 'open'}, {CAMERA_TITLES[camera]}"),
         ]
 
+    def keys(self) -> list[tuple[str, str]]:
+        """The key table the viewer shows (with the insertion method for a slot)."""
+        return key_table(self.config) + (list(INSERTION_METHOD) if self.inserting else [])
+
     def overlay(self) -> list[tuple[str, str, str]]:
         """The viewer's text boxes: (corner, left column, right column)."""
-        keys = key_table(self.config) + (list(INSERTION_METHOD) if self.inserting else [])
+        keys = self.keys()
         status = self.status()
         titles, values = [], []
         for title, value in status:

@@ -44,7 +44,7 @@ import numpy as np
 
 MODIFIERS = ("shift", "ctrl")
 
-COMMANDS = ("gripper", "skill", "camera", "panels", "extend", "accept", "discard", "redo")
+COMMANDS = ("gripper", "skill", "camera", "panels", "extend", "accept", "discard", "redo", "takeover", "hand_back")
 """What a command key asks for (besides moving)."""
 
 
@@ -87,6 +87,8 @@ BINDINGS = (
     Binding("enter", command="accept"),
     Binding("delete", command="discard"),
     Binding("r", shift=True, command="redo"),
+    Binding("t", shift=True, command="takeover"),
+    Binding("g", shift=True, command="hand_back"),
 )
 """patchdata's keys (the Shift of ``+`` is the keyboard's own: it is matched either way)."""
 
@@ -105,6 +107,22 @@ KEY_HELP = (
     ("Shift+R", "redo from the hand-over (twice)"),
 )
 """The key table shown to the operator (``{fine}`` and ``{extend}`` are filled in)."""
+
+TAKEOVER_KEY_HELP = (
+    ("Shift+T", "take over from the learned skill"),
+    ("Shift+G", "give control back to the skill"),
+    ("Arrows", "move the hand as seen in the view (yours only)"),
+    ("Shift+Up/Down", "raise / lower the hand"),
+    ("Shift+Left/Right", "turn the hand"),
+    ("hold Ctrl", "fine steps ({fine})"),
+    ("Space", "close / open the gripper"),
+    ("Shift+C", "next camera"),
+    ("Shift+H", "hide / show these panels"),
+    ("+", "{extend} more time for this take-over"),
+    ("Enter", "end the episode now"),
+)
+"""The key table of a person watching the learned skill (``record --mode corrections``,
+HG-DAgger, :class:`patchdata.experts.takeover.TakeoverExpert`)."""
 
 VIEWER_KEYS = frozenset(
     {("", c) for c in "ABCDEFGHIJKLMNOPQRSTUVWXYZ"}
