@@ -104,10 +104,12 @@ class SkillJob(_Config):
     """The skill's step budget when it acts (evaluation)."""
     camera: str = DEFAULT_CAMERA
     frame: str = DEFAULT_FRAME
-    phases: tuple[str, ...] = (Phase.EXPERT_SKILL.value, Phase.SKILL_CORRECTED.value)
+    phases: tuple[str, ...] = (Phase.EXPERT_SKILL.value, Phase.SKILL_CORRECTED.value, Phase.EXPERT_TAKEOVER.value)
     """Segments the skill learns from (it acts from its initiation set on): the demonstrations'
-    ``expert_skill`` frames and the corrections sessions' ``skill_corrected`` frames (the
-    learned skill driving, the demonstrator's action the label), one weight per frame."""
+    ``expert_skill`` frames, the corrections sessions' ``skill_corrected`` frames (the learned
+    skill driving, the demonstrator's action the label) and ``expert_takeover`` frames (a
+    person driving after taking over, the person's action the label), one weight per frame.
+    A person's session's ``skill`` frames have no label and weigh nothing."""
     cv_folds: int = 3
     param_grid: dict | None = field(default_factory=lambda: dict(SKILL_GRID))
     """None: the ForestSkill default grid."""

@@ -8,7 +8,9 @@ Two tables come out of the recorded sessions:
   target pose at the start frame, joined from the MCAP ``/tf`` topic.
 - :class:`Demonstrations` — every frame of the expert's segments (``expert_reset`` and
   ``expert_skill``), and of a corrections session every ``skill_corrected`` frame (the
-  learned skill drove, the demonstrator's action is the intended one); with
+  learned skill drove, the demonstrator's action is the intended one) or, from a person's
+  corrections (HG-DAgger), every ``expert_takeover`` frame (the person's action) with the
+  ``skill`` frames around them, unlabelled context (:data:`CONTEXT_PHASES`); with
   ``whole_episode`` every frame of the episode: the intended action
   (the training label), the executed one, the end-effector pose, contact, gripper, the
   perceived target, and where the frame sits in the session's LeRobot dataset so camera
@@ -37,9 +39,15 @@ from patchdata.vocabulary import Phase
 from trainers.sessions import DataError, SessionRef, correction_episodes, first_demos, open_sessions
 
 EXPERT_PHASES = (Phase.EXPERT_RESET, Phase.EXPERT_SKILL)
-LABELLED_PHASES = EXPERT_PHASES + (Phase.SKILL_CORRECTED,)
-"""Frames whose intended action is the expert's: its demonstrations, and the corrections
-sessions' frames where the learned skill drove and the demonstrator labelled."""
+LABELLED_PHASES = EXPERT_PHASES + (Phase.SKILL_CORRECTED, Phase.EXPERT_TAKEOVER)
+"""Frames whose intended action is the expert's: its demonstrations, the corrections
+sessions' frames where the learned skill drove and the demonstrator labelled (DAgger), and
+those where a person took over from the skill (HG-DAgger)."""
+CONTEXT_PHASES = (Phase.SKILL,)
+"""Frames of a corrections session read without a label: the learned skill driving while a
+person watched (HG-DAgger). No model learns from them; the skill's touch-down latch replays
+over them, so a take-over frame's observation row is the one the skill had live
+(:func:`trainers.skill.observation_rows`)."""
 SKILL_CODE = schema.PHASES.index(Phase.EXPERT_SKILL)
 
 
@@ -289,7 +297,8 @@ def failure_table(refs: list[SessionRef], episodes: list[tuple[int, int]] | None
 
 def _episode_frames(s: int, ref: SessionRef, e: int, whole_episode: bool) -> Demonstrations | None:
     ep = _episode(ref, e)
-    rows = np.arange(ep.n_frames) if whole_episode else np.flatnonzero([p in LABELLED_PHASES for p in ep.phase])
+    wanted = LABELLED_PHASES + (CONTEXT_PHASES if ref.mode == "corrections" else ())
+    rows = np.arange(ep.n_frames) if whole_episode else np.flatnonzero([p in wanted for p in ep.phase])
     if rows.size == 0:
         return None
     trial = int(ep.summary.get("trial", ref.trials.get(e, -1)))
@@ -333,8 +342,9 @@ def demonstrations(
     refs: list[SessionRef], n_demos: int | None = None, whole_episode: bool = False, what: str = "this model", progress: bool = False
 ) -> Demonstrations:
     """Frames of the first ``n_demos`` demonstrations (all when None), in episode order, and
-    the ``skill_corrected`` frames of every episode of the corrections sessions among ``refs``
-    (``n_demos`` counts demonstrations only: corrections are added whole).
+    the ``skill_corrected`` / ``expert_takeover`` frames (with the ``skill`` frames as context)
+    of every episode of the corrections sessions among ``refs`` (``n_demos`` counts
+    demonstrations only: corrections are added whole).
 
     With ``whole_episode`` every frame of each demonstrated episode is kept (the planner's
     grasp included): the data of a whole-task imitation policy.

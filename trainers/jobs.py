@@ -6,7 +6,8 @@ job            what it fits, from what
 failure-map    GP on g(s_t) over every plan transition's start state (patch sessions)
 vae            the paper's VAE on the demonstrations' camera frames
 skill          random forest on the ``expert_skill`` frames (and corrections sessions'
-               ``skill_corrected`` frames, weighted alike): the robot's own sensing -> the
+               ``skill_corrected`` and ``expert_takeover`` frames, weighted alike; a person's
+               corrections' unlabelled ``skill`` frames not at all): the robot's own sensing -> the
                setpoint's lead (``observation``, default) or the paper's [z, eef pose] ->
                intended action (``paper``; the bundle holds its VAE as the part ``vae/``)
 initiation     N(mean, Σ) of the first ``expert_skill`` state of each demonstration
@@ -172,7 +173,7 @@ JOBS: dict[str, JobSpec] = {
             "skill",
             SkillJob,
             _fit_skill,
-            "random forest on the expert_skill (and corrections' skill_corrected) frames: --skill-inputs observation | paper",
+            "random forest on the expert_skill (and corrections' skill_corrected / expert_takeover) frames: --skill-inputs observation | paper",
         ),
         JobSpec(
             "initiation",

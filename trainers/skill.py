@@ -1,8 +1,10 @@
 """The skill and initiation-set jobs (paper IV-E).
 
-- Skill: frames of the demonstrations' ``expert_skill`` segment, and the corrections
+- Skill: frames of the demonstrations' ``expert_skill`` segment, the corrections
   sessions' ``skill_corrected`` frames (the learned skill drove, the label is the
-  demonstrator's action for that observation), each frame weighted alike -> VAE z of the camera frame
+  demonstrator's action for that observation) and ``expert_takeover`` frames (a person took
+  over from the skill, the label is the person's action; the skill's own ``skill`` frames of
+  that episode have no label and are not fit: :data:`WEIGHTING`), each frame weighted alike -> VAE z of the camera frame
   and the end-effector pose (world, or relative to the perceived target slot) -> random
   forest to the intended action in the same frame (translation, grip-yaw change, gripper:
   :func:`patchdata.models.features.skill_targets`), grid search with folds grouped by episode.
@@ -28,7 +30,7 @@ from scipy.spatial.transform import Rotation
 
 from patchdata.dataset import schema
 from trainers.config import InitiationJob, SkillJob
-from trainers.data import Demonstrations
+from trainers.data import CONTEXT_PHASES, Demonstrations
 from trainers.progress import working
 from trainers.result import Trained
 from trainers.sessions import DataError, SessionRef
@@ -181,6 +183,13 @@ def _heldout(model, X: np.ndarray, y: np.ndarray, groups: np.ndarray, seed: int)
     return out
 
 
+WEIGHTING = (
+    "one weight per frame: demonstration (expert_skill), corrected (skill_corrected) and a person's take-over (expert_takeover) "
+    "frames alike; the skill's unlabelled frames of a person's corrections (skill) weigh nothing"
+)
+"""How the skill's training frames are weighted (its metrics' ``weighting``)."""
+
+
 def _skill_frames(demos: Demonstrations, phases: tuple[str, ...]) -> Demonstrations:
     """The demonstrations' frames of ``phases``, or DataError if there are none."""
     rows = skill_rows(demos, phases)
@@ -193,11 +202,12 @@ def _fit_metrics(model, X: np.ndarray, sub: Demonstrations, fit_wall: float, fit
     """The metrics both skill formulations report of a fitted forest."""
     from patchdata.vocabulary import Phase
 
-    corrected = sub.phase == schema.PHASES.index(Phase.SKILL_CORRECTED)
+    corrected = np.isin(sub.phase, [schema.PHASES.index(Phase.SKILL_CORRECTED), schema.PHASES.index(Phase.EXPERT_TAKEOVER)])
     return {
         "corrected_frames": int(corrected.sum()),
         "corrected_episodes": int(np.unique(sub.groups[corrected]).size),
-        "weighting": "one weight per frame: demonstration (expert_skill) and corrected (skill_corrected) frames alike",
+        "takeover_frames": int((sub.phase == schema.PHASES.index(Phase.EXPERT_TAKEOVER)).sum()),
+        "weighting": WEIGHTING,
         "cv_score": float(model.cv_score_),
         "cv_scoring": "R² per varying action dimension, averaged; folds grouped by episode",
         "best_params": model.best_params_,
@@ -221,7 +231,10 @@ def fit_observation_skill(demos: Demonstrations, job: SkillJob, progress: bool =
             "the skill's observation formulation needs the arm's setpoint in every frame, which sessions recorded before patchdata 0.2 lack; "
             "re-record the session, or train the paper's formulation with --skill-inputs paper"
         )
-    X = observation_rows(sub)
+    # the latch replays over the skill's unlabelled frames of a person's corrections too, as it ran live
+    context = demos.take(skill_rows(demos, tuple(job.phases) + CONTEXT_PHASES))
+    labelled = np.isin(context.phase, [schema.PHASES.index(p) for p in job.phases])
+    X = observation_rows(context)[labelled]
     y = to_toward_frame(lead_targets(sub.action, sub.commanded, sub.eef_pos, sub.eef_quat, target_yaw(sub.skill_target_quat)), X)
     started, cpu = time.perf_counter(), time.process_time()
     model = fit_forest(X, y, sub.groups, job, progress, "skill")
