@@ -76,9 +76,9 @@ def episode_blueprint(cameras: Sequence[str] = ("overhead", "angled", "wrist"), 
         contents=[E.action_entity(d) for d, _ in E.ACTION_DIMS if d != "gripper"],
     )
     state = rrb.TimeSeriesView(
-        name="gripper, contact, phase, predicted failure",
+        name="gripper, contact, phase, driver, predicted failure",
         origin=E.TIMESERIES,
-        contents=[E.action_entity("gripper"), E.CONTACT, E.PHASE, E.FAILURE_PROBABILITY],
+        contents=[E.action_entity("gripper"), E.CONTACT, E.PHASE, E.DRIVER, E.FAILURE_PROBABILITY],
     )
     transitions = rrb.TimeSeriesView(name="transition error / sigma", origin=E.TRANSITION_SERIES)
     right = rrb.Vertical(action, state, transitions)

@@ -31,6 +31,9 @@ lays out a recorded and a live episode alike::
     timeseries/action/<dim>        intended against executed action (dx, dy, dz, gripper)
     timeseries/contact             binary contact
     timeseries/phase               the phase's code (0 plan, 1 expert_reset, 2 expert_skill, ...)
+    timeseries/driver              who drove the frame (0 planner, 1 learned controller, 2 expert,
+                                   3 person taking over from the skill): a corrections episode's
+                                   skill / person segments
     timeseries/transition/*        error / sigma at each transition, its bound, unexpected marks
     events                         text log: phase changes, transitions, the outcome
     events/unexpected              text log: the unexpected transitions with their reasons
@@ -68,6 +71,7 @@ TIMESERIES = "timeseries"
 ACTION = "timeseries/action"
 CONTACT = "timeseries/contact"
 PHASE = "timeseries/phase"
+DRIVER = "timeseries/driver"
 TRANSITION_SERIES = "timeseries/transition"
 EVENTS = "events"
 EVENTS_UNEXPECTED = "events/unexpected"
@@ -98,7 +102,26 @@ PHASE_COLORS: dict[str, RGB] = {
     Phase.POLICY: (0, 172, 193),
     Phase.REPLAN: (121, 134, 203),
     Phase.SKILL_CORRECTED: (233, 30, 99),
+    Phase.EXPERT_TAKEOVER: (255, 214, 0),
 }
+
+DRIVERS: tuple[str, ...] = ("planner", "learned controller", "expert", "person taking over")
+"""Who drives a frame, by code (the ``timeseries/driver`` series): the planner's plan and
+replan; the learned skill, DMP or policy (also while the demonstrator labels, DAgger); the
+expert of a demonstration (scripted or a person); a person who took over from the learned
+skill (HG-DAgger)."""
+PHASE_DRIVERS: dict[str, int] = {
+    Phase.PLAN: 0,
+    Phase.REPLAN: 0,
+    Phase.SKILL: 1,
+    Phase.DMP: 1,
+    Phase.POLICY: 1,
+    Phase.SKILL_CORRECTED: 1,
+    Phase.EXPERT_RESET: 2,
+    Phase.EXPERT_SKILL: 2,
+    Phase.EXPERT_TAKEOVER: 3,
+}
+"""The driver code of each phase (:data:`DRIVERS`)."""
 TRUE_COLOR: RGB = (40, 200, 90)
 PERCEIVED_COLOR: RGB = (255, 150, 30)
 EXPECTED_COLOR: RGB = (60, 200, 120)
@@ -119,6 +142,8 @@ DECISION_COLORS: dict[str, RGB] = {
     DecisionKind.INITIATION_SAMPLE: (0, 200, 200),
     DecisionKind.HANDOVER: (255, 214, 0),
     DecisionKind.REPLAN: (121, 134, 203),
+    DecisionKind.TAKEOVER: (255, 214, 0),
+    DecisionKind.HAND_BACK: (171, 71, 188),
 }
 
 
@@ -150,6 +175,11 @@ def decision_entity(kind: str) -> str:
 def decision_color(kind: str) -> RGB:
     """Display colour of a decision kind (grey for an unknown one)."""
     return DECISION_COLORS.get(kind, (160, 160, 160))
+
+
+def driver_code(phase: str) -> int:
+    """The :data:`DRIVERS` code of a frame's phase (-1 for an unknown phase)."""
+    return PHASE_DRIVERS.get(phase, -1)
 
 
 def phase_color(phase: str) -> RGB:

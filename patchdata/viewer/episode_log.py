@@ -3,7 +3,7 @@
 An episode read from its MCAP file (:func:`patchdata.dataset.mcap_episode.read_episode`) is
 known in advance, so every per-frame stream -- camera images (the PNG bytes as they are
 stored, no decoding), transforms, the robot's link poses (:mod:`patchdata.viewer.robot_log`),
-the end-effector trail, actions, contact, phase -- goes to Rerun in one ``send_columns`` call
+the end-effector trail, actions, contact, phase, driver -- goes to Rerun in one ``send_columns`` call
 per entity, and the per-transition and per-decision streams in one call each. Only the static scene and a handful of phase events use ``log``. The entity layout is
 in :mod:`patchdata.viewer.entities`; ``benchmarks/view_speed.py`` measures the gain over a
 per-value logging loop.
@@ -110,6 +110,11 @@ def log_series_styles(rec: rr.RecordingStream) -> None:
     rec.log(E.CONTACT, rr.SeriesLines(names="contact", colors=[(230, 120, 20)], widths=1.5), static=True)
     rec.log(E.PHASE, rr.SeriesLines(names=f"phase ({', '.join(f'{c} {p}' for p, c in E.PHASE_CODES.items())})", colors=[(90, 90, 90)], widths=1.5), static=True)
     rec.log(
+        E.DRIVER,
+        rr.SeriesLines(names=f"driver ({', '.join(f'{c} {d}' for c, d in enumerate(E.DRIVERS))})", colors=[E.phase_color("expert_takeover")], widths=2.5),
+        static=True,
+    )
+    rec.log(
         E.FAILURE_PROBABILITY,
         rr.SeriesPoints(names="predicted failure probability", colors=[E.decision_color("predicted_failure")], markers="diamond", marker_sizes=6.0),
         static=True,
@@ -163,6 +168,8 @@ def log_episode(rec: rr.RecordingStream, episode: EpisodeData, fps: int | None =
         rec.send_columns(E.CONTACT, index, rr.Scalars.columns(scalars=episode.contact.astype(np.float64)))
         codes = np.array([E.PHASE_CODES.get(p, -1) for p in episode.phase], dtype=np.float64)
         rec.send_columns(E.PHASE, index, rr.Scalars.columns(scalars=codes))
+        drivers = np.array([E.driver_code(p) for p in episode.phase], dtype=np.float64)
+        rec.send_columns(E.DRIVER, index, rr.Scalars.columns(scalars=drivers))
 
     _log_plans(rec, episode.plans, fps)
     _log_transitions(rec, episode.transitions, fps)

@@ -160,7 +160,7 @@ class LiveEpisode:
         set_frame_time(self.rec, frame_index, self.fps)
 
     def log_frame(self, frame: Frame) -> None:
-        """Log one control step: images, transforms, the robot, trail, actions, contact, phase."""
+        """Log one control step: images, transforms, the robot, trail, actions, contact, phase, driver."""
         from patchdata.viewer.episode_log import trail_segment
         from patchdata.viewer.scene import log_frame_geometry
 
@@ -182,6 +182,7 @@ class LiveEpisode:
             rec.log(E.action_entity(dim), rr.Scalars([float(frame.intended[k]), float(frame.executed[k])]))
         rec.log(E.CONTACT, rr.Scalars(float(bool(frame.contact))))
         rec.log(E.PHASE, rr.Scalars(float(E.PHASE_CODES.get(frame.phase, -1))))
+        rec.log(E.DRIVER, rr.Scalars(float(E.driver_code(frame.phase))))
         if self.robot is not None:
             self.robot.log_frame(frame)
 
