@@ -1,4 +1,5 @@
-"""Corrections (DAgger): the learned skill drives, the observation-only demonstrator labels.
+"""Corrections (DAgger): the learned skill drives, the observation-only demonstrator labels;
+HG-DAgger: the learned skill drives, a person takes over where it goes wrong.
 
 ``patchdata record --mode corrections --models BUNDLE`` records ordinary session episodes of
 the hybrid controller (Algorithm 2, :class:`eval.hybrid.HybridHooks`) with ``BUNDLE``'s failure
@@ -14,6 +15,24 @@ skill's observation row, with its own touch-down latch):
 * its phase is ``skill_corrected`` (:attr:`patchdata.vocabulary.Phase.SKILL_CORRECTED`), so
   ``patchdata view`` shows who drove: the learner, labelled by the demonstrator.
 
+**HG-DAgger** (``--expert keyboard`` or ``spacemouse``): a person watches instead, in the
+teleoperation viewer, and labels only where it matters (:class:`patchdata.experts.takeover.TakeoverExpert`):
+
+* while the skill drives, its frames are ``skill``: executed = intended = the skill's action,
+  no DART noise, and no label (nobody said what it should have done);
+* Shift+T takes over: the person drives, the frames are ``expert_takeover``
+  (:attr:`patchdata.vocabulary.Phase.EXPERT_TAKEOVER`), intended = the person's action (the
+  label), executed = the same with DART noise on each operator step (``--noise`` bounds it,
+  ``--teleop-noise-fraction`` scales it to the step, as in a demonstration);
+* Shift+G hands back; the skill goes on from there (it saw the person's observations, so its
+  touch-down latch is what it would be had it driven). Enter ends the episode.
+
+The summary's ``corrected_frames`` counts the labelled frames (the demonstrator's, or the
+person's), ``takeovers`` and ``skill_frames`` the rest of a person's episode. ``train`` learns
+from the labelled frames only, one weight per frame like a demonstration's: the skill-driven
+frames of an HG-DAgger episode are read only so the skill's touch-down latch replays over the
+whole of its part of the episode, as it ran live (docs/training.md).
+
 The planner's part of the episode is exactly the hybrid's (phases ``plan`` and ``replan``).
 The rollout loop logs ``Command.action`` as the intended action and
 ``Controller.execute(action, noise)`` as the executed one, so :class:`CorrectedSkill` fits
@@ -28,10 +47,14 @@ Usage::
     check_bundle(Path("models/patch-21"), "shape-insertion-v0")
     config = RecorderConfig(mode="corrections", models="models/patch-21", expert="observed", noise=0.0, episodes=21)
     record_corrections(Path("datasets/corrections-21"), config)
+    person = RecorderConfig(mode="corrections", models="models/patch-21", expert="keyboard", episodes=7)
+    record_corrections(Path("datasets/hg-dagger-7"), person)      # a person at the viewer window
 """
 
 from __future__ import annotations
 
+import functools
+from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -42,10 +65,11 @@ from patchdata.control import Command, Controller
 from patchdata.dataset.mcap_episode import EpisodeWriter
 from patchdata.rollout import Rollout, run_episode
 from patchdata.vocabulary import Phase
-from recorders.config import RecorderConfig, episode_start
+from recorders.config import PERSON_EXPERTS, RecorderConfig, episode_start
 from recorders.episode import EpisodeRunner, episode_summary
 
 if TYPE_CHECKING:
+    from patchdata.experts.takeover import TakeoverExpert
     from patchdata.tasks.base import Observation, Task
 
 MAX_STEPS = 800
@@ -57,9 +81,10 @@ class CorrectionsError(ValueError):
     """A bundle or option cannot record corrections; the message says why and the fix (one line)."""
 
 
-def check_bundle(path: Path, task: str) -> None:
+def check_bundle(path: Path, task: str, person: bool = False) -> None:
     """CorrectionsError (one line) unless ``path`` is a ``train all`` bundle of ``task`` whose
-    skill is the observation formulation (the one the demonstrator's labels are for)."""
+    skill is the observation formulation (the one the demonstrator's labels are for); with a
+    ``person`` labelling (HG-DAgger) either formulation will do."""
     from eval.conditions import ConditionError, parse_condition
     from patchdata.models.bundle import BundleError, read_config
     from patchdata.models.skill_spec import SkillSpec, SkillSpecError
@@ -74,7 +99,7 @@ def check_bundle(path: Path, task: str) -> None:
         spec = SkillSpec.from_bundle_config(read_config(path / "skill")["config"])
     except (BundleError, SkillSpecError) as exc:
         raise CorrectionsError(str(exc)) from None
-    if spec.inputs != "observation":
+    if spec.inputs != "observation" and not person:
         raise CorrectionsError(
             f"{path}'s skill is the {spec.inputs!r} formulation; the demonstrator labels the observation skill's rows: "
             "train the bundle with --skill-inputs observation (the default)"
@@ -151,14 +176,16 @@ class CorrectedSkill(Controller):
 
 
 class CorrectionModels:
-    """A bundle's hybrid models whose skill is wrapped in :class:`CorrectedSkill`
-    (:class:`eval.hybrid.HybridModels`)."""
+    """A bundle's hybrid models whose skill is wrapped in :class:`CorrectedSkill`, or with a
+    ``person`` (``person(skill)`` -> a :class:`~patchdata.experts.takeover.TakeoverExpert`)
+    in the person's take-over (:class:`eval.hybrid.HybridModels`)."""
 
-    def __init__(self, models, search=None) -> None:
+    def __init__(self, models, search=None, person: Callable[[Controller], "TakeoverExpert"] | None = None) -> None:
         self.models = models
         self.threshold = models.threshold
         self.search = search
-        self.skills: list[CorrectedSkill] = []
+        self.person = person
+        self.skills: list = []
         """The skills handed out since the last :meth:`reset` (one an episode)."""
 
     def plan_failure(self, plan, obs, target_key: str):
@@ -170,8 +197,8 @@ class CorrectionModels:
         return self.models.sample_goal(obs, target_key, rng)
 
     def skill(self) -> Controller:
-        """The bundle's skill, labelled by the demonstrator."""
-        skill = CorrectedSkill(self.models.skill(), self.search)
+        """The bundle's skill, labelled by the demonstrator or watched by the person."""
+        skill = self.person(self.models.skill()) if self.person is not None else CorrectedSkill(self.models.skill(), self.search)
         self.skills.append(skill)
         return skill
 
@@ -180,19 +207,44 @@ class CorrectionModels:
         self.skills = []
 
     def corrected_frames(self) -> int:
-        """Frames the skills of this episode drove."""
-        return sum(s.frames for s in self.skills)
+        """Labelled frames of this episode: the ones the skill drove under the demonstrator's
+        labels, or the ones the person drove."""
+        return sum(s.person_frames if self.person is not None else s.frames for s in self.skills)
+
+    def person_summary(self) -> dict:
+        """Take-overs and the frames the skill drove unlabelled (a person's episode), for its summary."""
+        return {
+            "takeovers": sum(s.takeovers for s in self.skills),
+            "skill_frames": sum(s.skill_frames for s in self.skills),
+            "ended": next((s.ended for s in reversed(self.skills) if s.ended), ""),
+        }
+
+    def close(self) -> None:
+        """Close the person's windows and devices of this episode (an episode stopped by its step limit leaves them open)."""
+        for s in self.skills:
+            if hasattr(s, "close"):
+                s.close()
 
 
 class CorrectionsRunner(EpisodeRunner):
     """Runs and logs corrections episodes (module docstring); a drop-in for the recorder's
     :class:`recorders.episode.EpisodeRunner`."""
 
-    def __init__(self, task: "Task", config: RecorderConfig, viewer=None) -> None:
+    def __init__(self, task: "Task", config: RecorderConfig, viewer=None, device=None) -> None:
         from eval.learned import HybridModels
 
-        super().__init__(task, config, viewer=viewer)  # the bundle is checked once, by record_corrections
-        self.models = CorrectionModels(HybridModels.load(Path(config.models)))
+        super().__init__(task, config, viewer=viewer, device=device)  # the bundle is checked once, by record_corrections
+        self.person = config.expert in PERSON_EXPERTS
+        """HG-DAgger: a person watches and takes over (module docstring)."""
+        self.models = CorrectionModels(HybridModels.load(Path(config.models)), person=self._person if self.person else None)
+
+    def _person(self, skill: Controller) -> "TakeoverExpert":
+        """The person watching ``skill``: the configured device and its window, or the given
+        device object (a script) without a window."""
+        from patchdata.experts.takeover import TakeoverExpert
+
+        device = self.device if self.device is not None else self.config.expert
+        return TakeoverExpert(self.task, skill, device=device, config=self.config.teleop, viewer=self.device is None)
 
     def run(self, episode: int, path: Path, attachments: dict[str, bytes]) -> dict:
         """Record one corrections episode into ``path``; returns its summary."""
@@ -210,24 +262,30 @@ class CorrectionsRunner(EpisodeRunner):
         self.models.reset()
         with EpisodeWriter(path, fps=task.config.control_freq, metadata=metadata, attachments=attachments) as writer:
             sink = self.viewer.tee(writer, metadata) if self.viewer is not None else writer
-            rollout = Rollout(task, self.detector, writer=sink, noise=0.0)
+            # the person's steps get DART noise; the demonstrator only labels, so the skill drives unnoised
+            rollout = Rollout(task, self.detector, writer=sink, noise=cfg.noise if self.person else 0.0)
             hooks = HybridHooks(task, self.models, seed=seed, trial=trial, executor=self.executor)
-            result = run_episode(
-                rollout,
-                trial,
-                seed,
-                task.spec.make_planner,
-                self.executor,
-                guard=hooks.guard,
-                handover=hooks.handover,
-                finisher=hooks.finisher,
-                finisher_max_steps=MAX_STEPS,
-            )
+            try:
+                result = run_episode(
+                    rollout,
+                    trial,
+                    seed,
+                    task.spec.make_planner,
+                    self.executor,
+                    guard=hooks.guard,
+                    handover=hooks.handover,
+                    finisher=hooks.finisher,
+                    # a person's take-overs are bounded by their time each (the skill by its own budget)
+                    finisher_max_steps=None if self.person else MAX_STEPS,
+                )
+            finally:
+                self.models.close()
             summary = episode_summary(episode, result)
             summary.update(
                 {
-                    "demo": False,  # nobody demonstrated: the learned skill drove
+                    "demo": False,  # not a demonstration: the learned skill drove, corrected where labelled
                     "corrected_frames": self.models.corrected_frames(),
+                    **(self.models.person_summary() if self.person else {}),
                     "finisher": result.finisher,
                     "finisher_steps": result.finisher_steps,
                     **hooks.summary(),
@@ -239,16 +297,31 @@ class CorrectionsRunner(EpisodeRunner):
 
 
 def record_corrections(
-    root: Path, config: RecorderConfig, resume: bool = False, workers: int = 1, on_episode=None, on_rebuild=None, viewer=None, command: str | None = None
+    root: Path,
+    config: RecorderConfig,
+    resume: bool = False,
+    workers: int = 1,
+    on_episode=None,
+    on_rebuild=None,
+    viewer=None,
+    command: str | None = None,
+    device=None,
 ):
     """Record (or resume) a corrections session with the recorder's machinery; returns its
     :class:`recorders.record.Progress`. CorrectionsError (one line) for a bundle that cannot
-    drive, before anything is written."""
+    drive, before anything is written. ``device`` (a person's session only) drives the person
+    instead of the configured device, without a window: a scripted
+    :class:`~patchdata.experts.teleop_keys.KeyboardDevice` (the tests)."""
     from recorders.record import record_session
 
     if config.mode != "corrections":
         raise CorrectionsError(f"record_corrections records --mode corrections sessions, not {config.mode}")
-    check_bundle(Path(config.models), config.task)
+    person = config.expert in PERSON_EXPERTS
+    if person and workers != 1:
+        raise CorrectionsError(f"a person watches one episode at a time: record --expert {config.expert} corrections with --workers 1, not {workers}")
+    if device is not None and not person:
+        raise CorrectionsError(f"a device drives a person's take-overs; --expert {config.expert} has none")
+    check_bundle(Path(config.models), config.task, person=person)
     return record_session(
         Path(root),
         config,
@@ -258,5 +331,5 @@ def record_corrections(
         on_rebuild=on_rebuild,
         viewer=viewer,
         command=command,
-        runner=CorrectionsRunner,
+        runner=functools.partial(CorrectionsRunner, device=device) if device is not None else CorrectionsRunner,
     )

@@ -9,8 +9,9 @@ from patchdata.experts.teleop import TeleopConfig
 
 MODES = ("patch", "full-demo", "corrections")
 """``patch`` (Algorithm 1), ``full-demo`` (the expert from the grasp on) and ``corrections``
-(DAgger: the hybrid of Algorithm 2 with ``models``' skill driving, the observation-only
-demonstrator labelling every state it visits; run by :mod:`eval.corrections`)."""
+(the hybrid of Algorithm 2 with ``models``' skill driving; DAgger: the observation-only
+demonstrator labels every state it visits; HG-DAgger, with a person expert: the person takes
+over where it goes wrong and hands back; run by :mod:`eval.corrections`)."""
 PERSON_EXPERTS = ("keyboard", "spacemouse")
 EXPERTS = ("observed", "scripted", "keyboard", "spacemouse")
 SCRIPTED_EXPERTS = ("observed", "scripted")
@@ -46,7 +47,9 @@ class RecorderConfig(DictConfig):
 
     models: str = ""
     """``corrections`` mode: the ``patchdata train all`` bundle whose learned skill drives (its
-    failure map and initiation set run the hybrid around it); empty in the other modes."""
+    failure map and initiation set run the hybrid around it); empty in the other modes. With
+    ``expert`` a person (``keyboard``, ``spacemouse``) the person watches it and takes over
+    (HG-DAgger, :mod:`patchdata.experts.takeover`), with ``noise`` on the person's steps."""
     trials: tuple[int, ...] = ()
     """The trials episodes cycle through, in order (``patchdata record --trials``); empty: all
     of the task's trials."""
@@ -61,15 +64,11 @@ class RecorderConfig(DictConfig):
                 raise ValueError(
                     "--mode corrections needs --models BUNDLE: the `patchdata train all` bundle whose learned skill drives while the demonstrator labels"
                 )
-            if self.expert in PERSON_EXPERTS:
-                raise ValueError(
-                    f"--mode corrections with --expert {self.expert} is not supported yet: corrections are labelled by the scripted "
-                    "observation-only demonstrator (--expert observed); a person taking over (HG-DAgger) is left for later"
-                )
-            if self.expert != "observed":
+            if self.expert not in ("observed", *PERSON_EXPERTS):
                 raise ValueError(
                     f"--mode corrections is labelled by the observation-only demonstrator, whose action is a function of the "
-                    f"skill's observation alone; --expert {self.expert} cannot label the skill's states: use --expert observed (the default)"
+                    f"skill's observation alone, or by a person taking over; --expert {self.expert} cannot label the skill's states: "
+                    "use --expert observed (the default), keyboard or spacemouse"
                 )
         elif self.models:
             raise ValueError(f"--models is read in --mode corrections only (the learned skill that drives); drop it for --mode {self.mode}")

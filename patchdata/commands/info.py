@@ -1,7 +1,8 @@
 """Summarise and verify a recorded session.
 
 Prints episodes, outcomes, frames, transitions (unexpected ones), demonstrations (for a
-corrections session, the frames the learned skill drove under the demonstrator's labels) and
+corrections session, the frames the learned skill drove under the demonstrator's labels, or
+the frames a person drove after taking over from it) and
 size on disk. Verifies every file against the manifest — sizes, SHA-256, MCAP chunk and summary CRCs,
 Parquet page checksums, the manifest's own checksum — reading each file once, then checks
 that the counts agree across the MCAP files, the LeRobot dataset, the transition table and
@@ -43,10 +44,12 @@ def print_info(info: dict) -> None:
     print(f"transitions {info['transitions']}, unexpected {info['unexpected']}  (table rows: {info['table_rows']})")
     print(f"demos     {info['demos']}")
     if info.get("mode") == "corrections":
-        print(
-            f"corrected {info.get('corrected_frames', 0)} frames in {info.get('corrected_episodes', 0)} episodes  "
-            f"(corrections: the learned skill drove, the observation-only demonstrator labelled; phase skill_corrected)"
+        how = (
+            "a person took over from the learned skill (HG-DAgger); phase expert_takeover, the skill's own frames skill"
+            if info.get("expert") in ("keyboard", "spacemouse")
+            else "the learned skill drove, the observation-only demonstrator labelled; phase skill_corrected"
         )
+        print(f"corrected {info.get('corrected_frames', 0)} frames in {info.get('corrected_episodes', 0)} episodes  (corrections: {how})")
     print(f"size      {info['size_bytes'] / 1e6:.1f} MB")
     for note in info.get("notes", []):
         print(f"note      {note}")

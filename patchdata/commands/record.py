@@ -13,8 +13,16 @@ the skill acts the scripted observation-only demonstrator labels every state it 
 such frame (phase skill_corrected) stores the demonstrator's action for that observation as
 the intended action (the training label) and the skill's as the executed one -- the learner
 drives, without DART noise. The planner's part is the hybrid's. `patchdata train` uses these
-frames with the demonstrations (train all --session PATCH --session CORRECTIONS). A person
-taking over instead (HG-DAgger, --expert keyboard or spacemouse) is not supported yet.
+frames with the demonstrations (train all --session PATCH --session CORRECTIONS).
+
+With --mode corrections --expert keyboard (or spacemouse) a person labels instead (HG-DAgger):
+the viewer window opens when the skill starts to act and follows it in real time; Shift+T takes
+over when it goes wrong, Shift+G gives control back, Enter ends the episode. The skill's own
+frames are phase skill (no label); the person's are expert_takeover: the person's action is the
+intended one (the training label), executed with DART noise on each key step as in a
+demonstration (--noise, default 0.005, and --teleop-noise-fraction). `patchdata train` learns
+from the person's frames only, weighted like the demonstrations' frames; --workers must be 1.
+    patchdata record --mode corrections --expert keyboard --models models/patch-21 --episodes 7 --out datasets/hg-dagger-7
 --trials picks the trials the episodes cycle through (any mode).
 
 With --plan PLAN.json (written by `patchdata suggest`) the session records exactly the plan's
@@ -112,7 +120,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
         type=float,
         default=None,
         metavar="BETA",
-        help="DART noise: uniform in [-BETA, BETA] metres on each executed expert translation (default: 0.005, the authors' 5 mm; none in corrections mode, where the learner drives)",
+        help="DART noise: uniform in [-BETA, BETA] metres on each executed expert translation (default: 0.005, the authors' 5 mm; "
+        "in corrections mode none where the learner drives: on a person's take-over steps only)",
     )
     parser.add_argument("--seed", type=int, default=0, help="session seed (default: 0)")
     parser.add_argument(
@@ -120,7 +129,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
         default="patch",
         choices=("patch", "full-demo", "corrections"),
         help="patch: expert only after a model failure (default); full-demo: expert from the grasp on; corrections: the hybrid "
-        "with --models' learned skill driving while the observation-only demonstrator labels every state it visits (DAgger)",
+        "with --models' learned skill driving while the observation-only demonstrator labels every state it visits (DAgger), "
+        "or, with --expert keyboard or spacemouse, while a person watches and takes over where it goes wrong (HG-DAgger: "
+        "Shift+T takes over, Shift+G hands back)",
     )
     parser.add_argument(
         "--models",
@@ -204,7 +215,7 @@ def run(args: argparse.Namespace) -> int:
     if args.expert is None:
         args.expert = "observed" if corrections else spec.default_expert
     if args.noise is None:
-        args.noise = 0.0 if corrections else 0.005
+        args.noise = 0.0 if corrections and args.expert == "observed" else 0.005
     if args.ray is not None and args.expert not in ("scripted", "observed"):
         raise CliError(f"--expert {args.expert} needs a person at this machine; drop --ray (Ray workers run the scripted expert only)")
     if args.expert == "scripted" and spec.expert is None:
@@ -271,28 +282,28 @@ def run(args: argparse.Namespace) -> int:
 
 def _check_corrections(args: argparse.Namespace, spec) -> None:
     """--mode corrections: one line for what it cannot do, before anything is written."""
-    if args.expert in ("keyboard", "spacemouse"):
+    person = args.expert in ("keyboard", "spacemouse")
+    if args.expert not in (None, "observed") and not person:
         raise CliError(
-            f"--mode corrections with --expert {args.expert} is not supported yet: corrections are labelled by the scripted "
-            "observation-only demonstrator (--expert observed, the default); a person taking over (HG-DAgger) is left for later"
-        )
-    if args.expert not in (None, "observed"):
-        raise CliError(
-            f"--mode corrections is labelled by the observation-only demonstrator, a function of the skill's observation alone; "
-            f"--expert {args.expert} cannot label the skill's states: drop --expert (or pass --expert observed)"
+            f"--mode corrections is labelled by the observation-only demonstrator, a function of the skill's observation alone, or by a "
+            f"person taking over; --expert {args.expert} cannot label the skill's states: drop --expert (or pass --expert observed, keyboard or spacemouse)"
         )
     if args.models is None:
         raise CliError("--mode corrections needs --models BUNDLE: the `patchdata train all` bundle whose learned skill drives while the demonstrator labels")
-    if spec.observed_expert is None:
-        raise CliError(f"{spec.id} has no observation-only demonstrator to label corrections; --mode corrections runs on shape-insertion")
-    if args.noise is not None and args.noise != 0.0:
+    if not person and spec.observed_expert is None:
+        raise CliError(
+            f"{spec.id} has no observation-only demonstrator to label corrections; label them yourself with --expert keyboard (HG-DAgger) or record shape-insertion"
+        )
+    if not person and args.noise is not None and args.noise != 0.0:
         raise CliError("--noise: corrections add no DART noise (the learned skill drives, the demonstrator only labels); drop --noise")
     if args.ray is not None:
         raise CliError("--mode corrections runs on local workers only (--workers K); drop --ray")
+    if person and args.workers is not None and args.workers != 1:
+        raise CliError(f"--workers {args.workers}: a person watches one episode at a time; drop --workers for --expert {args.expert}")
     from eval.corrections import CorrectionsError, check_bundle
 
     try:
-        check_bundle(args.models, spec.id)
+        check_bundle(args.models, spec.id, person=person)
     except CorrectionsError as exc:
         raise CliError(f"--models: {exc}") from None
 

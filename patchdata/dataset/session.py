@@ -179,6 +179,8 @@ def resume_command(root: Path, config: dict) -> str:
         parts.append(f"--mode {config['mode']}")
     if config.get("models"):
         parts.append(f"--models {config['models']}")
+    if config.get("mode") == "corrections" and config.get("expert") in ("keyboard", "spacemouse"):
+        parts.append(f"--expert {config['expert']}")  # a person's corrections (HG-DAgger)
     if config.get("trials"):
         parts.append("--trials " + ",".join(str(t) for t in config["trials"]))
     if config.get("episodes"):

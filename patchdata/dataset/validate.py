@@ -185,6 +185,7 @@ def session_info(root: Path, quick: bool = False) -> dict:
         "unexpected": unexpected,
         "demos": demos,
         "mode": config.get("mode", "patch") if config else None,
+        "expert": config.get("expert") if config else None,
         "corrected_frames": sum(corrected),
         "corrected_episodes": sum(1 for c in corrected if c > 0),
         "lerobot_episodes": lerobot_episodes,

@@ -153,7 +153,7 @@ def paper_skill_bundle(hybrid_bundle, tmp_path):
     [
         ([], "needs --models BUNDLE"),
         (["--models", "{paper}"], "train the bundle with --skill-inputs observation"),
-        (["--models", "{bundle}", "--expert", "keyboard"], "not supported yet"),
+        (["--models", "{bundle}", "--expert", "keyboard", "--workers", "2"], "one episode at a time"),
         (["--models", "{bundle}", "--expert", "scripted"], "cannot label the skill's states"),
         (["--models", "{missing}"], "not a model bundle"),
         (["--models", "{bundle}", "--noise", "0.005"], "corrections add no DART noise"),
@@ -199,4 +199,5 @@ def test_record_help_explains_corrections(capsys):
     with pytest.raises(SystemExit):
         main(["record", "--help"])
     out = " ".join(capsys.readouterr().out.split())
-    assert "--mode corrections --models BUNDLE" in out and "skill_corrected" in out and "not supported yet" in out
+    assert "--mode corrections --models BUNDLE" in out and "skill_corrected" in out
+    assert "HG-DAgger" in out and "Shift+T takes over" in out and "expert_takeover" in out and "not supported yet" not in out
