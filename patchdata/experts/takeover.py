@@ -203,7 +203,7 @@ class TakeoverExpert(TeleopExpert):
     def _end(self, why: str) -> None:
         """The episode ends here: say so, stop listening and close the window."""
         self.ended = why
-        self._say(f"patchdata: corrections episode ended ({why}; {self.takeovers} take-overs, {self.person_frames} of your frames)")
+        self._say(f"patchdata: corrections episode ended: {why}; take-overs: {self.takeovers}, your frames: {self.person_frames}")
         self.close()
         return None
 
