@@ -349,24 +349,48 @@ class Imitation(Condition):
     """A whole-task imitation policy from the start (the bundle's ``imitation`` part)."""
 
     key = "imitation"
-    summary = "a whole-task imitation policy from the start (part imitation: forest or lerobot policy)"
+    summary = "a whole-task imitation policy from the start (part imitation of a train all bundle, or a bare imitation bundle)"
     kind = "imitation"
     parts = ("imitation",)
     missing_hint = DMP.missing_hint
+    policy_types: ClassVar[tuple[str, ...]] = ("imitation-forest", "imitation-lerobot")
+    """Model types of a bare policy bundle (``patchdata train imitation``) --models may name."""
+
+    def policy_path(self, path: Path) -> Path:
+        """The policy's directory: ``path`` itself for a bare policy bundle, else its ``imitation`` part."""
+        return path if _read(path)["model_type"] in self.policy_types else path / "imitation"
+
+    def check_models(self, root: Path, task: str, extra: list[Path] | None = None, camera_size: int | None = None) -> None:
+        """As :meth:`Condition.check_models` for a ``train all`` bundle; a bare policy bundle is
+        checked for its task and render size only."""
+        doc = _read(Path(root))
+        if doc["model_type"] not in (*self.policy_types, "hybrid"):
+            raise ConditionError(
+                f"{root} is a {doc['model_type']} bundle; condition {self.name} needs a bundle written by "
+                "`patchdata train all` or by `patchdata train imitation`"
+            )
+        if doc["model_type"] not in self.policy_types:
+            return super().check_models(root, task, extra, camera_size)
+        trained_on = {s.get("task") for s in doc.get("sessions", []) if s.get("task")}
+        if trained_on and task not in trained_on:
+            raise ConditionError(f"{root} was trained on {', '.join(sorted(trained_on))} sessions, not {task}; evaluate it on that task or train on {task}")
+        if camera_size is not None:
+            self.check_render_size(Path(root), camera_size)
 
     def check_render_size(self, path: Path, camera_size: int) -> None:
         """The policy must read images of ``camera_size`` (its spec's size)."""
         from patchdata.models.specs import SkillSpecError, load_spec
 
+        policy = self.policy_path(path)
         try:
-            load_spec(path / "imitation").check_render_size(camera_size)
+            load_spec(policy).check_render_size(camera_size)
         except SkillSpecError as exc:
-            raise ConditionError(f"{path / 'imitation'}: {exc}") from None
+            raise ConditionError(f"{policy}: {exc}") from None
 
     def _load(self, path: Path):
         from eval.learned import ImitationModels
 
-        return ImitationModels.load(path / "imitation")
+        return ImitationModels.load(self.policy_path(path))
 
     def episode_hooks(self, task: Task, models, seed: int, trial: int, max_steps: int = MAX_STEPS) -> EpisodeHooks:
         """No planner: the policy acts from the first step."""

@@ -93,6 +93,23 @@ def test_an_imitation_policy_is_never_fed_resized_images(tmp_path):
         imitation.check_models(bundle, "shape-insertion-v0", camera_size=64)
 
 
+def test_imitation_reads_a_bare_policy_bundle(tmp_path):
+    from patchdata.models.bundle import write_bundle
+
+    spec = {"camera": "wrist", "image_size": 64, "frame": "relative", "policy": "forest"}
+    bare = write_bundle(tmp_path / "act-10", "imitation-forest", config=spec, sessions=[{"task": "shape-insertion-v0"}])
+    imitation = parse_condition("imitation")
+    imitation.check_models(bare, "shape-insertion-v0", camera_size=64)
+    assert imitation.policy_path(bare) == bare
+    with pytest.raises(ConditionError, match=r"act-10: the skill reads wrist images of 64 px but the evaluation renders 128 px; pass --camera-size 64"):
+        imitation.check_models(bare, "shape-insertion-v0", camera_size=128)
+    with pytest.raises(ConditionError, match=r"trained on shape-insertion-v0 sessions, not door-opening-v0"):
+        imitation.check_models(bare, "door-opening-v0")
+    other = write_bundle(tmp_path / "dmp", "dmp", config={"frames": 3})
+    with pytest.raises(ConditionError, match=r"is a dmp bundle; condition imitation needs a bundle written by `patchdata train all` or by `patchdata train imitation`"):
+        imitation.check_models(other, "shape-insertion-v0")
+
+
 def test_eval_help_lists_the_registry():
     out = subprocess.run([sys.executable, "-m", "patchdata", "eval", "--help"], capture_output=True, text=True, timeout=120, check=True).stdout
     for name in condition_names():
