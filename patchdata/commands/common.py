@@ -3,8 +3,30 @@
 from __future__ import annotations
 
 import argparse
+import functools
+from typing import Any
 
 from patchdata.cli import CliError
+
+
+def config_default(config: object, field: str) -> Any:
+    """The value of ``field`` (dotted for a nested config: ``teleop.step_m``) on ``config``."""
+    return functools.reduce(getattr, field.split("."), config)
+
+
+def add_config_option(parser: argparse._ActionsContainer, flag: str, config: object, field: str, help: str, note: str = "", **kwargs: Any) -> None:
+    """``flag`` whose default is ``config``'s ``field`` and whose help ends "(default: VALUE``note``)".
+
+    The option's default and the help's figure both come from the config dataclass, so neither
+    can drift from it. For an option resolved later (``default=None``), :func:`default_note`
+    gives the help's figure alone."""
+    value = config_default(config, field)
+    parser.add_argument(flag, default=value, help=f"{help} (default: {value}{note})", **kwargs)
+
+
+def default_note(config: object, field: str, note: str = "") -> str:
+    """ "(default: VALUE``note``)" of a config field, for an option whose default is filled in later."""
+    return f"(default: {config_default(config, field)}{note})"
 
 
 def add_task_argument(parser: argparse.ArgumentParser, default: str | None = "shape-insertion") -> None:

@@ -82,7 +82,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from patchdata.cli import CliError
-from patchdata.commands.common import add_parallel_arguments, add_task_argument, check_obstacle, connect_ray, resolve_task
+from patchdata.commands.common import add_config_option, add_parallel_arguments, default_note, add_task_argument, check_obstacle, connect_ray, resolve_task
 
 if TYPE_CHECKING:
     from patchdata.viewer.live import LiveViewer
@@ -94,9 +94,17 @@ VIZ_SPAWN = "spawn"
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
-    """Options of ``patchdata record``."""
+    """Options of ``patchdata record``; defaults from :class:`recorders.config.RecorderConfig`."""
+    from recorders.config import RecorderConfig
+
+    defaults = RecorderConfig()
     add_task_argument(parser)
-    parser.add_argument("--episodes", type=int, default=None, help="number of episodes; they cycle through the trials in order (default: 21)")
+    parser.add_argument(
+        "--episodes",
+        type=int,
+        default=None,
+        help=f"number of episodes; they cycle through the trials in order {default_note(defaults, 'episodes', ', or one per --trials trial')}",
+    )
     parser.add_argument(
         "--plan",
         type=Path,
@@ -120,10 +128,11 @@ def configure(parser: argparse.ArgumentParser) -> None:
         type=float,
         default=None,
         metavar="BETA",
-        help="DART noise: uniform in [-BETA, BETA] metres on each executed expert translation (default: 0.005, the authors' 5 mm; "
+        help="DART noise: uniform in [-BETA, BETA] metres on each executed expert translation "
+        f"(default: {defaults.noise}, the authors' 5 mm; "
         "in corrections mode none where the learner drives: on a person's take-over steps only)",
     )
-    parser.add_argument("--seed", type=int, default=0, help="session seed (default: 0)")
+    add_config_option(parser, "--seed", defaults, "seed", "session seed", type=int)
     parser.add_argument(
         "--mode",
         default="patch",
@@ -141,41 +150,58 @@ def configure(parser: argparse.ArgumentParser) -> None:
         help="corrections: the `patchdata train all` bundle whose failure map, initiation set and observation skill run the hybrid",
     )
     parser.add_argument("--trials", default=None, metavar="TRIALS", help="trials the episodes cycle through: all, 3, 0,3,7 or 0-6 (default: all)")
-    parser.add_argument("--camera-size", type=int, default=128, metavar="PX", help="camera height and width (default: 128)")
+    add_config_option(parser, "--camera-size", defaults, "camera_size", "camera height and width", type=int, metavar="PX")
     parser.add_argument("--images", action="store_true", help="store LeRobot camera frames as images instead of video")
     parser.add_argument("--resume", action="store_true", help="continue the session in --out, recording only the missing episodes")
     add_parallel_arguments(parser)
     teleop = parser.add_argument_group("human expert (--expert keyboard or spacemouse)")
-    teleop.add_argument(
+    add_config_option(
+        teleop,
         "--teleop-step",
+        defaults,
+        "teleop.step_m",
+        "hand translation of one key tap or of a full SpaceMouse deflection per step, metres",
         type=float,
-        default=0.01,
         metavar="M",
-        help="hand translation of one key tap or of a full SpaceMouse deflection per step, metres (default: 0.01)",
     )
-    teleop.add_argument("--teleop-fine-step", type=float, default=0.001, metavar="M", help="the same with Ctrl held (default: 0.001)")
-    teleop.add_argument("--teleop-time", type=float, default=120.0, metavar="S", help="seconds for one demonstration; + in the viewer adds 30 s (default: 120)")
-    teleop.add_argument(
+    add_config_option(teleop, "--teleop-fine-step", defaults, "teleop.fine_step_m", "the same with Ctrl held", type=float, metavar="M")
+    add_config_option(
+        teleop,
+        "--teleop-time",
+        defaults,
+        "teleop.budget_s",
+        f"seconds for one demonstration; + in the viewer adds {defaults.teleop.extend_s:g} s",
+        type=float,
+        metavar="S",
+    )
+    add_config_option(
+        teleop,
         "--teleop-camera",
-        default="goal",
+        defaults,
+        "teleop.camera",
+        "first camera of the viewer; Shift+C switches",
+        note=", the piece and the goal from the side, with a side view inset",
         choices=CAMERAS,
-        help="first camera of the viewer; Shift+C switches (default: goal, the piece and the goal from the side, with a side view inset)",
     )
-    teleop.add_argument(
+    add_config_option(
+        teleop,
         "--teleop-noise-fraction",
+        defaults,
+        "teleop.noise_fraction",
+        "DART noise of an operator step as a fraction of the step, at most --noise: uniform in [-F s, F s] per axis for a step of length s",
+        note=": 5 mm on a 10 mm step, 0.5 mm on a 1 mm fine step; the paper's rule: high enough to make the skill reliable, "
+        "not so high that the person cannot complete the task; 10 gives every step the whole --noise",
         type=float,
-        default=0.5,
         metavar="F",
-        help="DART noise of an operator step as a fraction of the step, at most --noise: uniform in [-F s, F s] per axis for a step of length s "
-        "(default: 0.5: 5 mm on a 10 mm step, 0.5 mm on a 1 mm fine step; the paper's rule: high enough to make the skill reliable, "
-        "not so high that the person cannot complete the task; 10 gives every step the whole --noise)",
     )
-    teleop.add_argument(
+    add_config_option(
+        teleop,
         "--teleop-press-depth",
+        defaults,
+        "teleop.press_depth_m",
+        "in contact, how far below the hand the commanded position may go, metres: pressing down never winds up",
         type=float,
-        default=0.003,
         metavar="M",
-        help="in contact, how far below the hand the commanded position may go, metres: pressing down never winds up (default: 0.003)",
     )
     parser.add_argument(
         "--viz",
@@ -214,8 +240,10 @@ def run(args: argparse.Namespace) -> int:
         raise CliError(f"--models is read in --mode corrections only (the learned skill that drives); drop it for --mode {args.mode}")
     if args.expert is None:
         args.expert = "observed" if corrections else spec.default_expert
+    from recorders.config import RecorderConfig
+
     if args.noise is None:
-        args.noise = 0.0 if corrections and args.expert == "observed" else 0.005
+        args.noise = 0.0 if corrections and args.expert == "observed" else RecorderConfig().noise
     if args.ray is not None and args.expert not in ("scripted", "observed"):
         raise CliError(f"--expert {args.expert} needs a person at this machine; drop --ray (Ray workers run the scripted expert only)")
     if args.expert == "scripted" and spec.expert is None:
@@ -223,7 +251,6 @@ def run(args: argparse.Namespace) -> int:
     if args.expert == "observed" and spec.observed_expert is None:
         raise CliError(f"{spec.id} has no observation-only expert; record it with --expert scripted (or keyboard, spacemouse)")
     from patchdata.experts.teleop import TeleopConfig
-    from recorders.config import RecorderConfig
 
     plan = _read_plan(args, spec) if args.plan is not None else ()
     trials: tuple[int, ...] = ()
@@ -233,7 +260,7 @@ def run(args: argparse.Namespace) -> int:
         if plan:
             raise CliError("--plan sets each episode's trial; drop --trials")
         trials = tuple(parse_trials(args.trials, spec.n_trials, spec.id))
-    default_episodes = len(trials) if trials else 21
+    default_episodes = len(trials) if trials else RecorderConfig().episodes
     episodes = len(plan) if plan else (default_episodes if args.episodes is None else args.episodes)
     try:
         teleop = TeleopConfig(

@@ -28,6 +28,7 @@ import os
 from pathlib import Path
 
 from patchdata.cli import CliError
+from patchdata.commands.common import add_config_option, default_note
 
 
 def _key_value(text: str) -> tuple[str, str]:
@@ -39,7 +40,9 @@ def _key_value(text: str) -> tuple[str, str]:
 
 def configure(parser: argparse.ArgumentParser) -> None:
     """Options of ``patchdata train``; the jobs are listed from their registry."""
-    from trainers.jobs import describe_jobs, job_names
+    from trainers.jobs import Jobs, describe_jobs, job_names
+
+    jobs = Jobs()
 
     parser.epilog = f"jobs:\n{describe_jobs()}"
     parser.add_argument("job", choices=job_names(), help="what to train (listed below)")
@@ -55,25 +58,34 @@ def configure(parser: argparse.ArgumentParser) -> None:
         metavar="N",
         help="use only the first N demonstrations in episode order (the failure map: the episodes up to the N-th demo)",
     )
-    parser.add_argument("--seed", type=int, default=0, help="seed of every fit (default: 0)")
-    parser.add_argument("--camera", default=None, help="camera of the VAE / skill / forest policy (default: wrist, see docs/training.md)")
+    add_config_option(parser, "--seed", jobs.skill, "seed", "seed of every fit", type=int)
     parser.add_argument(
-        "--frame", choices=("world", "relative"), default=None, help="frame of the skill's pose input and the initiation set (default: relative)"
+        "--camera", default=None, help=f"camera of the VAE / skill / forest policy {default_note(jobs.skill, 'camera', ', see docs/training.md')}"
+    )
+    parser.add_argument(
+        "--frame",
+        choices=("world", "relative"),
+        default=None,
+        help=f"frame of the skill's pose input and the initiation set {default_note(jobs.skill, 'frame')}",
     )
     parser.add_argument(
         "--skill-inputs",
         choices=("observation", "paper"),
         default=None,
-        help="the skill's formulation: observation (default; docs/training.md says why) or paper (VAE z + pose)",
+        help=f"the skill's formulation: observation (docs/training.md says why) or paper (VAE z + pose) {default_note(jobs.skill, 'inputs')}",
     )
-    parser.add_argument("--features", default=None, help="failure-map feature set: absolute, relative, absolute+action, relative+action (default: relative)")
-    parser.add_argument("--method", choices=("auto", "exact", "sparse"), default="auto", help="failure map: exact GP, sparse GP or by size (default: auto)")
-    parser.add_argument("--epochs", type=int, default=None, help="VAE epochs")
+    parser.add_argument(
+        "--features",
+        default=None,
+        help=f"failure-map feature set: absolute, relative, absolute+action, relative+action {default_note(jobs.failure_map, 'features')}",
+    )
+    add_config_option(parser, "--method", jobs.failure_map, "method", "failure map: exact GP, sparse GP or by size", choices=("auto", "exact", "sparse"))
+    parser.add_argument("--epochs", type=int, default=None, help=f"VAE epochs {default_note(jobs.vae, 'epochs')}")
     parser.add_argument("--image-size", type=int, default=None, metavar="PX", help="VAE input size (default: as recorded)")
     parser.add_argument("--max-frames", type=int, default=None, metavar="N", help="VAE: train on at most N frames (evenly subsampled)")
-    parser.add_argument("--policy", choices=("forest", "act", "diffusion"), default="forest", help="imitation policy (default: forest)")
-    parser.add_argument("--steps", type=int, default=None, help="lerobot policy: training steps (default: 200)")
-    parser.add_argument("--batch-size", type=int, default=None, help="lerobot policy: batch size (default: 8)")
+    add_config_option(parser, "--policy", jobs.imitation, "policy", "imitation policy", choices=("forest", "act", "diffusion"))
+    parser.add_argument("--steps", type=int, default=None, help=f"lerobot policy: training steps {default_note(jobs.imitation, 'steps')}")
+    parser.add_argument("--batch-size", type=int, default=None, help=f"lerobot policy: batch size {default_note(jobs.imitation, 'batch_size')}")
     parser.add_argument("--policy-cameras", default=None, metavar="A,B", help="lerobot policy: cameras it sees (default: every camera)")
     parser.add_argument(
         "--policy-set", type=_key_value, action="append", default=[], metavar="KEY=VALUE", help="lerobot policy: a --policy.KEY=VALUE setting (repeatable)"

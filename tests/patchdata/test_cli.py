@@ -82,3 +82,44 @@ def test_trial_runs_the_probe_and_writes_results(tmp_path, capsys):
     assert results["trials"][0]["trial"] == 8
     assert results["trials"][0]["outcome"] == "success"
     assert (out / "trial08_start.png").exists() and (out / "trial08_end.png").exists()
+
+
+def test_a_config_option_takes_its_default_and_its_help_from_the_dataclass():
+    import argparse
+    from dataclasses import dataclass, field
+
+    from patchdata.commands.common import add_config_option, default_note
+
+    @dataclass(frozen=True)
+    class Inner:
+        step_m: float = 0.02
+
+    @dataclass(frozen=True)
+    class Outer:
+        size: int = 48
+        inner: Inner = field(default_factory=Inner)
+
+    parser = argparse.ArgumentParser()
+    add_config_option(parser, "--size", Outer(), "size", "pixels", type=int)
+    add_config_option(parser, "--step", Outer(), "inner.step_m", "metres", note=", two centimetres", type=float)
+    assert vars(parser.parse_args([])) == {"size": 48, "step": 0.02}
+    text = parser.format_help()
+    assert "pixels (default: 48)" in text and "metres (default: 0.02, two centimetres)" in text
+    assert default_note(Outer(), "inner.step_m") == "(default: 0.02)"
+
+
+def test_record_and_train_defaults_are_their_configs():
+    from patchdata.cli import build_parser
+    from recorders.config import RecorderConfig
+    from trainers.jobs import Jobs
+
+    parser = build_parser()
+    args = parser.parse_args(["record", "--out", "x"])
+    rec = RecorderConfig()
+    assert (args.seed, args.camera_size) == (rec.seed, rec.camera_size)
+    teleop = (args.teleop_step, args.teleop_fine_step, args.teleop_time, args.teleop_camera, args.teleop_noise_fraction, args.teleop_press_depth)
+    t = rec.teleop
+    assert teleop == (t.step_m, t.fine_step_m, t.budget_s, t.camera, t.noise_fraction, t.press_depth_m)
+    args = parser.parse_args(["train", "skill", "--out", "x"])
+    jobs = Jobs()
+    assert (args.seed, args.method, args.policy) == (jobs.skill.seed, jobs.failure_map.method, jobs.imitation.policy)
