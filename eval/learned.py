@@ -37,7 +37,7 @@ from patchdata.geometry import Pose, clip_norm, step_toward
 from patchdata.models.specs import SKILL_MAX_STEPS, DMPSpec, FailureMapSpec, InitiationSpec, PolicySpec, SkillSpec
 from patchdata.planning.plan import Plan
 from patchdata.tasks.base import Observation, Task, down_quat
-from patchdata.vocabulary import Phase
+from patchdata.vocabulary import Frame, Phase
 
 MAX_STEP_M = 0.01
 """Largest translation a learned controller commands per step (the expert's free-motion step)."""
@@ -281,7 +281,7 @@ class HybridModels:
     def sample_goal(self, obs: Observation, target_key: str, rng: np.random.Generator) -> Pose:
         """A grip-site pose sampled from the initiation set, in the world."""
         state = np.asarray(self.initiation.sample_covered(rng)) if hasattr(self.initiation, "sample_covered") else np.asarray(self.initiation.sample(1, rng))[0]
-        if self.init_frame == "relative":
+        if self.init_frame == Frame.RELATIVE:
             target_pos, yaw = _target(obs, target_key)
             turn = Rotation.from_euler("z", yaw)
             pos = turn.apply(state[:3]) + target_pos

@@ -58,6 +58,7 @@ import numpy as np
 
 from eval.suggest_inputs import SuggestInputs
 from patchdata.config import DictConfig
+from patchdata.vocabulary import Frame
 
 SUGGEST_SEED_BASE = 2_000_000
 """Candidate reset seeds start here: past the recorder's (``seed * 100003 + episode``) and the
@@ -197,7 +198,7 @@ def prior_sigma(failure_map) -> float:
 def _initiation_frame(models, pos: np.ndarray, target_pos: np.ndarray, target_yaw: float) -> np.ndarray:
     from patchdata.models.features import to_target_frame
 
-    if models.init_frame == "relative":
+    if models.init_frame == Frame.RELATIVE:
         return to_target_frame((np.asarray(pos, dtype=float) - np.asarray(target_pos, dtype=float))[None], np.array([target_yaw]))[0]
     return np.asarray(pos, dtype=float)
 

@@ -1,5 +1,5 @@
 """The named vocabularies the layers share: episode phases, finisher reasons, decision kinds,
-review verdicts.
+review verdicts, the frames poses are expressed in.
 
 Each is a :class:`enum.StrEnum` whose values are the strings sessions and bundles already
 store, so a member *is* its string: ``Phase.PLAN == "plan"``, ``json.dumps(Phase.PLAN)`` is
@@ -113,4 +113,14 @@ class ReviewOutcome(StrEnum):
     DISCARDED = "discarded"
 
 
-__all__ = ["DecisionKind", "FinishReason", "Phase", "ReviewOutcome", "Verdict"]
+class Frame(StrEnum):
+    """The frame a learned model's poses are expressed in (a bundle spec's ``frame``, the
+    failure map's feature sets, ``patchdata train --frame``)."""
+
+    WORLD = "world"
+    """The robot base / world frame."""
+    RELATIVE = "relative"
+    """The perceived target's frame: position from the target, yaw about its axis."""
+
+
+__all__ = ["DecisionKind", "FinishReason", "Frame", "Phase", "ReviewOutcome", "Verdict"]

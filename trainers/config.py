@@ -16,11 +16,11 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, field, fields
 
 from patchdata.models.specs import FAILURE_THRESHOLD, SKILL_MAX_STEPS
-from patchdata.vocabulary import Phase
+from patchdata.vocabulary import Frame, Phase
 
 DEFAULT_CAMERA = "wrist"
 """The skill's camera (docs/training.md, decision b)."""
-DEFAULT_FRAME = "relative"
+DEFAULT_FRAME = Frame.RELATIVE
 """Frame of the skill's pose input and of the initiation set (docs/training.md, decision c)."""
 DEFAULT_FEATURES = "relative"
 """The failure map's feature set (docs/training.md, decision a)."""

@@ -29,6 +29,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from patchdata.dataset import schema
+from patchdata.vocabulary import Frame
 from trainers.config import InitiationJob, SkillJob
 from trainers.data import CONTEXT_PHASES, Demonstrations
 from trainers.progress import working
@@ -322,7 +323,7 @@ def initiation_states(demos: Demonstrations, frame: str) -> np.ndarray:
         )
     d = demos.take(rows)
     pos, quat = d.eef_pos, d.eef_quat
-    if frame == "relative":
+    if frame == Frame.RELATIVE:
         turn = Rotation.from_euler("z", -np.asarray(d.target_yaw)[:, None])
         pos = turn.apply(pos - d.target_pos)
         quat = (turn * Rotation.from_quat(quat)).as_quat()
@@ -413,7 +414,7 @@ def fit_initiation(refs: list[SessionRef], demos: Demonstrations, job: Initiatio
         **job.to_dict(),
         "columns": list(INITIATION_COLUMNS[job.frame]),
         "shrinkage_used": shrinkage_for(job, len(states)),
-        "target": "perceived target slot at the skill's start" if job.frame == "relative" else None,
+        "target": "perceived target slot at the skill's start" if job.frame == Frame.RELATIVE else None,
         "spec": InitiationSpec(frame=job.frame, columns=tuple(INITIATION_COLUMNS[job.frame])).to_dict(),
     }
     return Trained("initiation", model=model, config=config, metrics=metrics)

@@ -29,6 +29,7 @@ from pathlib import Path
 
 from patchdata.cli import CliError
 from patchdata.commands.common import add_config_option, default_note
+from patchdata.vocabulary import Frame
 
 
 def _key_value(text: str) -> tuple[str, str]:
@@ -64,7 +65,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--frame",
-        choices=("world", "relative"),
+        choices=tuple(Frame),
         default=None,
         help=f"frame of the skill's pose input and the initiation set {default_note(jobs.skill, 'frame')}",
     )

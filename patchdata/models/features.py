@@ -50,14 +50,16 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from patchdata.vocabulary import Frame
+
 DOWN_MATRIX = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
 """Grip-site orientation pointing straight down with zero yaw (``patchdata.tasks.base``'s,
 repeated so that loading a model does not import the simulator)."""
 
-FRAMES = ("world", "relative")
+FRAMES = tuple(f.value for f in Frame)
 POSE_COLUMNS = {
-    "world": ("eef_x", "eef_y", "eef_z", "yaw_c2", "yaw_s2", "tilt"),
-    "relative": ("rel_x", "rel_y", "rel_z", "rel_yaw_c2", "rel_yaw_s2", "tilt"),
+    Frame.WORLD: ("eef_x", "eef_y", "eef_z", "yaw_c2", "yaw_s2", "tilt"),
+    Frame.RELATIVE: ("rel_x", "rel_y", "rel_z", "rel_yaw_c2", "rel_yaw_s2", "tilt"),
 }
 ACTION_COLUMNS = ("act_dx", "act_dy", "act_dz", "act_dyaw", "act_gripper")
 
@@ -113,7 +115,7 @@ def to_target_frame(vec: np.ndarray, target_yaw: np.ndarray) -> np.ndarray:
 def pose_features(
     pos: np.ndarray,
     quat: np.ndarray,
-    frame: str = "world",
+    frame: str = Frame.WORLD,
     target_pos: np.ndarray | None = None,
     target_yaw: np.ndarray | None = None,
 ) -> np.ndarray:
@@ -123,9 +125,9 @@ def pose_features(
     if q.shape[0] != p.shape[0]:
         raise ValueError(f"quat has {q.shape[0]} rows, pos has {p.shape[0]}")
     yaw = grip_yaw(q)
-    if frame == "world":
+    if frame == Frame.WORLD:
         position = p
-    elif frame == "relative":
+    elif frame == Frame.RELATIVE:
         if target_pos is None or target_yaw is None:
             raise ValueError("frame='relative' needs target_pos and target_yaw (the perceived target slot)")
         tp = _rows("target_pos", target_pos, 3)
@@ -139,18 +141,18 @@ def pose_features(
     return np.column_stack([position, half_turn_yaw_features(yaw), tilt(q)])
 
 
-def action_features(action: np.ndarray, quat: np.ndarray, frame: str = "world", target_yaw: np.ndarray | None = None) -> np.ndarray:
+def action_features(action: np.ndarray, quat: np.ndarray, frame: str = Frame.WORLD, target_yaw: np.ndarray | None = None) -> np.ndarray:
     """Action columns :data:`ACTION_COLUMNS`: translation (in ``frame``), yaw change, gripper."""
     a = _rows("action", action, 8)
     q = _rows("quat", quat, 4)
     if q.shape[0] != a.shape[0]:
         raise ValueError(f"quat has {q.shape[0]} rows, action has {a.shape[0]}")
     delta = a[:, :3]
-    if frame == "relative":
+    if frame == Frame.RELATIVE:
         if target_yaw is None:
             raise ValueError("frame='relative' needs target_yaw (the perceived target slot)")
         delta = to_target_frame(delta, target_yaw)
-    elif frame != "world":
+    elif frame != Frame.WORLD:
         raise ValueError(f"unknown frame {frame!r}; use one of {FRAMES}")
     dyaw = wrap_half_turn(grip_yaw(a[:, 3:7]) - grip_yaw(q))
     return np.column_stack([delta, dyaw, a[:, 7]])
@@ -162,7 +164,7 @@ in the skill's frame, the change of grip yaw and the gripper command (the column
 :data:`ACTION_COLUMNS`). Bundles without this encoding predict the raw 8-d world action."""
 
 
-def skill_targets(action: np.ndarray, eef_quat: np.ndarray, frame: str = "world", target_yaw: np.ndarray | None = None) -> np.ndarray:
+def skill_targets(action: np.ndarray, eef_quat: np.ndarray, frame: str = Frame.WORLD, target_yaw: np.ndarray | None = None) -> np.ndarray:
     """The skill's regression targets: the action's translation in ``frame``, its grip-yaw
     change from the current orientation and the gripper (:data:`SKILL_ACTION_ENCODING`).
 
@@ -172,17 +174,17 @@ def skill_targets(action: np.ndarray, eef_quat: np.ndarray, frame: str = "world"
     return action_features(action, eef_quat, frame, target_yaw)
 
 
-def skill_action(output: np.ndarray, eef_quat: np.ndarray, frame: str = "world", target_yaw: np.ndarray | None = None) -> np.ndarray:
+def skill_action(output: np.ndarray, eef_quat: np.ndarray, frame: str = Frame.WORLD, target_yaw: np.ndarray | None = None) -> np.ndarray:
     """Inverse of :func:`skill_targets`: 8-d world actions (translation, a downward grip-site
     orientation at the current grip yaw plus the predicted change, gripper)."""
     o = _rows("output", output, len(ACTION_COLUMNS))
     q = _rows("quat", eef_quat, 4)
     delta = o[:, :3]
-    if frame == "relative":
+    if frame == Frame.RELATIVE:
         if target_yaw is None:
             raise ValueError("frame='relative' needs target_yaw (the perceived target slot)")
         delta = to_target_frame(delta, -_rows("target_yaw", target_yaw, None))
-    elif frame != "world":
+    elif frame != Frame.WORLD:
         raise ValueError(f"unknown frame {frame!r}; use one of {FRAMES}")
     yaw = grip_yaw(q) + o[:, 3]
     quat = (Rotation.from_euler("z", yaw[:, None]) * Rotation.from_matrix(DOWN_MATRIX)).as_quat()
@@ -228,10 +230,10 @@ class FeatureSet:
 FEATURE_SETS: dict[str, FeatureSet] = {
     fs.name: fs
     for fs in (
-        FeatureSet("absolute", "world", False),
-        FeatureSet("relative", "relative", False),
-        FeatureSet("absolute+action", "world", True),
-        FeatureSet("relative+action", "relative", True),
+        FeatureSet("absolute", Frame.WORLD, False),
+        FeatureSet("relative", Frame.RELATIVE, False),
+        FeatureSet("absolute+action", Frame.WORLD, True),
+        FeatureSet("relative+action", Frame.RELATIVE, True),
     )
 }
 """The failure map's feature sets by name."""
@@ -250,7 +252,7 @@ def failure_map_features(name: str, **arrays: np.ndarray) -> np.ndarray:
     return feature_set(name).build(**arrays)
 
 
-def skill_input_columns(latent_dim: int, frame: str = "world") -> tuple[str, ...]:
+def skill_input_columns(latent_dim: int, frame: str = Frame.WORLD) -> tuple[str, ...]:
     """Column names of :func:`skill_inputs`: ``z0..z{latent_dim-1}`` then the pose."""
     if frame not in FRAMES:
         raise ValueError(f"unknown frame {frame!r}; use one of {FRAMES}")
@@ -261,7 +263,7 @@ def skill_inputs(
     z: np.ndarray,
     pos: np.ndarray,
     quat: np.ndarray,
-    frame: str = "world",
+    frame: str = Frame.WORLD,
     target_pos: np.ndarray | None = None,
     target_yaw: np.ndarray | None = None,
 ) -> np.ndarray:
@@ -362,7 +364,7 @@ def skill_observation(
     """Rows of :data:`SKILL_OBSERVATION_COLUMNS` (``touch``: the ``(n, 2)`` of :class:`TouchDown`;
     ``held_error``: :func:`held_yaw_error`; ``held_pos``: the held object's perceived position,
     world frame)."""
-    pose = pose_features(pos, quat, "relative", target_pos, target_yaw)
+    pose = pose_features(pos, quat, Frame.RELATIVE, target_pos, target_yaw)
     n = pose.shape[0]
     width = _rows("gripper_width", gripper_width, None)
     c = _rows("contact", contact, None)
@@ -423,12 +425,12 @@ def lead_targets(action: np.ndarray, commanded: np.ndarray, eef_pos: np.ndarray,
     each action asked for, ``commanded + delta``, relative to the measured hand, in the target frame."""
     a = _rows("action", action, 8)
     lead = _rows("commanded", commanded, 3) + a[:, :3] - _rows("eef_pos", eef_pos, 3)
-    return np.column_stack([to_target_frame(lead, target_yaw), action_features(a, eef_quat, "world")[:, 3:]])
+    return np.column_stack([to_target_frame(lead, target_yaw), action_features(a, eef_quat, Frame.WORLD)[:, 3:]])
 
 
 def lead_action(output: np.ndarray, eef_pos: np.ndarray, eef_quat: np.ndarray, commanded: np.ndarray, target_yaw: np.ndarray) -> np.ndarray:
     """Inverse of :func:`lead_targets`: 8-d world actions that put the setpoint at the hand plus the lead."""
     o = _rows("output", output, len(ACTION_COLUMNS))
-    world = skill_action(o, eef_quat, "relative", target_yaw)
+    world = skill_action(o, eef_quat, Frame.RELATIVE, target_yaw)
     world[:, :3] = _rows("eef_pos", eef_pos, 3) + world[:, :3] - _rows("commanded", commanded, 3)
     return world

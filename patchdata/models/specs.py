@@ -36,6 +36,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from patchdata.config import DictConfig
+from patchdata.vocabulary import Frame
 
 FAILURE_THRESHOLD = 0.75
 """The paper's tau: a state is predicted to fail where the failure map's mean reaches it (IV-C)."""
@@ -45,7 +46,7 @@ SKILL_MAX_STEPS = 600
 SKILL_INPUTS = ("observation", "paper")
 """``observation``: the robot's own sensing (:data:`patchdata.models.features.SKILL_OBSERVATION_COLUMNS`)
 to the setpoint's lead; ``paper``: [VAE z, end-effector pose] to the recorded action."""
-LEGACY_FRAME = "relative"
+LEGACY_FRAME = Frame.RELATIVE
 """The frame (and failure-map feature set) a bundle written before the spec used when its
 config names none."""
 

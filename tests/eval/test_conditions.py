@@ -106,7 +106,9 @@ def test_imitation_reads_a_bare_policy_bundle(tmp_path):
     with pytest.raises(ConditionError, match=r"trained on shape-insertion-v0 sessions, not door-opening-v0"):
         imitation.check_models(bare, "door-opening-v0")
     other = write_bundle(tmp_path / "dmp", "dmp", config={"frames": 3})
-    with pytest.raises(ConditionError, match=r"is a dmp bundle; condition imitation needs a bundle written by `patchdata train all` or by `patchdata train imitation`"):
+    with pytest.raises(
+        ConditionError, match=r"is a dmp bundle; condition imitation needs a bundle written by `patchdata train all` or by `patchdata train imitation`"
+    ):
         imitation.check_models(other, "shape-insertion-v0")
 
 

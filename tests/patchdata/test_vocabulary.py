@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 
 from patchdata.dataset import schema
-from patchdata.vocabulary import DecisionKind, FinishReason, Phase, ReviewOutcome, Verdict
+from patchdata.vocabulary import DecisionKind, FinishReason, Frame, Phase, ReviewOutcome, Verdict
 
 
 def test_the_stored_strings_are_the_old_literals():
@@ -25,6 +25,7 @@ def test_the_stored_strings_are_the_old_literals():
     }
     assert [v.value for v in Verdict] == ["accept", "discard", "redo"]
     assert [o.value for o in ReviewOutcome] == ["accepted", "discarded"]
+    assert [f.value for f in Frame] == ["world", "relative"]
 
 
 def test_phase_codes_are_unchanged_and_plain_strings():
@@ -40,3 +41,12 @@ def test_a_member_is_its_string_in_json_formatting_and_lookups():
     assert f"{Phase.EXPERT_RESET}" == str(Phase.EXPERT_RESET) == "expert_reset"
     assert {"handover": 1}[FinishReason.HANDOVER] == 1 and "accept" in Verdict and "keep" not in Verdict
     assert Phase("skill") is Phase.SKILL
+
+
+def test_a_frame_stored_by_a_bundle_config_reads_back_as_before():
+    from patchdata.models.features import FEATURE_SETS, FRAMES
+    from trainers.config import SkillJob
+
+    assert FRAMES == ("world", "relative") and all(type(f) is str for f in FRAMES)
+    assert json.loads(json.dumps(SkillJob().to_dict()))["frame"] == "relative" == Frame.RELATIVE
+    assert FEATURE_SETS["absolute"].frame == "world" and FEATURE_SETS["relative+action"].frame is Frame.RELATIVE
