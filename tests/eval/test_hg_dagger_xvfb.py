@@ -5,7 +5,8 @@ The recorder runs as a user would start it, on the shared tiny hybrid bundle. Wh
 that the skill drives, keys are typed into the viewer window with xdotool (real X input
 events, read by the recorder's pynput listener): Shift+T, Shift+Up (a 10 mm raise), Shift+G,
 Enter. The episode must hold one take-over segment with the raise in it, logged as decisions,
-and the skill driving on both sides of it; Enter ends it.
+and the skill driving after it (and before it, unless the machine is so loaded that Shift+T
+lands before the skill's first step); Enter ends it.
 
 Needs Xvfb and xdotool (``.ci/setup`` installs them), as tests/recorders/test_teleop_xvfb.py.
 """
@@ -111,7 +112,10 @@ def test_a_person_takes_over_from_the_skill_and_hands_back_in_the_viewer(display
     phase = np.array(ep.phase)
     person = np.flatnonzero(phase == Phase.EXPERT_TAKEOVER)
     assert person.size > 0 and np.all(np.diff(person) == 1), "one contiguous take-over segment"
-    assert phase[person[0] - 1] == Phase.SKILL and phase[person[-1] + 1] == Phase.SKILL, "the skill drove before and after it"
+    # on a loaded machine Shift+T can land before the skill's first step (take-over after 0
+    # skill steps, right after the replan that reached the initiation set); the skill drives after it
+    assert phase[person[0] - 1] in (Phase.SKILL, Phase.REPLAN), "the take-over began in the hybrid's finisher"
+    assert phase[person[-1] + 1] == Phase.SKILL, "the skill drove after the hand-back"
     raises = ep.intended[person, 2]
     assert np.isclose(raises, 0.01, atol=1e-6).sum() == 1, "Shift+Up: one 10 mm raise while the person drove"
     kinds = [(d["frame_index"], d["kind"]) for d in ep.decisions if d["kind"] in (DecisionKind.TAKEOVER, DecisionKind.HAND_BACK)]
