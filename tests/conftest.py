@@ -13,6 +13,9 @@ exception.
 from __future__ import annotations
 
 import os
+import subprocess
+import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
@@ -100,3 +103,49 @@ def full_refs(full_session):
     from trainers.sessions import open_sessions
 
     return open_sessions([full_session])
+
+
+@dataclass(frozen=True)
+class XDisplay:
+    """A virtual X display (Xvfb) for tests that drive a real viewer window with xdotool."""
+
+    name: str
+    """``:N``."""
+
+    def env(self) -> dict[str, str]:
+        """The environment of a process on this display (one BLAS thread, unbuffered output)."""
+        env = {k: v for k, v in os.environ.items() if k != "PYNPUT_BACKEND"}  # the tests' dummy backend
+        env.update(DISPLAY=self.name, OMP_NUM_THREADS="1", MKL_NUM_THREADS="1", PYTHONUNBUFFERED="1")
+        return env
+
+    def xdo(self, *args: str, timeout: float = 30) -> str:
+        """``xdotool ARGS`` on this display; its output."""
+        return subprocess.run(["xdotool", *args], env=self.env(), capture_output=True, text=True, timeout=timeout).stdout.strip()
+
+    def window(self, timeout: float, poll: float = 0.3) -> str:
+        """The MuJoCo viewer window's id, once it is mapped."""
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            found = self.xdo("search", "--onlyvisible", "--name", "MuJoCo")
+            if found:
+                return found.split()[0]
+            time.sleep(poll)
+        raise AssertionError(f"no viewer window within {timeout:.0f} s")
+
+
+XVFB_SCREEN = (1440, 900)
+
+
+@pytest.fixture(scope="module")
+def display() -> XDisplay:
+    """A fresh virtual X display of :data:`XVFB_SCREEN` (the Xvfb tests; needs Xvfb)."""
+    read, write = os.pipe()
+    screen = f"{XVFB_SCREEN[0]}x{XVFB_SCREEN[1]}x24"
+    server = subprocess.Popen(["Xvfb", "-displayfd", str(write), "-screen", "0", screen, "-nolisten", "tcp"], pass_fds=(write,), stderr=subprocess.DEVNULL)
+    os.close(write)
+    with os.fdopen(read) as pipe:
+        number = pipe.readline().strip()
+    assert number, "Xvfb did not start"
+    yield XDisplay(f":{number}")
+    server.terminate()
+    server.wait(timeout=10)

@@ -251,7 +251,7 @@ def fit_observation_skill(demos: Demonstrations, job: SkillJob, progress: bool =
         columns=tuple(SKILL_OBSERVATION_COLUMNS),
         camera=None,
         image_size=None,
-        frame="relative",
+        frame=Frame.RELATIVE,
         action_encoding=TOWARD_ENCODING,
         max_steps=job.max_steps,
     )

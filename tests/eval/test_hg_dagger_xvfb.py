@@ -13,7 +13,6 @@ Needs Xvfb and xdotool (``.ci/setup`` installs them), as tests/recorders/test_te
 
 from __future__ import annotations
 
-import os
 import shutil
 import subprocess
 import sys
@@ -27,34 +26,6 @@ pytestmark = [
     pytest.mark.skipif(shutil.which("Xvfb") is None or shutil.which("xdotool") is None, reason="needs Xvfb and xdotool (installed by .ci/setup)"),
 ]
 
-SCREEN = (1440, 900)
-
-
-@pytest.fixture(scope="module")
-def display():
-    """A fresh virtual X display, e.g. ``:12``."""
-    read, write = os.pipe()
-    server = subprocess.Popen(
-        ["Xvfb", "-displayfd", str(write), "-screen", "0", f"{SCREEN[0]}x{SCREEN[1]}x24", "-nolisten", "tcp"], pass_fds=(write,), stderr=subprocess.DEVNULL
-    )
-    os.close(write)
-    with os.fdopen(read) as pipe:
-        number = pipe.readline().strip()
-    assert number, "Xvfb did not start"
-    yield f":{number}"
-    server.terminate()
-    server.wait(timeout=10)
-
-
-def _env(display: str) -> dict[str, str]:
-    env = {k: v for k, v in os.environ.items() if k != "PYNPUT_BACKEND"}  # the tests' dummy backend
-    env.update(DISPLAY=display, OMP_NUM_THREADS="1", MKL_NUM_THREADS="1", PYTHONUNBUFFERED="1")
-    return env
-
-
-def _xdo(display: str, *args: str, timeout: float = 30) -> str:
-    return subprocess.run(["xdotool", *args], env=_env(display), capture_output=True, text=True, timeout=timeout).stdout.strip()
-
 
 def _wait_for(log, text: str, proc, timeout: float) -> None:
     deadline = time.monotonic() + timeout
@@ -67,16 +38,6 @@ def _wait_for(log, text: str, proc, timeout: float) -> None:
     raise AssertionError(f"no {text!r} within {timeout:.0f} s: {log.read_text()[-3000:]}")
 
 
-def _window(display: str, timeout: float) -> str:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        found = _xdo(display, "search", "--onlyvisible", "--name", "MuJoCo")
-        if found:
-            return found.split()[0]
-        time.sleep(0.3)
-    raise AssertionError(f"no viewer window within {timeout:.0f} s")
-
-
 def test_a_person_takes_over_from_the_skill_and_hands_back_in_the_viewer(display, hybrid_bundle, tmp_path):
     from patchdata.dataset.mcap_episode import read_episode
     from patchdata.vocabulary import DecisionKind, Phase
@@ -86,21 +47,21 @@ def test_a_person_takes_over_from_the_skill_and_hands_back_in_the_viewer(display
     cmd = [sys.executable, "-m", "patchdata", "record", "--mode", "corrections", "--expert", "keyboard", "--models", str(hybrid_bundle)]
     cmd += ["--trials", "1", "--episodes", "1", "--camera-size", "48", "--images", "--out", str(out)]
     with open(log_path, "w") as log:
-        proc = subprocess.Popen(cmd, env=_env(display), stdout=log, stderr=subprocess.STDOUT)
+        proc = subprocess.Popen(cmd, env=display.env(), stdout=log, stderr=subprocess.STDOUT)
         try:
             _wait_for(log_path, "watch the learned skill", proc, timeout=600)
-            window = _window(display, timeout=60)
+            window = display.window(timeout=60)
             time.sleep(3.0)  # the key listener connects to the X server after the window opens
-            _xdo(display, "windowfocus", "--sync", window)
-            _xdo(display, "key", "shift+t")
+            display.xdo("windowfocus", "--sync", window)
+            display.xdo("key", "shift+t")
             _wait_for(log_path, "take-over 1 after", proc, timeout=120)
             time.sleep(3.0)  # the first tap waits until 12 steps after the take-over
-            _xdo(display, "key", "shift+Up")
+            display.xdo("key", "shift+Up")
             time.sleep(4.0)
-            _xdo(display, "key", "shift+g")
+            display.xdo("key", "shift+g")
             _wait_for(log_path, "handed back", proc, timeout=120)
             time.sleep(2.0)  # the skill drives again, then Enter ends the episode
-            _xdo(display, "key", "Return")
+            display.xdo("key", "Return")
             _wait_for(log_path, "ended by the operator (Enter)", proc, timeout=120)
             proc.wait(timeout=600)
         finally:

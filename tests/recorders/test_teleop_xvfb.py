@@ -15,7 +15,6 @@ Needs Xvfb and xdotool (``.ci/setup`` installs them).
 from __future__ import annotations
 
 import json
-import os
 import shutil
 import subprocess
 import sys
@@ -29,65 +28,26 @@ pytestmark = [
     pytest.mark.skipif(shutil.which("Xvfb") is None or shutil.which("xdotool") is None, reason="needs Xvfb and xdotool (installed by .ci/setup)"),
 ]
 
-SCREEN = (1440, 900)
 SCENE = (slice(1 / 8, 0.6), slice(0.45, 1.0))
 """Part of the window (fractions of height and width) that no overlay box covers here."""
 
 
-@pytest.fixture(scope="module")
-def display():
-    """A fresh virtual X display, e.g. ``:12``."""
-    read, write = os.pipe()
-    server = subprocess.Popen(
-        ["Xvfb", "-displayfd", str(write), "-screen", "0", f"{SCREEN[0]}x{SCREEN[1]}x24", "-nolisten", "tcp"], pass_fds=(write,), stderr=subprocess.DEVNULL
-    )
-    os.close(write)
-    with os.fdopen(read) as pipe:
-        number = pipe.readline().strip()
-    assert number, "Xvfb did not start"
-    yield f":{number}"
-    server.terminate()
-    server.wait(timeout=10)
-
-
-def _env(display: str) -> dict[str, str]:
-    env = {k: v for k, v in os.environ.items() if k != "PYNPUT_BACKEND"}  # the tests' dummy backend
-    env.update(DISPLAY=display, OMP_NUM_THREADS="1", MKL_NUM_THREADS="1", PYTHONUNBUFFERED="1")
-    return env
-
-
-def _xdo(display: str, *args: str, timeout: float = 30) -> str:
-    out = subprocess.run(["xdotool", *args], env=_env(display), capture_output=True, text=True, timeout=timeout)
-    return out.stdout.strip()
-
-
-def _window(display: str, timeout: float) -> str:
-    """The viewer window's id, once it is mapped."""
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        found = _xdo(display, "search", "--onlyvisible", "--name", "MuJoCo")
-        if found:
-            return found.split()[0]
-        time.sleep(1.0)
-    raise AssertionError(f"no viewer window within {timeout:.0f} s")
-
-
-def _screenshot(display: str, window: str) -> np.ndarray:
+def _screenshot(display, window: str) -> np.ndarray:
     from PIL import ImageGrab
 
-    geometry = dict(line.split("=") for line in _xdo(display, "getwindowgeometry", "--shell", window).splitlines())
+    geometry = dict(line.split("=") for line in display.xdo("getwindowgeometry", "--shell", window).splitlines())
     x, y, w, h = (int(geometry[k]) for k in ("X", "Y", "WIDTH", "HEIGHT"))
-    return np.asarray(ImageGrab.grab(xdisplay=display, bbox=(x, y, x + w, y + h)).convert("RGB"))
+    return np.asarray(ImageGrab.grab(xdisplay=display.name, bbox=(x, y, x + w, y + h)).convert("RGB"))
 
 
-def _handed_over(display: str, log, timeout: float) -> str:
+def _handed_over(display, log, timeout: float) -> str:
     """The viewer window's id, once the recorder has printed the hand-over instructions
     (it sets the camera and the overlay before printing them)."""
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
         if "your turn" in log.read_text():
             time.sleep(2.0)
-            return _window(display, timeout=30)
+            return display.window(timeout=30)
         time.sleep(1.0)
     raise AssertionError(f"no hand-over within {timeout:.0f} s: {log.read_text()[-2000:]}")
 
@@ -97,7 +57,7 @@ def _diff(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.abs(a.astype(int) - b.astype(int)).max(axis=2) > 40
 
 
-def _changed(display: str, window: str, before: np.ndarray, region: tuple[slice, slice], timeout: float) -> np.ndarray:
+def _changed(display, window: str, before: np.ndarray, region: tuple[slice, slice], timeout: float) -> np.ndarray:
     """The first screenshot in which more than 2 % of ``region`` (fractions of the window's
     height and width) differs from ``before``."""
     h, w = before.shape[:2]
@@ -112,7 +72,7 @@ def _changed(display: str, window: str, before: np.ndarray, region: tuple[slice,
     raise AssertionError(f"nothing changed on screen in {region} within {timeout:.0f} s")
 
 
-def _settled(display: str, window: str, timeout: float) -> np.ndarray:
+def _settled(display, window: str, timeout: float) -> np.ndarray:
     """A screenshot once the scene stopped changing for two seconds."""
     last = _screenshot(display, window)
     deadline = time.monotonic() + timeout
@@ -126,10 +86,10 @@ def _settled(display: str, window: str, timeout: float) -> np.ndarray:
     raise AssertionError(f"the scene kept changing for {timeout:.0f} s")
 
 
-def _keys(display: str, window: str, *keys: str, pause: float = 0.6) -> None:
-    _xdo(display, "windowfocus", "--sync", window)
+def _keys(display, window: str, *keys: str, pause: float = 0.6) -> None:
+    display.xdo("windowfocus", "--sync", window)
     for key in keys:
-        _xdo(display, "key", key)
+        display.xdo("key", key)
         time.sleep(pause)
 
 
@@ -167,14 +127,14 @@ def _hand_overs(log) -> list[int]:
     return [int(line.split("trial ")[1].split(":")[0]) for line in log.read_text().splitlines() if "your turn - trial " in line]
 
 
-def _next_hand_over(display: str, log, seen: int, proc, timeout: float) -> tuple[int, str] | None:
+def _next_hand_over(display, log, seen: int, proc, timeout: float) -> tuple[int, str] | None:
     """(trial, window id) of the next hand-over, or None once the recorder has finished."""
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
         trials = _hand_overs(log)
         if len(trials) > seen:
             time.sleep(2.0)
-            return trials[seen], _window(display, timeout=30)
+            return trials[seen], display.window(timeout=30)
         if proc.poll() is not None:
             return None
         time.sleep(1.0)
@@ -209,7 +169,7 @@ def test_a_person_seats_the_piece_following_the_on_screen_guide(display, tmp_pat
         "--out",
         str(out),
     ]
-    proc = subprocess.Popen(cmd, env=_env(display), stdout=log, stderr=subprocess.STDOUT)
+    proc = subprocess.Popen(cmd, env=display.env(), stdout=log, stderr=subprocess.STDOUT)
     taps: dict[int, int] = {}
     shots: dict[str, np.ndarray] = {}
     try:
@@ -352,7 +312,7 @@ def test_no_patchdata_key_triggers_a_viewer_function(display, tmp_path):
     probe = tmp_path / "probe.py"
     probe.write_text(VIEWER_PROBE)
     run = subprocess.run(
-        [sys.executable, str(probe), *PATCHDATA_KEYS, "m", "bracketleft", "Escape"], env=_env(display), capture_output=True, text=True, timeout=600
+        [sys.executable, str(probe), *PATCHDATA_KEYS, "m", "bracketleft", "Escape"], env=display.env(), capture_output=True, text=True, timeout=600
     )
     line = next((ln for ln in run.stdout.splitlines() if ln.startswith("PROBE ")), None)
     assert line is not None, run.stdout[-2000:] + run.stderr[-3000:]

@@ -50,6 +50,8 @@ def test_the_learned_skill_reads_no_true_state():
     """The deployed skill gets a task object that only names its target and carried piece:
     any other attribute (true poses, the simulator) raises, and the skill still acts."""
     from eval.learned import ObservationSkillController
+    from patchdata.models.specs import SkillSpec
+    from patchdata.vocabulary import Frame
 
     class NamesOnly:
         def target_key(self):
@@ -66,7 +68,8 @@ def test_the_learned_skill_reads_no_true_state():
             assert X.shape == (1, len(SKILL_OBSERVATION_COLUMNS))
             return np.array([[0.0, 0.0, -0.001, 0.0, 1.0]])
 
-    skill = ObservationSkillController(ConstantForest())
+    spec = SkillSpec(inputs="observation", columns=SKILL_OBSERVATION_COLUMNS, camera=None, image_size=None, frame=Frame.RELATIVE, action_encoding=None)
+    skill = ObservationSkillController(ConstantForest(), spec)
     skill.start(NamesOnly(), _obs())
     command = skill.act(_obs(), {})
     assert command is not None and command.action.shape == (8,)
