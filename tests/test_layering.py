@@ -9,6 +9,7 @@ modules import each other.
 from __future__ import annotations
 
 import ast
+import re
 from pathlib import Path
 
 import pytest
@@ -16,6 +17,17 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 LAYERS = {"patchdata": 0, "recorders": 1, "trainers": 2, "eval": 3}
 CLI = ("patchdata/cli.py", "patchdata/commands/")
+ENTRY_POINT = re.compile(r"^([a-z_][a-z0-9_]*(?:\.[a-z_][a-z0-9_]*)+):[A-Za-z_][A-Za-z0-9_.]*$")
+"""A ``"package.module:attribute"`` string (patchdata.entry_points loads them): an import made at run time."""
+
+
+def entry_point_modules(tree: ast.AST) -> list[tuple[int, str]]:
+    """(line, dotted module) of every entry-point string in ``tree``."""
+    out = []
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Constant) and isinstance(node.value, str) and (match := ENTRY_POINT.match(node.value)):
+            out.append((node.lineno, match.group(1)))
+    return out
 
 
 def imported_packages(tree: ast.AST) -> list[tuple[int, str, bool]]:
@@ -31,6 +43,7 @@ def imported_packages(tree: ast.AST) -> list[tuple[int, str, bool]]:
             continue
         for name in names:
             out.append((node.lineno, name.split(".")[0], id(node) in top_level))
+    out += [(line, name.split(".")[0], False) for line, name in entry_point_modules(tree)]  # loaded lazily, when called
     return out
 
 
@@ -73,6 +86,8 @@ def test_no_module_imports_an_upper_layer():
         ("patchdata/commands/bad.py", "from eval import planner_baseline\n", True),
         ("patchdata/commands/ok.py", "def run(args):\n    from eval import planner_baseline\n", False),
         ("eval/ok.py", "import numpy\nfrom trainers import data\n", False),
+        ("recorders/bad.py", 'RUNNER = "eval.ray_eval:EvalRunner"\n', True),
+        ("eval/ok.py", 'RUNNER = "recorders.ray_record:RecordRunner"\n', False),
     ],
 )
 def test_the_check_catches_an_upward_import(path, source, flagged):
@@ -105,6 +120,7 @@ def module_imports(sources: dict[str, str]) -> dict[str, set[str]]:
                 found |= {resolve(alias.name) for alias in node.names}
             elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
                 found |= {resolve(f"{node.module}.{alias.name}") if f"{node.module}.{alias.name}" in names else resolve(node.module) for alias in node.names}
+        found |= {resolve(name) for _, name in entry_point_modules(ast.parse(sources[rel], rel))}
         out[module] = found - {None, module}
     return out
 
@@ -121,4 +137,9 @@ def test_no_two_modules_import_each_other():
 
 def test_the_cycle_check_sees_imports_inside_functions():
     sources = {"patchdata/a.py": "def f():\n    from patchdata import b\n", "patchdata/b.py": "import patchdata.a\n", "patchdata/__init__.py": ""}
+    assert two_module_cycles(sources) == {("patchdata.a", "patchdata.b")}
+
+
+def test_the_cycle_check_sees_entry_point_strings():
+    sources = {"patchdata/a.py": 'LOADER = "patchdata.b:Thing"\n', "patchdata/b.py": "import patchdata.a\n", "patchdata/__init__.py": ""}
     assert two_module_cycles(sources) == {("patchdata.a", "patchdata.b")}

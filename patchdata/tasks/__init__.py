@@ -21,7 +21,7 @@ register(
     outcome="patchdata.tasks.shape_insertion:judge",
     pick_phases=("approach", "descend", "grasp", "lift"),
     probe="patchdata.probes:open_loop_insertion",
-    viewer_scene="patchdata.viewer.scene:log_board",
+    viewer_scene="patchdata.viewer.board_scene:log_board",
     objects="patchdata.tasks.board:trial_objects",
 )
 register(

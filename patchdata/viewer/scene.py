@@ -1,4 +1,4 @@
-"""Static 3D geometry of a task scene for Rerun: table, board, slots, pieces, obstacle.
+"""Static 3D geometry of a task scene for Rerun: table, slots, pieces, obstacle (the board: :mod:`patchdata.viewer.board_scene`).
 
 The geometry comes from the task definitions themselves (:mod:`patchdata.tasks.board` and
 the geom lists of :mod:`patchdata.tasks.shape_insertion`), so the viewer draws the board the
@@ -18,7 +18,6 @@ from __future__ import annotations
 
 from collections.abc import Iterable
 
-import numpy as np
 import rerun as rr
 
 from patchdata.tasks.base import TABLE_HALF_SIZE, TABLE_TOP_Z
@@ -29,13 +28,15 @@ WIREFRAME = rr.components.FillMode.MajorWireframe
 SOLID = rr.components.FillMode.Solid
 
 
-def _rgba(rgba: Iterable[float], alpha: float | None = None) -> tuple[int, int, int, int]:
+def rgba_bytes(rgba: Iterable[float], alpha: float | None = None) -> tuple[int, int, int, int]:
+    """A MuJoCo RGBA in [0, 1] (alpha optional, or replaced by ``alpha``) as Rerun's 0-255 colour."""
     r, g, b, a = (list(rgba) + [1.0])[:4]
     a = a if alpha is None else alpha
     return (int(r * 255), int(g * 255), int(b * 255), int(a * 255))
 
 
-def _xyzw(wxyz: Iterable[float] | None) -> list[float]:
+def xyzw(wxyz: Iterable[float] | None) -> list[float]:
+    """A geom's (w, x, y, z) quaternion as Rerun's (x, y, z, w) list; None (no rotation) is the identity."""
     if wxyz is None:
         return [0.0, 0.0, 0.0, 1.0]
     w, x, y, z = wxyz
@@ -64,37 +65,6 @@ def log_world(rec: rr.RecordingStream, task_id: str) -> None:
         scene = None  # a session of a task this installation does not register
     if scene:
         load_entry_point(scene)(rec)
-
-
-def log_board(rec: rr.RecordingStream) -> None:
-    """Shape insertion's board from the simulator's own geoms."""
-    from patchdata.tasks.shape_insertion import BOARD_ORIGIN, board_geoms
-
-    boxes = [g for g in board_geoms() if g["type"] == "box"]
-    discs = [g for g in board_geoms() if g["type"] == "cylinder"]
-    rec.log(
-        E.BOARD,
-        rr.Boxes3D(
-            centers=[np.add(BOARD_ORIGIN, g["loc"]) for g in boxes],
-            half_sizes=[g["size"] for g in boxes],
-            quaternions=[_xyzw(g["quat"]) for g in boxes],
-            colors=[_rgba(g["rgba"]) for g in boxes],
-            fill_mode=SOLID,
-        ),
-        static=True,
-    )
-    if discs:
-        rec.log(
-            f"{E.BOARD}/decorations",
-            rr.Cylinders3D(
-                centers=[np.add(BOARD_ORIGIN, g["loc"]) for g in discs],
-                radii=[g["size"][0] for g in discs],
-                lengths=[2 * g["size"][1] for g in discs],
-                colors=[_rgba(g["rgba"]) for g in discs],
-                fill_mode=SOLID,
-            ),
-            static=True,
-        )
 
 
 def frame_geometry(frame: str) -> list[tuple[str, object]]:
@@ -148,7 +118,7 @@ def _piece(shape: str, truth: bool) -> list[tuple[str, object]]:
     who = "true" if truth else "perceived"
     fill = SOLID if truth else WIREFRAME
     for g in piece_geoms(shape):
-        rgba = _rgba(g["rgba"]) if truth else E.PERCEIVED_COLOR + (255,)
+        rgba = rgba_bytes(g["rgba"]) if truth else E.PERCEIVED_COLOR + (255,)
         label = [f"{who} {shape} piece ({g['name']})"]
         if g["type"] == "box":
             arch = rr.Boxes3D(centers=[g["loc"]], half_sizes=[g["size"]], colors=[rgba], fill_mode=fill, labels=label, show_labels=False)
