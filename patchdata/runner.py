@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import multiprocessing as mp
 from collections.abc import Callable, Sequence
+from queue import Empty
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -35,6 +36,8 @@ if TYPE_CHECKING:
     from patchdata.tasks.base import Observation, Task
     from patchdata.viewer.live import LiveViewer
 
+SILENT_DEATH_POLL_S = 5.0
+"""With no message for this long, :func:`run_in_processes` looks for workers that died silently."""
 END_PHASE = "done"
 """The phase event that closes every logged episode (its note: the outcome); not a frame's phase."""
 
@@ -94,7 +97,9 @@ def run_in_processes(
 
     A worker puts its messages on ``queue`` -- ``report(message)`` is called with each -- and
     ends with a message holding ``worker_done`` (and ``error`` where it failed). ``on_done``
-    sees each of those first and may raise to stop every worker. Returns the ``worker_done``
+    sees each of those first and may raise to stop every worker. A worker that dies without
+    that message (killed, out of memory, a crash in native code) counts as done with an
+    ``error`` saying so, instead of leaving the caller waiting. Returns the ``worker_done``
     messages that hold an ``error``; every process is stopped and joined on the way out.
     """
     ctx = mp.get_context("spawn")
@@ -102,10 +107,15 @@ def run_in_processes(
     procs = [ctx.Process(target=target, args=(*shard, queue), daemon=True) for shard in shards]
     for p in procs:
         p.start()
-    running, errors = len(procs), []
+    running, errors, silent = len(procs), [], set()
     try:
         while running:
-            msg = queue.get()
+            try:
+                msg = queue.get(timeout=SILENT_DEATH_POLL_S)
+            except Empty:
+                msg = _silent_death(procs, running, silent)
+                if msg is None:
+                    continue
             if msg.get("worker_done"):
                 running -= 1
                 if on_done is not None:
@@ -120,3 +130,19 @@ def run_in_processes(
                 p.terminate()
             p.join(timeout=10)
     return errors
+
+
+def _silent_death(procs: Sequence[mp.process.BaseProcess], running: int, seen: set[int]) -> dict | None:
+    """A ``worker_done`` error for one worker that exited without reporting, or None.
+
+    With the queue empty, fewer live processes than workers still counted as running means one
+    ended without its last message (whose exit code then says how)."""
+    alive = sum(p.is_alive() for p in procs)
+    if alive >= running:
+        return None
+    for i, p in enumerate(procs):
+        if not p.is_alive() and p.exitcode not in (0, None) and i not in seen:
+            seen.add(i)
+            how = f"killed by signal {-p.exitcode}" if p.exitcode < 0 else f"exit code {p.exitcode}"
+            return {"worker_done": True, "error": f"worker process {i} died without reporting ({how}; out of memory?)"}
+    return None

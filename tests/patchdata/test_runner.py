@@ -19,6 +19,25 @@ def _square(numbers: list[int], fail_on: int | None, queue) -> None:
     queue.put({"worker_done": True})
 
 
+def _die(numbers: list[int], queue) -> None:
+    import os
+
+    queue.put({"n": numbers[0]})
+    queue.close()
+    queue.join_thread()  # the message is sent; then no worker_done, as from a worker the kernel killed
+    os._exit(3)
+
+
+def test_a_worker_that_dies_without_reporting_is_an_error_not_a_hang(monkeypatch):
+    import patchdata.runner as runner
+
+    monkeypatch.setattr(runner, "SILENT_DEATH_POLL_S", 0.2)
+    seen: list[dict] = []
+    errors = run_in_processes(_die, [([7],)], seen.append)
+    assert seen == [{"n": 7}]
+    assert [e["error"] for e in errors] == ["worker process 0 died without reporting (exit code 3; out of memory?)"]
+
+
 def test_work_is_dealt_round_robin_without_empty_shards():
     assert shards([0, 1, 2, 3, 4], 2) == [[0, 2, 4], [1, 3]]
     assert shards([0], 4) == [[0]]
