@@ -17,6 +17,10 @@ Usage (each tree on PYTHONPATH in turn; ``git archive REV | tar -x -C DIR`` make
     cd /tmp/before && PYTHONPATH=. python /path/to/benchmarks/identity.py run /tmp/id-before
     cd /tmp/after && PYTHONPATH=. python /path/to/benchmarks/identity.py run /tmp/id-after --bundle /tmp/id-before/bundle
     python benchmarks/identity.py compare /tmp/id-before /tmp/id-after      # last line: 0 difference(s)
+
+A differing episode is named with what differs in it (its arrays, images or JSON topics by
+name; for metadata alone, the keys added, removed or changed), a differing JSON file with its
+changed keys. ``digest OUT`` rewrites a run's digest with this version of the script.
 """
 
 from __future__ import annotations
@@ -38,6 +42,10 @@ FILE_WALL = re.compile(
 )
 """Keys left out of the JSON files compared (also paths, and hashes over files with wall-clock fields)."""
 CONDITIONS = ["planner", "hybrid", "dmp", "imitation", "expert-observed"]
+ARRAYS = ("state", "intended", "executed", "waypoint_index", "contact", "anomaly", "sim_states", "joint_pos", "force", "commanded_pos")
+"""The per-frame arrays of an episode that are compared."""
+TOPICS = ("metadata", "summary", "phase", "transitions", "plans", "phase_events", "transforms", "decisions")
+"""An episode's JSON topics, compared without wall-clock fields."""
 
 
 def clean(value, wall: re.Pattern = EPISODE_WALL):
@@ -55,20 +63,55 @@ def sha(path: Path) -> str:
 
 
 def episode_digest(path: Path) -> dict:
-    """One episode's digest: every array, every image, the JSON topics without wall-clock fields."""
+    """One episode's digest: every array, every image, the JSON topics without wall-clock fields;
+    a hash per part (``parts``) and the metadata itself, so a difference can be named."""
     from patchdata.dataset.mcap_episode import read_episode
 
     ep = read_episode(path)
-    h = hashlib.sha256()
-    for name in ("state", "intended", "executed", "waypoint_index", "contact", "anomaly", "sim_states", "joint_pos", "force", "commanded_pos"):
+    h, parts = hashlib.sha256(), {}
+    for name in ARRAYS:
         a = getattr(ep, name)
-        h.update(name.encode() + (b"none" if a is None else np.ascontiguousarray(a).tobytes()))
+        data = name.encode() + (b"none" if a is None else np.ascontiguousarray(a).tobytes())
+        h.update(data)
+        parts[name] = hashlib.sha256(data).hexdigest()
+    images = hashlib.sha256()
     for camera in sorted(ep.images):
         for image in ep.images[camera]:
             h.update(image)
-    doc = {k: clean(getattr(ep, k)) for k in ("metadata", "summary", "phase", "transitions", "plans", "phase_events", "transforms", "decisions")}
+            images.update(image)
+    parts["images"] = images.hexdigest()
+    doc = {k: clean(getattr(ep, k)) for k in TOPICS}
     h.update(json.dumps(doc, sort_keys=True, default=str).encode())
-    return {"normalised": h.hexdigest(), "frames": len(ep.phase), "outcome": ep.summary.get("outcome")}
+    parts.update({k: hashlib.sha256(json.dumps(v, sort_keys=True, default=str).encode()).hexdigest() for k, v in doc.items()})
+    return {"normalised": h.hexdigest(), "frames": len(ep.phase), "outcome": ep.summary.get("outcome"), "parts": parts, "metadata": doc["metadata"]}
+
+
+def changed_keys(a, b, prefix: str = "") -> list[str]:
+    """Dotted paths of the keys whose values differ between two JSON documents (``+key``: only in
+    ``b``, ``-key``: only in ``a``)."""
+    if not (isinstance(a, dict) and isinstance(b, dict)):
+        return [] if a == b else [prefix or "(value)"]
+    out = []
+    for k in sorted(set(a) | set(b), key=str):
+        key = f"{prefix}.{k}" if prefix else str(k)
+        if k not in a:
+            out.append(f"+{key}")
+        elif k not in b:
+            out.append(f"-{key}")
+        else:
+            out += changed_keys(a[k], b[k], key)
+    return out
+
+
+def episode_difference(da: dict, db: dict) -> str:
+    """What differs between two episode digests: the parts, and the metadata keys by name."""
+    pa, pb = da.get("parts"), db.get("parts")
+    if pa is None or pb is None:
+        return "a digest written before parts were hashed: rerun both"
+    parts = [k for k in sorted(set(pa) | set(pb)) if pa.get(k) != pb.get(k)]
+    if parts == ["metadata"]:
+        return "metadata only: " + ", ".join(changed_keys(da["metadata"], db["metadata"]))
+    return "parts: " + ", ".join(parts)
 
 
 def run(out: Path, bundle_override: Path | None) -> None:
@@ -99,20 +142,25 @@ def run(out: Path, bundle_override: Path | None) -> None:
     config = EvalConfig(trials=(4, 9), seeds=(0,), camera_size=32, models=str(bundle_override or bundle), max_steps=300)
     cells = cells_for("shape-insertion-v0", False, CONDITIONS) + cells_for("shape-insertion-v0", True, ["planner"])
     run_cells(out / "eval", cells, config)
-    digest = {str(p.relative_to(out)): episode_digest(p) for root in (patch, full, out / "eval") for p in sorted(root.rglob("*.mcap"))}
+    write_digest(out)
+
+
+def write_digest(out: Path) -> None:
+    """Write OUT/digest.json from the episodes a run recorded (``run`` ends with it)."""
+    digest = {str(p.relative_to(out)): episode_digest(p) for root in (out / "patch", out / "full", out / "eval") for p in sorted(root.rglob("*.mcap"))}
     (out / "digest.json").write_text(json.dumps(digest, indent=1, sort_keys=True))
     for key, d in digest.items():
         print(f"{key}: {d['outcome']}, {d['frames']} frames")
 
 
-def _same_json(p: Path, q: Path, a: Path, b: Path) -> bool:
-    """The JSON files ``p`` (of run ``a``) and ``q`` (of run ``b``) alike but for wall-clock fields and their run's directory."""
+def _json_pair(p: Path, q: Path, a: Path, b: Path) -> tuple[dict, dict]:
+    """The JSON files ``p`` (of run ``a``) and ``q`` (of run ``b``) without wall-clock fields and their run's directory."""
     ja, jb = json.loads(p.read_text().replace(str(a), "RUN")), json.loads(q.read_text().replace(str(b), "RUN"))
     if p.name == "manifest.json":
         for doc in (ja, jb):  # the episode files hold wall-clock fields: their hashes differ
             doc["episodes"] = [{k: v for k, v in e.items() if k not in ("sha256", "size")} for e in doc.get("episodes", [])]
             doc.get("derived", {}).pop("lerobot/meta/stats.json", None)  # its keys' order varies run to run; compared parsed
-    return clean(ja, FILE_WALL) == clean(jb, FILE_WALL)
+    return clean(ja, FILE_WALL), clean(jb, FILE_WALL)
 
 
 def _same_forest(p: Path, q: Path) -> bool:
@@ -137,7 +185,10 @@ def compare(a: Path, b: Path) -> int:
     lines = []
     for key in sorted(k for k in set(da) | set(db) if k.endswith(".mcap")):
         same = key in da and key in db and da[key]["normalised"] == db[key]["normalised"]
-        lines.append((same, f"{key} ({(da.get(key) or db[key])['outcome']}, {(da.get(key) or db[key])['frames']} frames)"))
+        text = f"{key} ({(da.get(key) or db[key])['outcome']}, {(da.get(key) or db[key])['frames']} frames)"
+        if not same:
+            text += ": " + (episode_difference(da[key], db[key]) if key in da and key in db else "in one run only")
+        lines.append((same, text))
     for p in sorted(a.rglob("*")):
         rel = p.relative_to(a)
         if not p.is_file() or rel.suffix in (".mcap", ".png", ".skops") or rel.name == "digest.json" or "cache" in rel.parts:
@@ -146,7 +197,9 @@ def compare(a: Path, b: Path) -> int:
         if not q.exists():
             lines.append((False, f"{rel} missing"))
         elif rel.suffix == ".json":
-            lines.append((_same_json(p, q, a, b), f"{rel} (JSON without wall-clock fields)"))
+            ja, jb = _json_pair(p, q, a, b)
+            keys = "" if ja == jb else ": " + ", ".join(changed_keys(ja, jb))
+            lines.append((ja == jb, f"{rel} (JSON without wall-clock fields){keys}"))
         else:
             lines.append((sha(p) == sha(q), f"{rel} (bytes)"))
     for skops in sorted(a.glob("bundle/*/model/*.skops")):
@@ -166,12 +219,16 @@ def main() -> None:
     r = sub.add_parser("run", help="record, train and evaluate the fixed set into OUT")
     r.add_argument("out", type=Path)
     r.add_argument("--bundle", type=Path, default=None, help="evaluate with this bundle (another run's) instead of OUT/bundle")
+    d = sub.add_parser("digest", help="rewrite OUT/digest.json from OUT's recorded episodes (a run digested by an older version of this script)")
+    d.add_argument("out", type=Path)
     c = sub.add_parser("compare", help="compare two runs")
     c.add_argument("a", type=Path)
     c.add_argument("b", type=Path)
     args = parser.parse_args()
     if args.what == "run":
         run(args.out, args.bundle)
+    elif args.what == "digest":
+        write_digest(args.out)
     else:
         raise SystemExit(1 if compare(args.a, args.b) else 0)
 
