@@ -20,7 +20,7 @@ the viewer window opens when the skill starts to act and follows it in real time
 over when it goes wrong, Shift+G gives control back, Enter ends the episode. The skill's own
 frames are phase skill (no label); the person's are expert_takeover: the person's action is the
 intended one (the training label), executed with DART noise on each key step as in a
-demonstration (--noise, default 0.005, and --teleop-noise-fraction). `patchdata train` learns
+demonstration (--noise and --teleop-noise-fraction, defaults below). `patchdata train` learns
 from the person's frames only, weighted like the demonstrations' frames; --workers must be 1.
     patchdata record --mode corrections --expert keyboard --models models/patch-21 --episodes 7 --out datasets/hg-dagger-7
 --trials picks the trials the episodes cycle through (any mode).
