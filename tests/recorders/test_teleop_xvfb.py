@@ -300,7 +300,11 @@ PATCHDATA_KEYS = [
     "Return",
     "Delete",
     "shift+r",
+    "shift+t",
+    "shift+g",
 ]
+"""Every patchdata binding as xdotool types it: the demonstration's keys and a person's
+take-over (Shift+T) and hand-back (Shift+G) of HG-DAgger."""
 
 
 def test_no_patchdata_key_triggers_a_viewer_function(display, tmp_path):
