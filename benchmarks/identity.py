@@ -62,28 +62,29 @@ def sha(path: Path) -> str:
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
+def _sha_json(value) -> str:
+    return hashlib.sha256(json.dumps(value, sort_keys=True, default=str).encode()).hexdigest()
+
+
 def episode_digest(path: Path) -> dict:
-    """One episode's digest: every array, every image, the JSON topics without wall-clock fields;
-    a hash per part (``parts``) and the metadata itself, so a difference can be named."""
+    """One episode's digest: a hash per part (``parts``: every array, the images, each JSON topic
+    without wall-clock fields), the whole episode's hash over them (``normalised``) and the
+    metadata itself, so a difference can be named."""
     from patchdata.dataset.mcap_episode import read_episode
 
     ep = read_episode(path)
-    h, parts = hashlib.sha256(), {}
+    parts = {}
     for name in ARRAYS:
         a = getattr(ep, name)
-        data = name.encode() + (b"none" if a is None else np.ascontiguousarray(a).tobytes())
-        h.update(data)
-        parts[name] = hashlib.sha256(data).hexdigest()
+        parts[name] = hashlib.sha256(b"none" if a is None else np.ascontiguousarray(a).tobytes()).hexdigest()
     images = hashlib.sha256()
     for camera in sorted(ep.images):
         for image in ep.images[camera]:
-            h.update(image)
             images.update(image)
     parts["images"] = images.hexdigest()
     doc = {k: clean(getattr(ep, k)) for k in TOPICS}
-    h.update(json.dumps(doc, sort_keys=True, default=str).encode())
-    parts.update({k: hashlib.sha256(json.dumps(v, sort_keys=True, default=str).encode()).hexdigest() for k, v in doc.items()})
-    return {"normalised": h.hexdigest(), "frames": len(ep.phase), "outcome": ep.summary.get("outcome"), "parts": parts, "metadata": doc["metadata"]}
+    parts.update({k: _sha_json(v) for k, v in doc.items()})
+    return {"normalised": _sha_json(parts), "frames": len(ep.phase), "outcome": ep.summary.get("outcome"), "parts": parts, "metadata": doc["metadata"]}
 
 
 def changed_keys(a, b, prefix: str = "") -> list[str]:
@@ -107,7 +108,7 @@ def episode_difference(da: dict, db: dict) -> str:
     """What differs between two episode digests: the parts, and the metadata keys by name."""
     pa, pb = da.get("parts"), db.get("parts")
     if pa is None or pb is None:
-        return "a digest written before parts were hashed: rerun both"
+        return "a digest written before parts were hashed: run `identity.py digest` on both runs"
     parts = [k for k in sorted(set(pa) | set(pb)) if pa.get(k) != pb.get(k)]
     if parts == ["metadata"]:
         return "metadata only: " + ", ".join(changed_keys(da["metadata"], db["metadata"]))
@@ -185,7 +186,8 @@ def compare(a: Path, b: Path) -> int:
     lines = []
     for key in sorted(k for k in set(da) | set(db) if k.endswith(".mcap")):
         same = key in da and key in db and da[key]["normalised"] == db[key]["normalised"]
-        text = f"{key} ({(da.get(key) or db[key])['outcome']}, {(da.get(key) or db[key])['frames']} frames)"
+        d = da.get(key) or db[key]
+        text = f"{key} ({d['outcome']}, {d['frames']} frames)"
         if not same:
             text += ": " + (episode_difference(da[key], db[key]) if key in da and key in db else "in one run only")
         lines.append((same, text))
