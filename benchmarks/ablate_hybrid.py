@@ -17,6 +17,8 @@ Variants (``--variants``, comma-separated; default all):
     expert-raster   the same demonstrator searching by feel instead of sliding: strokes 1.5 mm
                     apart over +-4 mm around the held piece's perceived centre (:data:`RASTER`;
                     not in the default set)
+    expert-spiral   the same demonstrator sliding in and then spiralling inwards around the
+                    perceived slot (``SearchConfig(strategy="spiral")``; not in the default set)
 
 Prints a line per episode, then the table (success / partial / failure, successes gained or lost
 against ``default`` on the same trials) with wall and CPU seconds:
@@ -39,7 +41,7 @@ prepare()
 
 VARIANTS = ("default", "paper-skill", "no-support", "no-close-range", "exact-perception", "expert-observed")
 """The default set."""
-EXTRA_VARIANTS = ("expert-raster",)
+EXTRA_VARIANTS = ("expert-raster", "expert-spiral")
 """Chosen by name only."""
 
 
@@ -74,17 +76,17 @@ RASTER = {"strategy": "raster", "half_box_m": 0.004, "lane_spacing_m": 0.0015, "
 """``expert-raster``: the demonstrator searching a +-4 mm box around the close-range reading by feel."""
 
 
-def _models(variant: str, bundle: Path):
+def _models(variant: str, bundle: Path, search: dict | None = None):
     from eval.learned import HybridModels
 
     if variant == "paper-skill":
         return HybridModels.load(bundle, skill_part="skill_paper")
-    if variant in ("expert-observed", "expert-raster"):
-        models = HybridModels.load(bundle, expert="observed")
-        if variant == "expert-raster":
-            from patchdata.experts.observed import SearchConfig
+    if variant in ("expert-observed", "expert-raster", "expert-spiral"):
+        from patchdata.experts.observed import SearchConfig
 
-            models.expert_search = SearchConfig(**RASTER)
+        models = HybridModels.load(bundle, expert="observed")
+        base = RASTER if variant == "expert-raster" else {"strategy": "spiral"} if variant == "expert-spiral" else {}
+        models.expert_search = SearchConfig(**{**base, **(search or {})})
         return models
     models = HybridModels.load(bundle)
     if variant == "no-support":
@@ -92,9 +94,9 @@ def _models(variant: str, bundle: Path):
     return models
 
 
-def _run(index: int, job: tuple[str, list[int], int, str, int, bool], queue) -> None:
+def _run(index: int, job: tuple[str, list[int], int, str, int, bool, dict], queue) -> None:
     """Run one job's trials in this (spawned) process; a line per episode on ``queue``."""
-    variant, trials, seed, bundle, camera_size, obstacle = job
+    variant, trials, seed, bundle, camera_size, obstacle, search = job
     limit_threads(1)
     from eval.conditions import parse_condition
     from eval.protocol import EVAL_SEED_BASE
@@ -102,7 +104,7 @@ def _run(index: int, job: tuple[str, list[int], int, str, int, bool], queue) -> 
     from patchdata.episode import run_episode
     from patchdata.rollout import Rollout
 
-    task, models = _task(variant, camera_size, obstacle), _models(variant, Path(bundle))
+    task, models = _task(variant, camera_size, obstacle), _models(variant, Path(bundle), search)
     condition = parse_condition("hybrid")
     for trial in trials:
         t0, c0 = time.perf_counter(), time.process_time()
@@ -121,7 +123,20 @@ def main() -> None:
     parser.add_argument("--obstacle", action="store_true")
     parser.add_argument("--camera-size", type=int, default=64)
     parser.add_argument("--workers", type=int, default=2, help="processes (one simulator and one thread each)")
+    parser.add_argument(
+        "--demonstrator",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="a SearchConfig setting for the expert-* variants (repeatable), as `patchdata record --demonstrator`, e.g. spiral_arc_m=0.0005",
+    )
     args = parser.parse_args()
+    from patchdata.experts.observed import parse_search_settings
+
+    try:
+        search = parse_search_settings(args.demonstrator)
+    except ValueError as err:
+        parser.error(f"--demonstrator {err}")
     from patchdata.commands.common import parse_trials
 
     variants = [v.strip() for v in args.variants.split(",") if v.strip()]
@@ -135,7 +150,7 @@ def main() -> None:
     trials = parse_trials(args.trials, 21, "shape-insertion-v0")
     # one job per (variant, slice of the trials), spread over the workers
     slices = max(1, args.workers // len(variants)) if len(variants) < args.workers else 1
-    jobs = [(v, trials[i::slices], args.seed, str(args.models), args.camera_size, args.obstacle) for v in variants for i in range(slices)]
+    jobs = [(v, trials[i::slices], args.seed, str(args.models), args.camera_size, args.obstacle, search) for v in variants for i in range(slices)]
     ctx = mp.get_context("spawn")
     queue = ctx.Queue()
     outcomes: dict[str, dict[int, str]] = {v: {} for v in variants}

@@ -3,8 +3,9 @@
 Every configuration runs the same patch-mode episodes (the recorder's Algorithm 1, seed s of
 trial t is the recorder's ``s * 100003 + t``, no files written, nothing rendered): the planner
 plans and executes, and at the first unexpected transition the demonstrator finishes. A row
-changes one thing against the default (the observation-only demonstrator sliding on the hand
-camera's close-range view, the Panda's grasp force and MuJoCo's no-slip solver):
+changes one thing against the default (the observation-only demonstrator with its defaults --
+sliding in and spiralling around the hand camera's close-range reading, released 8 mm down --
+the Panda's grasp force and MuJoCo's no-slip solver):
 
     uv run python benchmarks/demonstrators.py                     # 21 trials, seed 0, 2 processes
     uv run python benchmarks/demonstrators.py --trials 0,3,6 --configs default,overhead-only
@@ -26,13 +27,15 @@ from dataclasses import replace
 
 CONFIGS = {
     "default": {"expert": "observed"},
+    "slide": {"expert": "observed", "search": {"strategy": "slide", "seated_drop_m": 0.010}},
     "overhead-only": {"expert": "observed", "close": False},
     "raster-overhead-only": {"expert": "observed", "close": False, "search": {"strategy": "raster"}},
     "robosuite-grasp": {"expert": "observed", "physics": "robosuite"},
     "true-state-expert": {"expert": "scripted"},
     "true-state-expert-robosuite-grasp": {"expert": "scripted", "physics": "robosuite"},
 }
-"""name -> what differs from the default (``close``: the hand camera's close-range reading;
+"""name -> what differs from the default (``slide``: stop 25's straight slide, released 10 mm
+down; ``close``: the hand camera's close-range reading;
 ``physics: robosuite``: robosuite's gripper servo (about 6 N a finger) and no no-slip solver)."""
 
 

@@ -17,15 +17,20 @@ else the overhead camera's (about 1 cm). The skill segment, as a memoryless poli
 
 1. *approach* -- not yet touched: turn the piece in the air until its perceived orientation
    matches the perceived slot's (modulo the piece's symmetry), then lower it onto the board;
-2. *slide* (``strategy="slide"``, the paper's operator's motion) -- pressed on the board: slide
-   towards the perceived slot centre; over the slot the pressed piece drops in, its leading edge
-   catching the far wall. Or *search* (``strategy="raster"``, for an aim no better than the
+2. *slide* -- pressed on the board: slide towards the perceived slot centre (the paper's
+   operator's motion); over the slot the pressed piece drops in, its leading edge catching the
+   far wall. With ``strategy="spiral"`` (the default) the slide becomes an inward spiral within
+   ``spiral_radius_m`` of that centre (:func:`spiral_lead`): a reading 2-4 mm off leaves a
+   straight slide resting on the slot's rim, while the spiral passes over the slot within its
+   clearance -- a function of the piece's distance from the perceived centre alone, which a
+   memoryless learner can copy. ``strategy="slide"`` stops at the centre (the demonstrator of
+   stop 25 and before). Or *search* (``strategy="raster"``, for an aim no better than the
    overhead camera's): a raster over a box of +-``half_box_m`` (about two standard deviations
    of the overhead error) around the perceived centre, strokes ``lane_spacing_m`` apart; a
    stroke blocked by a slot wall or a piece tipped part-way in moves on up the lanes;
-3. *release* -- sunk ``seated_drop_m`` below the touch-down (the slot is 12 mm deep): the piece is
-   in its slot, so open the gripper while pressing (the release is conditioned on an observed
-   seating, not on a count of steps);
+3. *release* -- sunk ``seated_drop_m`` (8 mm) below the touch-down (the slot is 12 mm deep; a
+   pressed, seated piece rests 9-10 mm down): the piece is in its slot, so open the gripper
+   while pressing (the release is conditioned on an observed seating, not on a count of steps);
 4. *retreat* -- gripper open: lift straight up, until ``retreat_m`` above the touch-down. The
    fingers open only as far as freeing the knob needs (``open_width_m``) and then hold that
    opening (gripper command 0) while lifting, so a finger never sweeps into something standing
@@ -60,6 +65,8 @@ from patchdata.geometry import clip_norm
 from patchdata.tasks import board
 from patchdata.tasks.base import down_quat, grip_yaw
 
+STRATEGIES = ("spiral", "slide", "raster")
+"""The demonstrator's ways of finding the slot (:attr:`SearchConfig.strategy`)."""
 SEARCH_PHASES = ("approach", "slide", "release", "retreat")
 """The skill's sub-phases, in order (:func:`search_phase`)."""
 
@@ -68,8 +75,9 @@ SEARCH_PHASES = ("approach", "slide", "release", "retreat")
 class SearchConfig(DictConfig):
     """Settings of the observation-only demonstrator (lengths in metres)."""
 
-    strategy: str = "slide"
-    """``slide`` towards the perceived slot, or ``raster`` search around it."""
+    strategy: str = "spiral"
+    """``slide`` towards the perceived slot, ``spiral`` (slide in, then an inward spiral around
+    it: :func:`spiral_lead`), or ``raster`` search around it."""
     half_box_m: float = 0.015
     """Half size of the searched box around the perceived slot centre (2 sigma of 7 mm)."""
     lane_spacing_m: float = 0.003
@@ -84,8 +92,24 @@ class SearchConfig(DictConfig):
     adds friction that stalls the slide and tips a piece that meets a slot's edge."""
     descend_m: float = 0.003
     """Lead below the hand before touch-down."""
-    seated_drop_m: float = 0.010
-    """Sink below the touch-down height that means the piece is in its slot (12 mm deep)."""
+    seated_drop_m: float = 0.008
+    """Sink below the touch-down height that means the piece is in its slot (12 mm deep). A
+    pressed, seated piece rests 9.1-10.0 mm down: the release is decided 1-2 mm short of it, so
+    a learned copy sees "seated" well inside its label rather than on its edge (at 10 mm the
+    forest's gripper output at the seated depth was 0.00, and the skill pressed until its budget
+    ran out)."""
+    spiral_radius_m: float = 0.004
+    """``spiral``: the slide becomes an inward spiral this close to the perceived slot centre
+    (about twice the close-range reading's misses of 1.6-2.4 mm)."""
+    spiral_pitch_m: float = 0.0015
+    """``spiral``: how much closer to the centre each turn of the spiral comes (under the
+    clearance's capture range, so no place inside the spiral is passed by more than 0.75 mm)."""
+    spiral_arc_m: float = 0.0015
+    """``spiral``: the arc ahead of the hand that each step's lead aims at (at most a radian of
+    turn). Its chord bends the path inwards; the pressed hand moves 0.3-0.4 mm a step, less than
+    the arc, so the path tightens faster than ``spiral_pitch_m`` and never widens. Measured
+    (docs/evaluation.md): 1.5 mm seats 39 of 42 protocol episodes in the skill's place, 0.5 mm
+    35 (the tighter path lingers on the slot's rim and tips more pieces on its edge)."""
     caught_m: float = 0.003
     """Sink at which a stroke has tipped the piece part-way into the slot. The slot's walls then
     hold it along the stroke; the lanes are searched upwards, so the slot lies up the lane axis
@@ -110,6 +134,50 @@ class SearchConfig(DictConfig):
     """The piece counts as aligned with the slot (and is lowered) within this turn."""
     max_steps: int = 600
     """Step limit of the skill segment."""
+
+    def __post_init__(self) -> None:
+        if self.strategy not in STRATEGIES:
+            raise ValueError(f"strategy must be one of {', '.join(STRATEGIES)}, got {self.strategy!r}")
+
+
+LEGACY_SEARCH = {"strategy": "slide", "seated_drop_m": 0.010}
+"""The demonstrator's settings that differ from today's defaults in a session whose manifest
+predates the recorder's ``demonstrator`` field (stop 25 and before: a straight slide, released
+10 mm down)."""
+
+
+def search_config_of(recorder_config: dict) -> SearchConfig:
+    """The demonstrator's settings a session was recorded with, from its manifest's recorder
+    config: the stored ``demonstrator``, else :data:`LEGACY_SEARCH`."""
+    stored = recorder_config.get("demonstrator")
+    return SearchConfig.from_dict(stored) if isinstance(stored, dict) else SearchConfig(**LEGACY_SEARCH)
+
+
+def parse_search_settings(pairs: list[str] | tuple[str, ...]) -> dict:
+    """``KEY=VALUE`` pairs as :class:`SearchConfig` fields, each value converted to its field's
+    type; ValueError naming the pair and the known keys if one is not a field or has no value."""
+    from dataclasses import fields
+
+    kinds = {f.name: str(f.type) for f in fields(SearchConfig)}
+    out: dict = {}
+    for pair in pairs:
+        key, _, value = pair.partition("=")
+        key = key.strip()
+        if key not in kinds or not value.strip():
+            raise ValueError(f"{pair!r}: use KEY=VALUE with KEY one of {', '.join(kinds)}")
+        kind, value = kinds[key], value.strip()
+        try:
+            if "bool" in kind:
+                if value.lower() not in ("true", "false", "1", "0"):
+                    raise ValueError(value)
+                out[key] = value.lower() in ("true", "1")
+            else:
+                out[key] = float(value) if "float" in kind else int(value) if "int" in kind else value
+        except ValueError:
+            raise ValueError(f"{pair!r}: {key} takes a {kind} value, not {value!r}") from None
+    if out.get("strategy", "slide") not in STRATEGIES:
+        raise ValueError(f"strategy={out['strategy']!r}: choose one of {', '.join(STRATEGIES)}")
+    return out
 
 
 def finger_axes(c2: float) -> tuple[np.ndarray, np.ndarray]:
@@ -145,6 +213,25 @@ def raster_lead(u: float, v: float, config: SearchConfig, force_u: float = 0.0) 
     return 0.0, step
 
 
+def spiral_lead(p: np.ndarray, config: SearchConfig) -> np.ndarray:
+    """In-plane lead (target frame) of the ``spiral`` strategy at the held piece's offset ``p``
+    from the perceived slot centre: outside ``spiral_radius_m`` slide straight in (as ``slide``);
+    inside it, aim at the point ``spiral_arc_m`` ahead on an inward counter-clockwise spiral of
+    pitch ``spiral_pitch_m``, so a slot missed by the reading's error is passed over within the
+    clearance; within a quarter pitch of the centre, slide onto it. A function of the offset
+    alone: a memoryless learner sees the same lead at the same place, and in the frame towards
+    the slot (:data:`~patchdata.models.features.TOWARD_ENCODING`) it depends on the distance only."""
+    r = float(np.linalg.norm(p))
+    if r > config.spiral_radius_m or r < config.spiral_pitch_m / 4:
+        return clip_norm(-p, config.slide_step_m)
+    radial = p / r
+    tangential = np.array([-radial[1], radial[0]])
+    turn = min(config.spiral_arc_m / r, 1.0)
+    ahead = max(r - config.spiral_pitch_m * turn / (2 * math.pi), 0.0)
+    aim = ahead * (math.cos(turn) * radial + math.sin(turn) * tangential) - p
+    return aim * (config.slide_step_m / float(np.linalg.norm(aim)))
+
+
 def _col(row: np.ndarray, name: str) -> float:
     from patchdata.models.features import SKILL_COLUMN
 
@@ -178,8 +265,11 @@ def search_output(row: np.ndarray, config: SearchConfig) -> np.ndarray:
         dyaw = 0.0  # a piece tipped into the slot is held by its walls: turning the hand only turns the knob in the fingers
     u_axis, v_axis = finger_axes(c2)
     p = np.array([x, y])
-    if config.strategy == "slide" or config.raster_on_piece:  # aim the piece's centre, not the hand's
+    if config.strategy in ("slide", "spiral") or config.raster_on_piece:  # aim the piece's centre, not the hand's
         p = p + np.array([_col(row, "held_dx"), _col(row, "held_dy")])
+    if config.strategy == "spiral":
+        lead = spiral_lead(p, config)
+        return np.array([lead[0], lead[1], -config.press_m, dyaw, 1.0])
     if config.strategy == "slide":
         lead = clip_norm(-p, config.slide_step_m)
         return np.array([lead[0], lead[1], -config.press_m, dyaw, 1.0])
@@ -280,7 +370,7 @@ class ObservedInsertionExpert(ScriptedInsertionExpert):
         ``approach_margin_m`` clear of the slot along the fingers' axis (the scripted expert's
         choice of side); for a raster, its entry corner, ``entry_margin_m`` outside the box."""
         slot = self._perceived_slot()
-        if self.search.strategy == "slide":
+        if self.search.strategy in ("slide", "spiral"):
             direction = self.approach_direction()
             spec = board.PIECES[self.shape]
             distance = board.SLOTS[self.shape].extent_along(direction) + spec.extent_along(direction) + self.config.approach_margin_m

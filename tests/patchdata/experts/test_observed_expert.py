@@ -17,6 +17,7 @@ from patchdata.experts.observed import (
     search_output,
     search_phase,
     skill_target,
+    spiral_lead,
 )
 from patchdata.geometry import Pose
 from patchdata.models.features import SKILL_COLUMN, SKILL_OBSERVATION_COLUMNS, TouchDown, lead_action, lead_targets
@@ -192,3 +193,36 @@ def test_the_toward_frame_turns_the_slide_into_one_value():
     toward = to_toward_frame(outs, rows)
     assert np.allclose(toward[:, 0], cfg.slide_step_m) and np.allclose(toward[:, 1], 0.0)
     assert np.allclose(from_toward_frame(toward, rows), outs)
+
+
+def test_the_spiral_slides_in_then_circles_inwards_around_the_perceived_slot():
+    cfg = SearchConfig(strategy="spiral")
+    far = np.array([0.02, 0.0])
+    assert np.allclose(spiral_lead(far, cfg), [-cfg.slide_step_m, 0.0])  # outside: the slide
+    near = np.array([0.003, 0.0])
+    lead = spiral_lead(near, cfg)
+    assert np.linalg.norm(lead) == pytest.approx(cfg.slide_step_m)
+    assert lead[1] > abs(lead[0]) > 0 and lead[0] < 0  # mostly round (counter-clockwise), a little in
+    # followed in steps of what the pressed hand moves (0.2-1 mm), the spiral never widens and
+    # comes within the clearance's capture range of the centre
+    for step in (0.2e-3, 0.3e-3, 0.5e-3, 0.8e-3, 1e-3):
+        p, radii = np.array([0.0, cfg.spiral_radius_m * 0.99]), []
+        for _ in range(60):
+            d = spiral_lead(p, cfg)
+            if np.linalg.norm(d) < 1e-9:
+                break
+            p = p + d / np.linalg.norm(d) * min(step, np.linalg.norm(d))
+            radii.append(np.linalg.norm(p))
+        assert np.all(np.diff(radii) < 1e-6) and min(radii) < 0.00075
+
+
+def test_the_spiral_is_one_function_of_the_distance_in_the_toward_frame():
+    """What a memoryless learner must copy: the same distance from the slot, the same lead in
+    the frame towards it, wherever round the slot the piece is."""
+    from patchdata.models.features import to_toward_frame
+
+    cfg = SearchConfig(strategy="spiral")
+    rows = np.array([_row(touched=1, rel_x=0.003 * np.cos(a), rel_y=0.003 * np.sin(a)) for a in np.linspace(0, 2 * np.pi, 7)])
+    toward = to_toward_frame(np.array([search_output(r, cfg) for r in rows]), rows)
+    assert np.allclose(toward, toward[0])
+    assert abs(toward[0, 1]) > toward[0, 0] > 0
