@@ -234,7 +234,7 @@ class CorrectionsRunner(EpisodeRunner):
         super().__init__(task, config, viewer=viewer, device=device)  # the bundle is checked once, by record_corrections
         self.person = config.expert in PERSON_EXPERTS
         """HG-DAgger: a person watches and takes over (module docstring)."""
-        self.models = CorrectionModels(HybridModels.load(Path(config.models)), person=self._person if self.person else None)
+        self.models = CorrectionModels(HybridModels.load(Path(config.models)), search=config.demonstrator, person=self._person if self.person else None)
 
     def _person(self, skill: Controller) -> "TakeoverExpert":
         """The person watching ``skill``: the configured device and its window, or the given

@@ -2,9 +2,10 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 from patchdata.config import DictConfig
+from patchdata.experts.observed import SearchConfig, search_config_of
 from patchdata.experts.teleop import TeleopConfig
 
 MODES = ("patch", "full-demo", "corrections")
@@ -40,6 +41,11 @@ class RecorderConfig(DictConfig):
     """Step limit of the scripted expert (a person's limit is ``teleop.budget_s``)."""
     teleop: TeleopConfig = field(default_factory=TeleopConfig)
     """How keyboard and SpaceMouse input becomes actions."""
+    demonstrator: SearchConfig = field(default_factory=SearchConfig)
+    """The observation-only demonstrator's settings (``expert`` ``observed``, and the labeller
+    of ``corrections``): how it finds the slot and when it releases (``patchdata record
+    --demonstrator KEY=VALUE``). A manifest without it was recorded with
+    :data:`~patchdata.experts.observed.LEGACY_SEARCH`."""
     plan: tuple[tuple[int, int], ...] = ()
     """The ``(trial, reset seed)`` of each episode, in order (``patchdata record --plan``, a
     file ``patchdata suggest`` wrote); empty: episodes cycle through the trials, each with
@@ -82,6 +88,12 @@ class RecorderConfig(DictConfig):
             raise ValueError(f"camera size must be in 16..1024 pixels, got {self.camera_size}")
         if self.plan and self.episodes != len(self.plan):
             raise ValueError(f"a plan of {len(self.plan)} episodes records {len(self.plan)} episodes, not {self.episodes}")
+
+
+def recorder_config_of(stored: dict) -> RecorderConfig:
+    """A session manifest's recorder config, its demonstrator's settings read as
+    :func:`~patchdata.experts.observed.search_config_of` does (the legacy ones where absent)."""
+    return replace(RecorderConfig.from_dict(stored), demonstrator=search_config_of(stored))
 
 
 def episode_trial(episode: int, n_trials: int, trials: tuple[int, ...] = ()) -> int:

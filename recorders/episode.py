@@ -69,7 +69,7 @@ def make_expert(task: Task, config: RecorderConfig, handover: Handover | None = 
         expert = task.spec.make_expert(task)
         return GeneratorController(expert.actions)
     if config.expert == "observed":
-        expert = task.spec.make_observed_expert(task)
+        expert = task.spec.make_observed_expert(task, search=config.demonstrator)
         return GeneratorController(expert.actions)
     from patchdata.experts.teleop import TeleopExpert
 

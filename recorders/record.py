@@ -35,7 +35,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from recorders.config import RecorderConfig
+from recorders.config import RecorderConfig, recorder_config_of
 from patchdata.dataset.errors import DiskFullError
 from patchdata.dataset.integrity import FileDigest, check_episode_files, hash_file, recorded_digests
 from patchdata.dataset.lock import SessionLock, check_unlocked
@@ -134,7 +134,7 @@ def prepare_session(root: Path, config: RecorderConfig, resume: bool, check_lock
         manifest = session.read_manifest()  # damaged: recover first; newer schema: refused
         if check_readable(manifest.get("schema_version"), root) < 2:
             raise SessionError(f"{root} has schema {manifest.get('schema_version')}; run `patchdata migrate {root}` before recording more episodes into it")
-        stored = RecorderConfig.from_dict(dict(manifest["config"]))
+        stored = recorder_config_of(dict(manifest["config"]))
         if stored.task != config.task or stored.obstacle != config.obstacle or stored.mode != config.mode:
             raise SessionError(f"--resume must keep the session's task, obstacle and mode ({stored.task}, obstacle={stored.obstacle}, mode={stored.mode})")
         if stored.mode == "corrections" and Path(stored.models).resolve() != Path(config.models).resolve():

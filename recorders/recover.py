@@ -19,7 +19,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from recorders.config import RecorderConfig
+from recorders.config import recorder_config_of
 from patchdata.dataset import schema
 from patchdata.dataset.integrity import check_episode_files, recorded_digests
 from patchdata.dataset.lock import SessionLock
@@ -39,7 +39,7 @@ def _config_from_episodes(session: Session) -> dict:
         except Exception:
             continue
         if "config.json" in ep.attachments:
-            return RecorderConfig.from_dict(json.loads(ep.attachments["config.json"])["recorder"]).to_dict()
+            return recorder_config_of(json.loads(ep.attachments["config.json"])["recorder"]).to_dict()
     raise SessionError(f"cannot recover {session.root}: neither the manifest nor any readable episode holds the recorder configuration")
 
 

@@ -13,11 +13,12 @@ from __future__ import annotations
 
 import hashlib
 import json
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 from patchdata.dataset import schema
 from patchdata.dataset.session import Session, SessionError
+from patchdata.experts.observed import SearchConfig, search_config_of
 from patchdata.tasks.config import TaskConfig
 
 
@@ -46,6 +47,9 @@ class SessionRef:
     outcomes: dict[int, str]
     """Episode -> outcome (success, partial, failure)."""
     fingerprint: str
+    demonstrator: SearchConfig = field(default_factory=SearchConfig)
+    """The observation-only demonstrator's settings the session was recorded with (the legacy
+    ones for a manifest without them: :func:`~patchdata.experts.observed.search_config_of`)."""
 
     @property
     def major(self) -> int:
@@ -119,6 +123,7 @@ def open_session(root: Path) -> SessionRef:
         trials={int(e["episode"]): int(e.get("trial", -1)) for e in entries},
         outcomes={int(e["episode"]): str(e.get("outcome", "")) for e in entries},
         fingerprint=session_fingerprint(root, manifest),
+        demonstrator=search_config_of(config),
     )
 
 

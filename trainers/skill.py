@@ -102,13 +102,15 @@ def observation_rows(demos: Demonstrations) -> np.ndarray:
     )
 
 
-def phase_errors(X: np.ndarray, y: np.ndarray, predicted: np.ndarray) -> dict:
-    """Held-out action error by the skill's sub-phase (:data:`patchdata.experts.observed.SEARCH_PHASES`):
-    translation RMSE (mm), yaw RMSE (degrees) and how often the executed gripper command (close,
-    open, or hold the release opening: :func:`~patchdata.experts.observed.gripper_command`) agrees."""
+def phase_errors(X: np.ndarray, y: np.ndarray, predicted: np.ndarray, search=None) -> dict:
+    """Held-out action error by the skill's sub-phase (:data:`patchdata.experts.observed.SEARCH_PHASES`,
+    as ``search``, the demonstrator's :class:`~patchdata.experts.observed.SearchConfig`, draws
+    them; None: its defaults): translation RMSE (mm), yaw RMSE (degrees) and how often the
+    executed gripper command (close, open, or hold the release opening:
+    :func:`~patchdata.experts.observed.gripper_command`) agrees."""
     from patchdata.experts.observed import SEARCH_PHASES, SearchConfig, search_phase
 
-    cfg = SearchConfig()
+    cfg = search or SearchConfig()
     executed = _executed_gripper(cfg)
     phases = np.array([search_phase(row, cfg) for row in X])
     out = {}
@@ -220,8 +222,10 @@ def _fit_metrics(model, X: np.ndarray, sub: Demonstrations, fit_wall: float, fit
     }
 
 
-def fit_observation_skill(demos: Demonstrations, job: SkillJob, progress: bool = True) -> Trained:
-    """The ``observation`` formulation: the skill observation row -> the setpoint's lead."""
+def fit_observation_skill(demos: Demonstrations, job: SkillJob, progress: bool = True, demonstrator=None) -> Trained:
+    """The ``observation`` formulation: the skill observation row -> the setpoint's lead;
+    ``demonstrator``: the settings of the demonstrator the sessions were recorded with (its
+    phases split the held-out metrics; written into the config)."""
     from patchdata.models.features import ACTION_COLUMNS, SKILL_OBSERVATION_COLUMNS, TOWARD_ENCODING, lead_targets, to_toward_frame
     from trainers.data import target_yaw
     from patchdata.models.specs import SkillSpec
@@ -243,7 +247,7 @@ def fit_observation_skill(demos: Demonstrations, job: SkillJob, progress: bool =
     predicted = _heldout(model, X, y, sub.groups, job.seed)
     metrics = {
         **_fit_metrics(model, X, sub, fit_wall, fit_cpu),
-        "heldout_by_phase": phase_errors(X, y, predicted) if predicted is not None else {},
+        "heldout_by_phase": phase_errors(X, y, predicted, demonstrator) if predicted is not None else {},
         "representation": representation_metrics(X, sub, sub.groups, job.seed),
     }
     spec = SkillSpec(
@@ -261,6 +265,7 @@ def fit_observation_skill(demos: Demonstrations, job: SkillJob, progress: bool =
         "outputs": list(ACTION_COLUMNS),
         "action_encoding": TOWARD_ENCODING,
         "spec": spec.to_dict(),
+        **({"demonstrator": demonstrator.to_dict()} if demonstrator is not None else {}),
     }
     fig = cv_plot(model, "skill grid search (observation formulation), folds grouped by episode")
     return Trained("skill", model=model, config=config, metrics=metrics, plots={"skill_cv.png": fig} if fig else {})
@@ -270,7 +275,7 @@ def fit_skill(refs: list[SessionRef], demos: Demonstrations, job: SkillJob, vae:
     """Fit the skill on the demonstrations' ``job.phases`` frames in ``job.inputs``'s formulation;
     the paper's formulation keeps its VAE as the part ``vae``."""
     if job.inputs == "observation":
-        return fit_observation_skill(demos, job, progress)
+        return fit_observation_skill(demos, job, progress, refs[0].demonstrator if refs else None)
     if job.inputs != "paper":
         raise DataError(f"unknown skill inputs {job.inputs!r}; use observation or paper")
     if vae.config.get("camera") != job.camera:

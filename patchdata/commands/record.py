@@ -124,6 +124,16 @@ def configure(parser: argparse.ArgumentParser) -> None:
         "the default for the door), keyboard or spacemouse (a person)",
     )
     parser.add_argument(
+        "--demonstrator",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="a setting of the observation-only demonstrator (--expert observed, and the labeller of corrections), "
+        "repeatable: strategy=spiral (the default: slide in, then spiral inwards around the perceived slot), slide (the "
+        "straight slide of stop 25 and before) or raster; any other SearchConfig field, e.g. seated_drop_m=0.010 "
+        "(docs/recording.md lists them; the manifest stores them all)",
+    )
+    parser.add_argument(
         "--noise",
         type=float,
         default=None,
@@ -250,8 +260,15 @@ def run(args: argparse.Namespace) -> int:
         raise CliError(f"{spec.id} has no scripted expert; record it with --expert keyboard or spacemouse")
     if args.expert == "observed" and spec.observed_expert is None:
         raise CliError(f"{spec.id} has no observation-only expert; record it with --expert scripted (or keyboard, spacemouse)")
+    from patchdata.experts.observed import SearchConfig, parse_search_settings
     from patchdata.experts.teleop import TeleopConfig
 
+    if args.demonstrator and args.expert != "observed" and not corrections:
+        raise CliError(f"--demonstrator sets the observation-only demonstrator; --expert {args.expert} does not use it: drop it or use --expert observed")
+    try:
+        demonstrator = SearchConfig(**parse_search_settings(args.demonstrator))
+    except ValueError as exc:
+        raise CliError(f"--demonstrator {exc}") from None
     plan = _read_plan(args, spec) if args.plan is not None else ()
     trials: tuple[int, ...] = ()
     if args.trials is not None:
@@ -282,6 +299,7 @@ def run(args: argparse.Namespace) -> int:
             camera_size=args.camera_size,
             use_videos=not args.images,
             teleop=teleop,
+            demonstrator=demonstrator,
             plan=plan,
             models=str(args.models) if args.models is not None else "",
             trials=trials,

@@ -125,11 +125,13 @@ class TaskSpec:
         """``observed`` where the task has such an expert, else ``scripted``."""
         return "observed" if self.observed_expert is not None else "scripted"
 
-    def make_observed_expert(self, task, config=None):
-        """The task's observation-only expert on ``task``, or ValueError if it has none."""
+    def make_observed_expert(self, task, config=None, search=None):
+        """The task's observation-only expert on ``task`` (``search``: its
+        :class:`~patchdata.experts.observed.SearchConfig`, None for the defaults), or ValueError
+        if it has none."""
         if self.observed_expert is None:
             raise ValueError(f"task {self.id} has no observation-only expert; use the scripted one")
-        return load_entry_point(self.observed_expert)(task, config)
+        return load_entry_point(self.observed_expert)(task, config, search)
 
     def trial_objects(self, trial: int) -> TrialObjects:
         """The perceived objects of ``trial`` (ValueError if the task names none)."""

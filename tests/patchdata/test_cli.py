@@ -35,6 +35,8 @@ def test_tasks_lists_ids_with_trial_counts(capsys):
         (["trial", "--trials", "0,a"], "use 'all', a number"),
         (["trial", "--poses", "guessed"], "invalid choice"),
         (["render", "--size", "5", "--out", "x"], "use 16..2048"),
+        (["record", "--demonstrator", "depth=1", "--out", "x"], "use KEY=VALUE with KEY one of strategy"),
+        (["record", "--expert", "scripted", "--demonstrator", "strategy=slide", "--out", "x"], "--expert scripted does not use it"),
     ],
 )
 def test_bad_input_is_one_line_and_exit_2(argv, needle, capsys, tmp_path, monkeypatch):
