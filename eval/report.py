@@ -77,6 +77,25 @@ def results_table(rows: list[dict]) -> str:
     return "\n".join(lines)
 
 
+def merged_rows(docs: list[dict]) -> list[dict]:
+    """Every cell of the results documents, in order of first appearance, with the episodes of
+    every document that holds it and a summary recomputed over them; ValueError if a cell would
+    hold one (trial, evaluation seed) twice."""
+    from eval.metrics import summarize
+
+    cells: dict[str, dict] = {}
+    episodes: dict[str, list[dict]] = {}
+    for doc in docs:
+        for cell in doc["cells"]:
+            cells.setdefault(cell["key"], {k: v for k, v in cell.items() if k != "paper"})
+            episodes.setdefault(cell["key"], []).extend(doc["episodes"][cell["key"]])
+    for key, eps in episodes.items():
+        pairs = [(e.get("trial"), e.get("eval_seed")) for e in eps]
+        if len(pairs) != len(set(pairs)):
+            raise ValueError(f"{key}: the runs share (trial, evaluation seed) pairs; merge runs of disjoint seeds or of other cells")
+    return [{**cell, "episodes": episodes[key], "summary": summarize(episodes[key])} for key, cell in cells.items()]
+
+
 def write_results(out: Path, rows: list[dict], config_doc: dict, notes: str = "") -> list[Path]:
     """Write results.md, results.csv, results.json and the plots; returns the paths."""
     out = Path(out)

@@ -59,6 +59,31 @@ def test_results_files_agree(planner_run):
     assert all(p.exists() for p in paths) and (out / "plots" / "outcomes.png").stat().st_size > 1000
 
 
+def test_runs_of_disjoint_seeds_merge_into_one_results_set(planner_run, tmp_path):
+    """benchmarks/merge_results.py's rows: a cell's episodes over the runs, its summary
+    recomputed; one (trial, seed) pair twice is refused."""
+    import copy
+
+    from eval.report import merged_rows
+
+    out, cells, _ = planner_run
+    write_results(out, collect(out, cells, CONFIG), CONFIG.to_dict())
+    first = json.loads((out / "results.json").read_text())
+    second = copy.deepcopy(first)
+    for episode in second["episodes"][cells[0].key]:
+        episode["eval_seed"] = 1
+    rows = merged_rows([first, second])
+    assert [r["key"] for r in rows] == [cells[0].key]
+    merged = rows[0]["summary"]
+    single = first["cells"][0]["summary"]
+    assert merged["episodes"] == 4 and merged["success"] == 2 * single["success"]
+    assert merged == summarize(rows[0]["episodes"])
+    write_results(tmp_path / "merged", rows, CONFIG.to_dict())
+    assert "/4" in (tmp_path / "merged" / "results.md").read_text()
+    with pytest.raises(ValueError, match="share"):
+        merged_rows([first, first])
+
+
 @pytest.mark.parametrize(
     "argv, message",
     [
