@@ -109,7 +109,7 @@ class SearchConfig(DictConfig):
     turn). Its chord bends the path inwards; the pressed hand moves 0.3-0.4 mm a step, less than
     the arc, so the path tightens faster than ``spiral_pitch_m`` and never widens. Measured
     (docs/evaluation.md): 1.5 mm seats 39 of 42 protocol episodes in the skill's place, 0.5 mm
-    35 (the tighter path lingers on the slot's rim and tips more pieces on its edge)."""
+    36 (the tighter path lingers on the slot's rim and tips more pieces on its edge)."""
     caught_m: float = 0.003
     """Sink at which a stroke has tipped the piece part-way into the slot. The slot's walls then
     hold it along the stroke; the lanes are searched upwards, so the slot lies up the lane axis
