@@ -29,6 +29,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from patchdata.dataset import schema
+from patchdata.experts.observed import SearchConfig
 from patchdata.vocabulary import Frame
 from trainers.config import InitiationJob, SkillJob
 from trainers.data import CONTEXT_PHASES, Demonstrations
@@ -102,13 +103,13 @@ def observation_rows(demos: Demonstrations) -> np.ndarray:
     )
 
 
-def phase_errors(X: np.ndarray, y: np.ndarray, predicted: np.ndarray, search=None) -> dict:
+def phase_errors(X: np.ndarray, y: np.ndarray, predicted: np.ndarray, search: SearchConfig | None = None) -> dict:
     """Held-out action error by the skill's sub-phase (:data:`patchdata.experts.observed.SEARCH_PHASES`,
     as ``search``, the demonstrator's :class:`~patchdata.experts.observed.SearchConfig`, draws
     them; None: its defaults): translation RMSE (mm), yaw RMSE (degrees) and how often the
     executed gripper command (close, open, or hold the release opening:
     :func:`~patchdata.experts.observed.gripper_command`) agrees."""
-    from patchdata.experts.observed import SEARCH_PHASES, SearchConfig, search_phase
+    from patchdata.experts.observed import SEARCH_PHASES, search_phase
 
     cfg = search or SearchConfig()
     executed = _executed_gripper(cfg)
@@ -222,7 +223,7 @@ def _fit_metrics(model, X: np.ndarray, sub: Demonstrations, fit_wall: float, fit
     }
 
 
-def fit_observation_skill(demos: Demonstrations, job: SkillJob, progress: bool = True, demonstrator=None) -> Trained:
+def fit_observation_skill(demos: Demonstrations, job: SkillJob, progress: bool = True, demonstrator: SearchConfig | None = None) -> Trained:
     """The ``observation`` formulation: the skill observation row -> the setpoint's lead;
     ``demonstrator``: the settings of the demonstrator the sessions were recorded with (its
     phases split the held-out metrics; written into the config)."""

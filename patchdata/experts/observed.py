@@ -94,16 +94,19 @@ class SearchConfig(DictConfig):
     """Lead below the hand before touch-down."""
     seated_drop_m: float = 0.008
     """Sink below the touch-down height that means the piece is in its slot (12 mm deep). A
-    pressed, seated piece rests 9.1-10.0 mm down: the release is decided 1-2 mm short of it, so
-    a learned copy sees "seated" well inside its label rather than on its edge (at 10 mm the
-    forest's gripper output at the seated depth was 0.00, and the skill pressed until its budget
-    ran out)."""
+    pressed, seated piece rests 9.1-10.0 mm down in the demonstrations: the release is decided
+    1-2 mm short of it, so a learned copy sees "seated" inside its label rather than on its edge
+    (at 10 mm the forest's gripper output at the seated depth was 0.00 and the skill pressed
+    until its budget ran out). Measured on the learned skill (docs/evaluation.md): with the
+    spiral it ends on its own in 39 of 42 episodes and inserts 39 (at 10 mm: 0 and 22, the
+    spiral's sideways lead tipping pressed pieces); with the straight slide 8 mm alone does not
+    end the stall (0 of 42)."""
     spiral_radius_m: float = 0.004
     """``spiral``: the slide becomes an inward spiral this close to the perceived slot centre
-    (about twice the close-range reading's misses of 1.6-2.4 mm)."""
+    (the straight slide's misses rest 2.2-4.1 mm from the slot's centre)."""
     spiral_pitch_m: float = 0.0015
-    """``spiral``: how much closer to the centre each turn of the spiral comes (under the
-    clearance's capture range, so no place inside the spiral is passed by more than 0.75 mm)."""
+    """``spiral``: how much closer to the centre each turn of the spiral comes, nominally (under
+    the 2 mm clearance); the hand's short steps tighten the path faster (``spiral_arc_m``)."""
     spiral_arc_m: float = 0.0015
     """``spiral``: the arc ahead of the hand that each step's lead aims at (at most a radian of
     turn). Its chord bends the path inwards; the pressed hand moves 0.3-0.4 mm a step, less than

@@ -125,7 +125,7 @@ class TaskSpec:
         """``observed`` where the task has such an expert, else ``scripted``."""
         return "observed" if self.observed_expert is not None else "scripted"
 
-    def make_observed_expert(self, task, config=None, search=None):
+    def make_observed_expert(self, task, config=None, search: Any = None):
         """The task's observation-only expert on ``task`` (``search``: its
         :class:`~patchdata.experts.observed.SearchConfig`, None for the defaults), or ValueError
         if it has none."""
