@@ -18,7 +18,10 @@ Variants (``--variants``, comma-separated; default all):
                     apart over +-4 mm around the held piece's perceived centre (:data:`RASTER`;
                     not in the default set)
     expert-spiral   the same demonstrator sliding in and then spiralling inwards around the
-                    perceived slot (``SearchConfig(strategy="spiral")``; not in the default set)
+                    perceived slot (``SearchConfig(strategy="spiral")``; not in the default set).
+                    Since stop 26 the spiral is the demonstrator's default, so expert-observed
+                    runs it too; stop 25's straight slide is ``--variants expert-observed
+                    --demonstrator strategy=slide --demonstrator seated_drop_m=0.010``
 
 Prints a line per episode, then the table (success / partial / failure, successes gained or lost
 against ``default`` on the same trials) with wall and CPU seconds:
