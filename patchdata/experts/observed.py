@@ -140,7 +140,7 @@ class SearchConfig(DictConfig):
 
     def __post_init__(self) -> None:
         if self.strategy not in STRATEGIES:
-            raise ValueError(f"strategy must be one of {', '.join(STRATEGIES)}, got {self.strategy!r}")
+            raise ValueError(f"strategy={self.strategy!r}: choose one of {', '.join(STRATEGIES)}")
 
 
 LEGACY_SEARCH = {"strategy": "slide", "seated_drop_m": 0.010}
@@ -158,7 +158,8 @@ def search_config_of(recorder_config: dict) -> SearchConfig:
 
 def parse_search_settings(pairs: list[str] | tuple[str, ...]) -> dict:
     """``KEY=VALUE`` pairs as :class:`SearchConfig` fields, each value converted to its field's
-    type; ValueError naming the pair and the known keys if one is not a field or has no value."""
+    type; ValueError naming the pair and the known keys if one is not a field or has no value,
+    or the setting if :class:`SearchConfig` refuses it."""
     from dataclasses import fields
 
     kinds = {f.name: str(f.type) for f in fields(SearchConfig)}
@@ -178,8 +179,7 @@ def parse_search_settings(pairs: list[str] | tuple[str, ...]) -> dict:
                 out[key] = float(value) if "float" in kind else int(value) if "int" in kind else value
         except ValueError:
             raise ValueError(f"{pair!r}: {key} takes a {kind} value, not {value!r}") from None
-    if out.get("strategy", "slide") not in STRATEGIES:
-        raise ValueError(f"strategy={out['strategy']!r}: choose one of {', '.join(STRATEGIES)}")
+    SearchConfig(**out)  # its own checks (the strategy's name)
     return out
 
 
@@ -270,11 +270,8 @@ def search_output(row: np.ndarray, config: SearchConfig) -> np.ndarray:
     p = np.array([x, y])
     if config.strategy in ("slide", "spiral") or config.raster_on_piece:  # aim the piece's centre, not the hand's
         p = p + np.array([_col(row, "held_dx"), _col(row, "held_dy")])
-    if config.strategy == "spiral":
-        lead = spiral_lead(p, config)
-        return np.array([lead[0], lead[1], -config.press_m, dyaw, 1.0])
-    if config.strategy == "slide":
-        lead = clip_norm(-p, config.slide_step_m)
+    if config.strategy in ("slide", "spiral"):
+        lead = spiral_lead(p, config) if config.strategy == "spiral" else clip_norm(-p, config.slide_step_m)
         return np.array([lead[0], lead[1], -config.press_m, dyaw, 1.0])
     caught = _col(row, "sink") < -config.caught_m
     if caught:
